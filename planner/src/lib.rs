@@ -10,6 +10,8 @@
 //! - [`execute`]: running a planned job on the executor (approach, raster in contact, retreat);
 //! - [`link`]: the planner's end of the iceoryx2 link;
 //! - [`path`]: workspace paths c(s) ⊂ SE(3) (eq 4.1);
+//! - [`pathcon`]: path-constrained trajectories for the whole cell (chapter 4: scenario files,
+//!   IK seed, successive refinement, dense validation, baselines);
 //! - [`collision`]: per-link sphere sets for fast collision checks (chapter 4, Fig 4.19);
 //! - [`cli`]: the `kin` and `ik` JSON tools;
 
@@ -21,3 +23,4 @@ pub mod execute;
 pub mod job;
 pub mod link;
 pub mod path;
+pub mod pathcon;

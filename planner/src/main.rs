@@ -60,6 +60,45 @@ enum Command {
         #[command(flatten)]
         link: LinkArgs,
     },
+    /// Plan a path-constrained trajectory for a scenario (chapter 4) and write it with a report.
+    Plan {
+        /// Scenario file (TOML, docs/SCENARIOS.md); default: the embedded bi-manual raster.
+        #[arg(long)]
+        scenario: Option<String>,
+        /// An embedded scenario by repository path (see `planner bench --list`).
+        #[arg(long, hide = true)]
+        embedded: Option<String>,
+        /// Trajectory file to write (default: out/<scenario name>.traj.json).
+        #[arg(long)]
+        out: Option<String>,
+        /// Report file (default: next to the trajectory, .report.json).
+        #[arg(long)]
+        report: Option<String>,
+        /// Progress lines on stderr.
+        #[arg(long)]
+        progress: bool,
+        /// Override the scenario's solver.time_limit_s (s).
+        #[arg(long)]
+        time_limit: Option<f64>,
+        /// Also run the baselines (IK + linear, IK + spline, single stage) into the report.
+        #[arg(long)]
+        baselines: bool,
+    },
+    /// Bench the path-constrained planner on every scenario (median of --runs solves, with the
+    /// baselines and peak memory); writes bench.json and bench.md.
+    Bench {
+        /// Scenario files (default: every embedded scenario).
+        scenarios: Vec<String>,
+        /// Solves per scenario.
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
+        /// Output folder.
+        #[arg(long, default_value = "out/pathcon")]
+        out: String,
+        /// List the embedded scenarios and exit.
+        #[arg(long)]
+        list: bool,
+    },
     /// Run the executor daemon in this process (used by `planner run` to start one).
     #[command(name = "__executor", hide = true)]
     Executor(executor::cli::RunArgs),
@@ -188,6 +227,33 @@ fn run(args: Args) -> Result<(), CliError> {
         }
         Command::Run { job, out, quiet, plan_only, no_spawn, link } => run_job(job, out, quiet, plan_only, no_spawn, &link)?,
         Command::Send { file, start, no_wait, link } => send(&file, &start, no_wait, &link)?,
+        Command::Plan { scenario, embedded, out, report, progress, time_limit, baselines } => {
+            let args = cli::plan::PlanArgs {
+                scenario: scenario.as_deref(),
+                embedded: embedded.as_deref(),
+                out: out.as_deref(),
+                report: report.as_deref(),
+                progress,
+                time_limit_s: time_limit,
+                baselines,
+            };
+            let (p, report_path) = cli::plan::run_plan(&args)?;
+            println!("{}", cli::plan::summary(&p.report));
+            println!("report: {}", report_path.display());
+        }
+        Command::Bench { scenarios, runs, out, list } => {
+            if list {
+                for s in cli::plan::embedded_scenarios() {
+                    println!("{s}");
+                }
+            } else {
+                if runs == 0 {
+                    return Err(CliError("--runs must be at least 1".into()));
+                }
+                cli::plan::run_bench(&scenarios, runs, std::path::Path::new(&out))?;
+                println!("{}", std::fs::read_to_string(std::path::Path::new(&out).join("bench.md")).unwrap_or_default());
+            }
+        }
         Command::Executor(args) => executor::cli::run_daemon(&args).map_err(CliError)?,
     }
     Ok(())

@@ -11,6 +11,14 @@ pub const FILES: &[(&str, &str)] = &[
     ("configs/executor.toml", include_str!("../../configs/executor.toml")),
     ("configs/cells/iiwa_single.toml", include_str!("../../configs/cells/iiwa_single.toml")),
     ("configs/cells/iiwa_pair.toml", include_str!("../../configs/cells/iiwa_pair.toml")),
+    ("configs/scenarios/bimanual_raster.toml", include_str!("../../configs/scenarios/bimanual_raster.toml")),
+    ("configs/cells/planar_mobile_arm.toml", include_str!("../../configs/cells/planar_mobile_arm.toml")),
+    ("configs/cells/mobile_iiwa.toml", include_str!("../../configs/cells/mobile_iiwa.toml")),
+    ("configs/cells/three_iiwa.toml", include_str!("../../configs/cells/three_iiwa.toml")),
+    ("configs/scenarios/door_opening.toml", include_str!("../../configs/scenarios/door_opening.toml")),
+    ("configs/scenarios/mobile_sanding.toml", include_str!("../../configs/scenarios/mobile_sanding.toml")),
+    ("configs/scenarios/planar_mobile_arm.toml", include_str!("../../configs/scenarios/planar_mobile_arm.toml")),
+    ("configs/scenarios/three_arm_cyclic.toml", include_str!("../../configs/scenarios/three_arm_cyclic.toml")),
     ("robots/iiwa7.urdf", include_str!("../../robots/iiwa7.urdf")),
     ("robots/ur5.urdf", include_str!("../../robots/ur5.urdf")),
     ("robots/epson_c3.urdf", include_str!("../../robots/epson_c3.urdf")),
@@ -19,6 +27,7 @@ pub const FILES: &[(&str, &str)] = &[
     ("robots/spindle.urdf", include_str!("../../robots/spindle.urdf")),
     ("robots/part_holder.urdf", include_str!("../../robots/part_holder.urdf")),
     ("robots/panel.urdf", include_str!("../../robots/panel.urdf")),
+    ("robots/table.urdf", include_str!("../../robots/table.urdf")),
 ];
 
 /// The embedded default job.

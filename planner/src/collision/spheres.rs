@@ -210,7 +210,8 @@ mod tests {
     #[test]
     fn shipped_sphere_files_are_current_and_cover_their_links() {
         let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots");
-        for robot in ["iiwa7", "ur5", "epson_c3", "planar_mobile_arm", "mobile_base", "spindle", "part_holder", "panel"] {
+        for robot in ["iiwa7", "ur5", "epson_c3", "planar_mobile_arm", "mobile_base", "spindle", "part_holder", "panel", "table"]
+        {
             let model = RobotModel::from_urdf_file(format!("{root}/{robot}.urdf")).unwrap();
             let text = std::fs::read_to_string(format!("{root}/{robot}.spheres.toml")).unwrap_or_else(|e| panic!("{robot}: {e}"));
             let set = SphereSet::from_toml(&text, &model).unwrap();

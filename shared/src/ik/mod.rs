@@ -25,7 +25,7 @@
 
 pub mod target;
 
-pub use target::{MatchError, OrientationMatch, PoseTarget, PositionMatch, TargetError, match_error};
+pub use target::{MatchError, OrientationMatch, PoseTarget, PositionMatch, TargetError, match_error, residual_rows};
 
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};

@@ -163,9 +163,10 @@ fn unit(a: [f64; 3]) -> Vector3<f64> {
 
 /// Writes the residual rows of `target` for a frame at `pose` with Jacobian columns `jac`
 /// (6 × n, linear rows first, reference axes). `rot_weight_m` scales orientation rows (m/rad)
-/// so they compare with position rows. Rows go to `r[..k]` and `a[..k*n]` (row-major);
-/// returns `k` and the match error.
-pub(crate) fn residual_rows(
+/// so they compare with position rows. Rows go to `r[..k]` and `a[..k*n]` (row-major), with
+/// `r(q + dq) ≈ r − A dq`; returns `k` (at most [`PoseTarget::rows`]) and the match error.
+/// Used by the IK solvers here and by trajectory optimisers over many samples.
+pub fn residual_rows(
     target: &PoseTarget,
     pose: &Pose,
     jac: &[[f64; 6]],

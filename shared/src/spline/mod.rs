@@ -19,7 +19,7 @@ mod poly;
 mod table;
 mod timing;
 
-pub use basis::{MAX_DEGREE, MAX_ORDER, basis_derivs, basis_derivs_n, find_span};
+pub use basis::{BasisDerivs, MAX_DEGREE, MAX_ORDER, basis_derivs, basis_derivs_n, find_span};
 pub use bspline::BSpline;
 pub use fit::{FitOptions, FitReport, fit, fit_segments, fit_with_knots};
 pub use multi::MultiSegment;

@@ -1,0 +1,354 @@
+//! `planner plan` (one scenario → trajectory file + report) and `planner bench` (every
+//! scenario, median of several solves, the baselines alongside, peak memory per scenario).
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::Serialize;
+use shared::embedded::{FILES, FileRef, Source};
+
+use super::CliError;
+use crate::pathcon::baseline::{self, BaselineResult};
+use crate::pathcon::scenario::Scenario;
+use crate::pathcon::{Plan, PlanReport, plan};
+
+/// The embedded default scenario.
+pub const DEFAULT_SCENARIO: &str = "configs/scenarios/bimanual_raster.toml";
+
+/// Embedded scenarios (repository-relative paths).
+pub fn embedded_scenarios() -> Vec<&'static str> {
+    FILES.iter().map(|(p, _)| *p).filter(|p| p.starts_with("configs/scenarios/") && p.ends_with(".toml")).collect()
+}
+
+/// A scenario from a path on disk, or the embedded default when `None`.
+/// `embedded` names an embedded scenario instead (repository-relative).
+pub fn load_scenario(path: Option<&str>, embedded: Option<&str>) -> Result<Scenario, CliError> {
+    let file = match (path, embedded) {
+        (Some(p), _) => FileRef::disk(p),
+        (None, Some(e)) => FileRef { source: Source::Embedded, path: PathBuf::from(e) },
+        (None, None) => FileRef { source: Source::Embedded, path: PathBuf::from(DEFAULT_SCENARIO) },
+    };
+    Scenario::load(file).map_err(|e| CliError(format!("scenario: {e}")))
+}
+
+/// Peak resident memory of this process (MiB), from /proc.
+pub fn peak_rss_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// The report file written next to a trajectory.
+#[derive(Serialize)]
+struct ReportFile<'a> {
+    #[serde(flatten)]
+    report: &'a PlanReport,
+    trajectory_file: String,
+    peak_rss_mib: Option<f64>,
+    baselines: Option<Vec<BaselineResult>>,
+}
+
+/// A line of summary for humans.
+pub fn summary(r: &PlanReport) -> String {
+    let v = &r.validation;
+    format!(
+        "{}: {} joints, {} path(s), {:.3} m; {} → {} control points/joint, {} samples (checked at {}); \
+         position error max {:.3} mm mean {:.3} mm, orientation max {:.4} rad; \
+         trajectory {:.2} s ({}; seed splines allowed {:.2} s); solve {:.0} ms \
+         (IK {:.0}, refine {:.0}, validate {:.0}); {} FK calls",
+        r.scenario,
+        r.joints,
+        r.paths,
+        r.path_length_m,
+        r.n_ctrl_seed,
+        r.n_ctrl,
+        r.samples_final,
+        v.samples,
+        v.max_position_error_m * 1e3,
+        v.paths.iter().map(|p| p.mean_position_error_m).fold(0.0, f64::max) * 1e3,
+        v.max_orientation_error_rad,
+        r.timing.duration_s,
+        r.timing.limited_by,
+        r.timing.seed_limit_duration_s,
+        r.stage_ms.total_ms,
+        r.stage_ms.ik_ms,
+        r.stage_ms.refine_ms,
+        r.stage_ms.validate_ms,
+        r.fk_calls
+    )
+}
+
+/// Options of `planner plan`.
+pub struct PlanArgs<'a> {
+    /// Scenario file (None: the embedded default).
+    pub scenario: Option<&'a str>,
+    /// An embedded scenario by repository path (when `scenario` is None).
+    pub embedded: Option<&'a str>,
+    /// Trajectory file to write (default: `out/<name>.traj.json`).
+    pub out: Option<&'a str>,
+    /// Report file (default: the trajectory file with `.report.json`).
+    pub report: Option<&'a str>,
+    /// Progress lines on stderr.
+    pub progress: bool,
+    /// Overrides `solver.time_limit_s`.
+    pub time_limit_s: Option<f64>,
+    /// Also run the baselines.
+    pub baselines: bool,
+}
+
+fn write(path: &Path, text: &str) -> Result<(), CliError> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| CliError(format!("{}: {e}", dir.display())))?;
+    }
+    // Write then rename: a crash never leaves half a trajectory behind.
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text).map_err(|e| CliError(format!("{}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| CliError(format!("{}: {e}", path.display())))
+}
+
+/// Runs `planner plan`.
+pub fn run_plan(a: &PlanArgs<'_>) -> Result<(Plan, PathBuf), CliError> {
+    let mut sc = load_scenario(a.scenario, a.embedded)?;
+    if let Some(t) = a.time_limit_s {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(CliError(format!("--time-limit {t} must be positive")));
+        }
+        sc.config.solver.time_limit_s = t;
+    }
+    let mut progress = |m: &str| {
+        if a.progress {
+            eprintln!("[plan] {m}");
+        }
+    };
+    let p = plan(&sc, &mut progress).map_err(|e| CliError(format!("{}: {e}", sc.config.name)))?;
+    let out = a.out.map(PathBuf::from).unwrap_or_else(|| PathBuf::from(format!("out/{}.traj.json", sc.config.name)));
+    let report_path = a.report.map(PathBuf::from).unwrap_or_else(|| {
+        let stem =
+            out.file_name().and_then(|s| s.to_str()).unwrap_or("trajectory").trim_end_matches(".json").trim_end_matches(".traj");
+        out.with_file_name(format!("{stem}.report.json"))
+    });
+    let traj = serde_json::to_string_pretty(&p.trajectory).map_err(|e| CliError(e.to_string()))?;
+    write(&out, &traj)?;
+    let baselines = a.baselines.then(|| baseline::run(&sc, &p, Duration::from_secs_f64(sc.config.solver.time_limit_s)));
+    let rf =
+        ReportFile { report: &p.report, trajectory_file: out.display().to_string(), peak_rss_mib: peak_rss_mib(), baselines };
+    write(&report_path, &serde_json::to_string_pretty(&rf).map_err(|e| CliError(e.to_string()))?)?;
+    Ok((p, report_path))
+}
+
+/// Table 4.5 totals (s) of the dissertation cases a scenario mirrors.
+fn dissertation_cases(name: &str) -> &'static [(u32, f64)] {
+    match name {
+        "bimanual-raster" => &[(2, 59.63), (10, 71.35), (12, 88.53)],
+        "three-arm-cyclic" => &[(3, 18.46)],
+        "mobile-sanding" => &[(5, 77.48)],
+        "door-opening" => &[(6, 40.14)],
+        "planar-mobile-arm" => &[],
+        _ => &[],
+    }
+}
+
+/// One scenario's bench row.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    /// Scenario.
+    pub scenario: String,
+    /// Joints.
+    pub joints: usize,
+    /// Solve times (ms), every run.
+    pub solve_ms: Vec<f64>,
+    /// Median solve time (ms).
+    pub median_ms: f64,
+    /// Median IK / refine / validate (ms).
+    pub median_stage_ms: [f64; 3],
+    /// Worst position error along the path (m), last run.
+    pub max_position_error_m: f64,
+    /// Worst orientation error (rad).
+    pub max_orientation_error_rad: f64,
+    /// Control points per joint.
+    pub n_ctrl: usize,
+    /// Trajectory duration (s).
+    pub duration_s: f64,
+    /// FK calls.
+    pub fk_calls: usize,
+    /// Peak memory of a `planner plan` process on this scenario (MiB).
+    pub peak_rss_mib: Option<f64>,
+    /// Dissertation cases and their Table 4.5 totals (s), with our speed-up.
+    pub dissertation: Vec<(u32, f64, f64)>,
+    /// The baselines.
+    pub baselines: Vec<BaselineResult>,
+    /// Why it failed, if it did.
+    pub error: Option<String>,
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    if s.is_empty() { f64::NAN } else { s[s.len() / 2] }
+}
+
+/// Runs `planner bench`: `runs` solves per scenario in this process, one `planner plan`
+/// child per scenario for its peak memory, the baselines once. Writes bench.json and
+/// bench.md into `out`.
+pub fn run_bench(scenarios: &[String], runs: usize, out: &Path) -> Result<Vec<BenchRow>, CliError> {
+    let list: Vec<(String, FileRef)> = if scenarios.is_empty() {
+        embedded_scenarios()
+            .into_iter()
+            .map(|p| (p.to_string(), FileRef { source: Source::Embedded, path: PathBuf::from(p) }))
+            .collect()
+    } else {
+        scenarios.iter().map(|p| (p.clone(), FileRef::disk(p))).collect()
+    };
+    let exe = std::env::current_exe().map_err(|e| CliError(e.to_string()))?;
+    let mut rows = Vec::new();
+    for (label, file) in list {
+        let sc = Scenario::load(file.clone()).map_err(|e| CliError(format!("{label}: {e}")))?;
+        eprintln!("[bench] {} ({} joints): {runs} solves", sc.config.name, sc.cell.ensemble.dof());
+        let mut solve_ms = Vec::new();
+        let mut stages = [Vec::new(), Vec::new(), Vec::new()];
+        let mut last: Option<Plan> = None;
+        let mut error = None;
+        for _ in 0..runs {
+            match plan(&sc, &mut |_| {}) {
+                Ok(p) => {
+                    solve_ms.push(p.report.stage_ms.total_ms);
+                    stages[0].push(p.report.stage_ms.ik_ms);
+                    stages[1].push(p.report.stage_ms.refine_ms);
+                    stages[2].push(p.report.stage_ms.validate_ms);
+                    last = Some(p);
+                }
+                Err(e) => {
+                    error = Some(e.to_string());
+                    break;
+                }
+            }
+        }
+        // Peak memory: a fresh process planning this scenario alone.
+        let tmp = std::env::temp_dir().join(format!("pathcon-bench-{}-{}", std::process::id(), sc.config.name));
+        let peak = if file.source == Source::Disk || file.source == Source::Embedded {
+            let mut cmd = std::process::Command::new(&exe);
+            cmd.arg("plan").arg("--out").arg(tmp.join("t.json")).arg("--report").arg(tmp.join("r.json"));
+            if file.source == Source::Disk {
+                cmd.arg("--scenario").arg(&file.path);
+            } else {
+                cmd.arg("--embedded").arg(&file.path);
+            }
+            let ok =
+                cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).status().is_ok_and(|s| s.success());
+            let v = ok
+                .then(|| std::fs::read_to_string(tmp.join("r.json")).ok())
+                .flatten()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                .and_then(|v| v["peak_rss_mib"].as_f64());
+            let _ = std::fs::remove_dir_all(&tmp);
+            v
+        } else {
+            None
+        };
+        let med = median(&solve_ms);
+        let (baselines, fields) = match &last {
+            Some(p) => {
+                let b = baseline::run(&sc, p, Duration::from_secs_f64(sc.config.solver.time_limit_s));
+                let r = &p.report;
+                (
+                    b,
+                    (
+                        r.validation.max_position_error_m,
+                        r.validation.max_orientation_error_rad,
+                        r.n_ctrl,
+                        r.timing.duration_s,
+                        r.fk_calls,
+                    ),
+                )
+            }
+            None => (Vec::new(), (f64::NAN, f64::NAN, 0, f64::NAN, 0)),
+        };
+        let row = BenchRow {
+            scenario: sc.config.name.clone(),
+            joints: sc.cell.ensemble.dof(),
+            median_ms: med,
+            median_stage_ms: [median(&stages[0]), median(&stages[1]), median(&stages[2])],
+            solve_ms,
+            max_position_error_m: fields.0,
+            max_orientation_error_rad: fields.1,
+            n_ctrl: fields.2,
+            duration_s: fields.3,
+            fk_calls: fields.4,
+            peak_rss_mib: peak,
+            dissertation: dissertation_cases(&sc.config.name).iter().map(|&(c, t)| (c, t, t * 1e3 / med)).collect(),
+            baselines,
+            error,
+        };
+        eprintln!("[bench]   median {:.0} ms, max error {:.3} mm", row.median_ms, row.max_position_error_m * 1e3);
+        rows.push(row);
+    }
+    std::fs::create_dir_all(out).map_err(|e| CliError(format!("{}: {e}", out.display())))?;
+    write(&out.join("bench.json"), &serde_json::to_string_pretty(&rows).map_err(|e| CliError(e.to_string()))?)?;
+    write(&out.join("bench.md"), &bench_markdown(&rows, runs))?;
+    Ok(rows)
+}
+
+/// The bench tables in Markdown.
+pub fn bench_markdown(rows: &[BenchRow], runs: usize) -> String {
+    let mut s = format!(
+        "### pathcon solve (median of {runs}, one thread)\n\n\
+         | scenario | DOF | solve ms | IK / refine / validate ms | max pos err mm | max ori err rad | N_cp | duration s | FK calls | peak MiB | dissertation (Table 4.5) |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n"
+    );
+    for r in rows {
+        let diss = if r.dissertation.is_empty() {
+            "—".to_string()
+        } else {
+            r.dissertation.iter().map(|(c, t, x)| format!("case {c}: {t:.1} s ({x:.0}×)")).collect::<Vec<_>>().join(", ")
+        };
+        match &r.error {
+            Some(e) => s.push_str(&format!("| {} | {} | failed: {e} | | | | | | | | |\n", r.scenario, r.joints)),
+            None => s.push_str(&format!(
+                "| {} | {} | {:.0} | {:.0} / {:.0} / {:.0} | {:.3} | {:.4} | {} | {:.2} | {} | {} | {} |\n",
+                r.scenario,
+                r.joints,
+                r.median_ms,
+                r.median_stage_ms[0],
+                r.median_stage_ms[1],
+                r.median_stage_ms[2],
+                r.max_position_error_m * 1e3,
+                r.max_orientation_error_rad,
+                r.n_ctrl,
+                r.duration_s,
+                r.fk_calls,
+                r.peak_rss_mib.map_or("—".into(), |m| format!("{m:.1}")),
+                diss
+            )),
+        }
+    }
+    s.push_str(
+        "\n### Baselines (same samples and validation; section 4.4)\n\n| scenario | method | N_cp | max pos err mm | mean pos err mm | max ori err rad | within tolerance | ms |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        if r.error.is_none() {
+            s.push_str(&format!(
+                "| {} | **pathcon (this planner)** | {} | {:.3} | | {:.4} | yes | {:.0} |\n",
+                r.scenario,
+                r.n_ctrl,
+                r.max_position_error_m * 1e3,
+                r.max_orientation_error_rad,
+                r.median_ms
+            ));
+        }
+        for b in &r.baselines {
+            s.push_str(&format!(
+                "| {} | {} | {} | {:.3} | {:.3} | {:.4} | {} | {:.0} |\n",
+                r.scenario,
+                b.method,
+                b.n_ctrl,
+                b.max_position_error_m * 1e3,
+                b.mean_position_error_m * 1e3,
+                b.max_orientation_error_rad,
+                if b.ok { "yes" } else { "no" },
+                b.time_ms
+            ));
+        }
+    }
+    s
+}

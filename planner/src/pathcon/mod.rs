@@ -1,0 +1,699 @@
+//! `pathcon`: path-constrained, synchronised trajectories for all robots of a cell
+//! (dissertation chapter 4, Algorithms 2–4).
+//!
+//! **Problem** (eq 4.2–4.8). Find joint trajectories Θ(s), s ∈ [0, 1], each a clamped cubic
+//! B-spline θ_j(s) = Σ_c N_c(s) x_cj, such that every path constraint holds — frame F_i at
+//! c_i(s) in frame R_i, within its tolerance variant (eq 4.12–4.16) — joint limits hold
+//! (eq 4.3, 4.4), the motion is as fast as the speed limits allow (eq 4.2, via the surrogate
+//! eq 4.18), and process constraints hold (minimum feed, cyclic motion eq 4.20).
+//!
+//! **Pipeline** (one call to [`plan`]):
+//! 1. sampling resolution from the curvature-derivative peaks of the paths (eq 4.22);
+//! 2. IK at every sample over the whole ensemble, all paths at once, each seeded from its
+//!    neighbour so the branch stays continuous (unreachable samples are all listed);
+//! 3. spline size from the peaks of the IK solutions and their derivatives (eq 4.23);
+//! 4. seed splines fitted through the IK solutions (eq 4.24, least squares, ends fixed);
+//! 5. successive refinement with Levenberg–Marquardt ([`refine`]): stage 1 pose error +
+//!    execution time under joint limits, stage 2 adds the cyclic constraint; then a dense
+//!    validation ([`validate`]) at `check_density` × the sample density: where the error
+//!    exceeds half the tolerance between samples, samples are added there; where the
+//!    optimiser cannot meet it at the samples, the control points grow (Algorithm 2's
+//!    N_cp growth). Repeat until the validation holds or the time limit is reached;
+//! 6. time scaling: the feed speed along the first path at cruise, slowed where the joint
+//!    speed limits demand, checked as the executor checks it.
+//!
+//! One spline with N_cp control points per joint replaces the dissertation's N_seg segments
+//! of N_cp each: a uniform clamped spline with N_seg·(N_cp − 3) + 3 control points is the
+//! same piecewise-cubic space with C² junctions built in, so continuity (eq 4.21, 4.26–4.27)
+//! holds by construction and Algorithm 5's junction repair is not needed. The dissertation
+//! split into segments because its dense interior-point solves grow with the cube of the
+//! variables; the banded normal equations here grow linearly.
+//!
+//! Not yet here (later steps of the same issue): the collision stage (sphere penetration
+//! score eq 4.17, parry3d final check), the non-holonomic base constraint (eq 4.19).
+
+pub mod band;
+pub mod baseline;
+pub mod curve;
+pub mod refine;
+pub mod scenario;
+pub mod signal;
+pub mod validate;
+
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use shared::ik::{EnsembleIk, IkError, IkSettings, RelativeTarget};
+use shared::msg::{StartPolicy, Trajectory, TrajectoryFile};
+use shared::spline::{BSpline, FitOptions, TimeProfile, TimeScaling, fit, min_duration};
+
+use refine::{LmSettings, Objective, RefineReport, Refiner, Samples};
+use scenario::{PathConstraint, ProcessConfig, Scenario, ScenarioError};
+use validate::Validation;
+
+/// Spline degree (cubic: the dissertation's "third order", 4 control points per segment).
+pub const DEGREE: usize = 3;
+/// Orientation rows scale in the optimiser (m/rad), as in the IK.
+pub const ROT_WEIGHT_M: f64 = 0.2;
+/// Refinement rounds (validate, add samples or control points, re-solve) at most.
+pub const MAX_ROUNDS: usize = 16;
+
+/// The time profile a process section names.
+pub fn time_profile(p: &ProcessConfig) -> Result<TimeProfile, String> {
+    let prof = match p.profile.as_str() {
+        "linear" => TimeProfile::Linear,
+        "quintic" => TimeProfile::Quintic,
+        "trapezoid" => TimeProfile::Trapezoid { blend_fraction: p.blend_fraction },
+        other => return Err(format!("'{other}' is not one of linear, quintic, trapezoid")),
+    };
+    TimeScaling::new(prof, 1.0).map_err(|e| e.to_string())?;
+    Ok(prof)
+}
+
+/// A sample with no IK solution.
+#[derive(Debug, Clone, Serialize)]
+pub struct Unreachable {
+    /// Sample index.
+    pub index: usize,
+    /// Its s.
+    pub s: f64,
+    /// Best position error found (m).
+    pub position_error_m: f64,
+    /// Best orientation error found (rad).
+    pub orientation_error_rad: f64,
+}
+
+/// Why planning ended without a trajectory.
+#[derive(Debug, Clone)]
+pub enum PlanError {
+    /// The scenario is malformed (names the field).
+    Scenario(ScenarioError),
+    /// Samples of the path have no IK solution continuing from their neighbour's.
+    Unreachable {
+        /// Samples tried.
+        samples: usize,
+        /// The failures (all of them).
+        failed: Vec<Unreachable>,
+    },
+    /// A constraint still fails after every refinement round or at the time limit.
+    NotMet {
+        /// The constraint.
+        constraint: String,
+        /// What was reached.
+        detail: String,
+    },
+    /// The time limit ran out in a stage.
+    TimeLimit {
+        /// The stage.
+        stage: &'static str,
+        /// The limit (s).
+        limit_s: f64,
+        /// Best result so far, if any.
+        detail: String,
+    },
+    /// Something the planner should have caught earlier.
+    Internal(String),
+}
+
+impl core::fmt::Display for PlanError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Scenario(e) => write!(f, "scenario: {e}"),
+            Self::Unreachable { samples, failed } => {
+                write!(f, "{} of {samples} path samples are unreachable:", failed.len())?;
+                for u in failed.iter().take(8) {
+                    write!(
+                        f,
+                        " #{} (s = {:.4}: {:.1} mm, {:.3} rad off);",
+                        u.index,
+                        u.s,
+                        u.position_error_m * 1e3,
+                        u.orientation_error_rad
+                    )?;
+                }
+                if failed.len() > 8 {
+                    write!(f, " … and {} more", failed.len() - 8)?;
+                }
+                Ok(())
+            }
+            Self::NotMet { constraint, detail } => write!(f, "constraint not met: {constraint}: {detail}"),
+            Self::TimeLimit { stage, limit_s, detail } => {
+                write!(f, "time limit of {limit_s} s reached during {stage}: {detail}")
+            }
+            Self::Internal(e) => write!(f, "internal: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for PlanError {}
+
+/// Wall time per stage (ms).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct StageTimes {
+    /// Sampling resolution (eq 4.22).
+    pub resolution_ms: f64,
+    /// IK at the samples.
+    pub ik_ms: f64,
+    /// N_seg / N_cp estimate (eq 4.23).
+    pub estimate_ms: f64,
+    /// Seed fit (eq 4.24).
+    pub fit_ms: f64,
+    /// Refinement (all rounds, LM only).
+    pub refine_ms: f64,
+    /// Dense validations.
+    pub validate_ms: f64,
+    /// Time scaling and wire checks.
+    pub timing_ms: f64,
+    /// Everything.
+    pub total_ms: f64,
+}
+
+/// IK figures.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct IkFigures {
+    /// Samples solved.
+    pub samples: usize,
+    /// IK iterations (one FK + Jacobian each).
+    pub fk_calls: usize,
+    /// Worst position error at the samples (m).
+    pub max_position_error_m: f64,
+    /// Largest joint step between neighbouring samples (rad or m).
+    pub max_joint_step: f64,
+}
+
+/// One refinement round.
+#[derive(Debug, Clone, Serialize)]
+pub struct Round {
+    /// Control points per joint.
+    pub n_ctrl: usize,
+    /// Optimiser samples.
+    pub samples: usize,
+    /// Stage 1: pose + time.
+    pub stage1: RefineReport,
+    /// Stage 2: + cyclic (when the process asks for it).
+    pub stage2: Option<RefineReport>,
+    /// Dense worst position error after the round (m).
+    pub max_position_error_m: f64,
+    /// Dense worst orientation error (rad).
+    pub max_orientation_error_rad: f64,
+}
+
+/// Timing of the result.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct TimingFigures {
+    /// Duration (s).
+    pub duration_s: f64,
+    /// What the feed asks for (s).
+    pub feed_duration_s: f64,
+    /// The shortest the joint speed limits allow (s).
+    pub limit_duration_s: f64,
+    /// "feed speed" or "joint speed limits".
+    pub limited_by: String,
+    /// Cruise feed along the first path (m/s).
+    pub cruise_speed_mps: f64,
+    /// The shortest duration the seed splines would have allowed (s).
+    pub seed_limit_duration_s: f64,
+}
+
+/// Everything a plan measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlanReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Scenario file.
+    pub file: String,
+    /// Cell name.
+    pub cell: String,
+    /// Joints.
+    pub joints: usize,
+    /// Path constraints.
+    pub paths: usize,
+    /// Length of the first path (m).
+    pub path_length_m: f64,
+    /// Curvature-derivative peaks (eq 4.22), the largest over the paths.
+    pub curvature_peaks: usize,
+    /// Initial samples.
+    pub samples_initial: usize,
+    /// Final samples (after adaptive insertion).
+    pub samples_final: usize,
+    /// N_seg estimate (mode of the IK solutions' peaks).
+    pub n_seg_estimate: usize,
+    /// N_cp estimate per segment (eq 4.23).
+    pub n_cp_estimate: usize,
+    /// Control points per joint of the seed.
+    pub n_ctrl_seed: usize,
+    /// Control points per joint of the result.
+    pub n_ctrl: usize,
+    /// IK.
+    pub ik: IkFigures,
+    /// Dense check of the seed fit (before refinement).
+    pub seed: Validation,
+    /// Refinement rounds.
+    pub rounds: Vec<Round>,
+    /// Dense check of the result.
+    pub validation: Validation,
+    /// Timing.
+    pub timing: TimingFigures,
+    /// Minimum clearance (m): not computed until the collision stage lands.
+    pub min_clearance_m: Option<f64>,
+    /// FK (+ Jacobian) evaluations over all stages, IK included.
+    pub fk_calls: usize,
+    /// Stage wall times.
+    pub stage_ms: StageTimes,
+}
+
+/// A planned trajectory.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// Figures.
+    pub report: PlanReport,
+    /// Joint splines (ensemble order) over s.
+    pub spline: BSpline,
+    /// The time law.
+    pub timing: TimeScaling,
+    /// As written to a file and sent to the executor.
+    pub trajectory: TrajectoryFile,
+    /// The initial samples (s) and their IK solutions (sample-major), for the baselines.
+    pub ik_samples: (Vec<f64>, Vec<f64>),
+    /// The optimiser's final samples.
+    pub samples: Vec<f64>,
+}
+
+/// The sampling resolution of eq 4.22: curvature-derivative peaks of every moving path.
+/// Returns (peaks, samples).
+pub fn resolution(paths: &[PathConstraint], samples_per_peak: usize, max_spacing_m: f64) -> (usize, usize) {
+    const G: usize = 2000;
+    let h = 1.0 / G as f64;
+    let mut peaks = 0;
+    let mut longest = 0.0f64;
+    for p in paths {
+        let len = p.curve.length();
+        longest = longest.max(len);
+        if len < 1e-9 {
+            continue;
+        }
+        let pts: Vec<_> = (0..=G).map(|k| p.curve.pose_at(k as f64 * h).translation.vector).collect();
+        let kappa: Vec<f64> = (1..G)
+            .map(|k| {
+                let d1 = (pts[k + 1] - pts[k - 1]) / (2.0 * h);
+                let d2 = (pts[k + 1] - 2.0 * pts[k] + pts[k - 1]) / (h * h);
+                let n1 = d1.norm();
+                if n1 < 1e-12 { 0.0 } else { d1.cross(&d2).norm() / (n1 * n1 * n1) }
+            })
+            .collect();
+        let dk = signal::diff(&kappa, h);
+        // Constant curvature (lines, circles) leaves only rounding noise in dκ/ds: a range
+        // below 1e-3 of the largest curvature (per unit s) is no feature.
+        let k_max = kappa.iter().fold(0.0f64, |a, &b| a.max(b));
+        if k_max * len < 1e-4 {
+            continue; // straight
+        }
+        peaks = peaks.max(signal::peaks(&dk, 1e-3 * k_max));
+    }
+    let by_peaks = samples_per_peak * peaks.max(1);
+    let by_space = (longest / max_spacing_m).ceil() as usize;
+    (peaks, by_peaks.max(by_space).max(16) + 1)
+}
+
+/// N_seg and N_cp (eq 4.23) from IK solutions `q` (`m × n`, sample-major) at even s.
+pub fn estimate_sizes(q: &[f64], m: usize, n: usize) -> (usize, usize) {
+    let ds = 1.0 / (m - 1).max(1) as f64;
+    let mut n_seg_votes = Vec::with_capacity(n);
+    let mut n_cp = DEGREE + 1;
+    for j in 0..n {
+        let y0: Vec<f64> = (0..m).map(|k| q[k * n + j]).collect();
+        let range = y0.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b)) - y0.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+        if !(range > 1e-6) {
+            // A joint that does not move needs no shape.
+            continue;
+        }
+        let y1 = signal::diff(&y0, ds);
+        let y2 = signal::diff(&y1, ds);
+        let y3 = signal::diff(&y2, ds);
+        let counts = [signal::peaks(&y0, 1e-9), signal::peaks(&y1, 1e-9), signal::peaks(&y2, 1e-9), signal::peaks(&y3, 1e-9)];
+        n_seg_votes.push(counts[0]);
+        n_cp = n_cp.max(signal::mode(&counts));
+    }
+    let n_seg = signal::mode(&n_seg_votes).max(1);
+    (n_seg, n_cp.max(DEGREE + 1))
+}
+
+fn targets_at(paths: &[PathConstraint], s: f64, out: &mut Vec<RelativeTarget>) {
+    out.clear();
+    out.extend(paths.iter().map(|p| RelativeTarget {
+        frame: p.frame,
+        reference: p.reference,
+        point: nalgebra::Vector3::zeros(),
+        target: p.target_at(s),
+    }));
+}
+
+/// IK at every `s`, seeded from the neighbour. Returns the solutions and figures, or every
+/// sample that failed.
+fn ik_along(
+    sc: &Scenario,
+    s: &[f64],
+    deadline: Instant,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(Vec<f64>, IkFigures), PlanError> {
+    let e = &sc.cell.ensemble;
+    let n = e.dof();
+    let m = s.len();
+    let first = IkSettings { max_restarts: sc.config.solver.ik_restarts, ..IkSettings::default() };
+    let follow = IkSettings { max_restarts: 0, max_iterations: 100, ..IkSettings::default() };
+    let mut ik_first = EnsembleIk::new(e, first).map_err(|e| PlanError::Internal(e.to_string()))?;
+    let mut ik = EnsembleIk::new(e, follow).map_err(|e| PlanError::Internal(e.to_string()))?;
+    let mut qs = vec![0.0; m * n];
+    let mut seed = sc.start.clone();
+    let mut fig = IkFigures { samples: m, ..Default::default() };
+    let mut failed = Vec::new();
+    let mut targets = Vec::new();
+    let mut last_good: Option<usize> = None;
+    for k in 0..m {
+        if Instant::now() >= deadline {
+            return Err(PlanError::TimeLimit {
+                stage: "IK at the samples",
+                limit_s: sc.config.solver.time_limit_s,
+                detail: format!("{k} of {m} samples solved, {} unreachable so far", failed.len()),
+            });
+        }
+        targets_at(&sc.paths, s[k], &mut targets);
+        let (done, rest) = qs.split_at_mut(k * n);
+        let out = &mut rest[..n];
+        // The first sample (and the first after a failure) may restart; the others follow.
+        let restart_ok = k == 0 || failed.last().is_none_or(|u: &Unreachable| u.index + 1 != k);
+        let mut res = if k == 0 { ik_first.solve(&targets, &seed, out) } else { ik.solve(&targets, &seed, out) };
+        if k > 0 && matches!(res, Err(IkError::NotConverged(_))) && restart_ok {
+            res = ik_first.solve(&targets, &seed, out);
+        }
+        match res {
+            Ok(rep) => {
+                fig.fk_calls += rep.iterations;
+                fig.max_position_error_m = fig.max_position_error_m.max(rep.position_error_m);
+                if let Some(g) = last_good {
+                    for j in 0..n {
+                        fig.max_joint_step = fig.max_joint_step.max((out[j] - done[g * n + j]).abs());
+                    }
+                }
+                seed.copy_from_slice(out);
+                last_good = Some(k);
+            }
+            Err(IkError::NotConverged(rep)) => {
+                fig.fk_calls += rep.iterations;
+                failed.push(Unreachable {
+                    index: k,
+                    s: s[k],
+                    position_error_m: rep.position_error_m,
+                    orientation_error_rad: rep.orientation_error_rad,
+                });
+            }
+            Err(other) => return Err(PlanError::Internal(other.to_string())),
+        }
+        if k % 50 == 0 || k + 1 == m {
+            progress(&format!("IK {}/{m} samples ({} unreachable)", k + 1, failed.len()));
+        }
+    }
+    if !failed.is_empty() {
+        return Err(PlanError::Unreachable { samples: m, failed });
+    }
+    Ok((qs, fig))
+}
+
+/// The objective for a stage.
+fn objective(sc: &Scenario, cyclic: bool) -> Objective {
+    let l = sc.cell.ensemble.limits();
+    Objective {
+        rot_weight_m: ROT_WEIGHT_M,
+        time_weight: sc.config.solver.time_weight,
+        cyclic_weight: cyclic.then_some(10.0),
+        vmax: l.iter().map(|l| if l.velocity.is_finite() && l.velocity > 0.0 { l.velocity } else { 1.0 }).collect(),
+        lower: l.iter().map(|l| l.lower + 1e-7).collect(),
+        upper: l.iter().map(|l| l.upper - 1e-7).collect(),
+    }
+}
+
+/// Clamps every control point into the joint limits (hull property: the spline follows).
+fn clamp_ctrl(sp: &mut BSpline, obj: &Objective) {
+    let n = obj.lower.len();
+    for (i, v) in sp.ctrl_mut().iter_mut().enumerate() {
+        *v = v.clamp(obj.lower[i % n], obj.upper[i % n]);
+    }
+}
+
+/// Refits `sp` with `n_ctrl` control points (same curve, more freedom).
+fn regrow(sp: &BSpline, n_ctrl: usize) -> Result<BSpline, PlanError> {
+    let m = 4 * n_ctrl;
+    let s: Vec<f64> = (0..=m).map(|k| k as f64 / m as f64).collect();
+    let n = sp.dim();
+    let mut q = vec![0.0; (m + 1) * n];
+    for (k, &v) in s.iter().enumerate() {
+        sp.position(v, &mut q[k * n..(k + 1) * n]);
+    }
+    fit(&s, &q, n, DEGREE, n_ctrl, FitOptions { fix_endpoints: true, smoothing: 0.0 })
+        .map(|(sp, _)| sp)
+        .map_err(|e| PlanError::Internal(e.to_string()))
+}
+
+/// Samples `m` even s with the extra ones merged in (sorted, near-duplicates dropped).
+fn merge_samples(s: &[f64], extra: &[f64]) -> Vec<f64> {
+    let mut all: Vec<f64> = s.iter().chain(extra).copied().collect();
+    all.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    all.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    all
+}
+
+/// The wire capacity in control points for `n` joints.
+fn wire_capacity(n: usize) -> usize {
+    if n > shared::msg::MAX_DOF { 0 } else { shared::msg::MAX_CTRL }
+}
+
+/// Plans `sc`; `progress` gets a line per step.
+pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanError> {
+    let t0 = Instant::now();
+    let cfg = &sc.config.solver;
+    let deadline = t0 + Duration::from_secs_f64(cfg.time_limit_s);
+    let e = &sc.cell.ensemble;
+    let n = e.dof();
+    let mut times = StageTimes::default();
+    let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
+
+    // 1. Resolution (eq 4.22).
+    let t = Instant::now();
+    let (peaks, m) = resolution(&sc.paths, cfg.samples_per_peak, cfg.max_sample_spacing_m);
+    let s0: Vec<f64> = (0..m).map(|k| k as f64 / (m - 1) as f64).collect();
+    times.resolution_ms = ms(t);
+    progress(&format!("resolution: {peaks} curvature peaks → {m} samples"));
+
+    // 2. IK along the path.
+    let t = Instant::now();
+    let (q_ik, ik_fig) = ik_along(sc, &s0, deadline, progress)?;
+    times.ik_ms = ms(t);
+
+    // 3. Spline size (eq 4.23).
+    let t = Instant::now();
+    let (n_seg, n_cp) = estimate_sizes(&q_ik, m, n);
+    let cap = wire_capacity(n).min(cfg.max_ctrl);
+    if cap < DEGREE + 1 {
+        return Err(PlanError::Internal(format!("{n} joints do not fit the trajectory message")));
+    }
+    let mut n_ctrl = (n_seg * (n_cp - DEGREE) + DEGREE).clamp(DEGREE + 1, cap.min(m));
+    times.estimate_ms = ms(t);
+    progress(&format!("estimate: N_seg {n_seg}, N_cp {n_cp} → {n_ctrl} control points per joint"));
+
+    // 4. Seed fit (eq 4.24), clamped into the limits.
+    let t = Instant::now();
+    let obj1 = objective(sc, false);
+    let (mut spline, _) = fit(&s0, &q_ik, n, DEGREE, n_ctrl, FitOptions { fix_endpoints: true, smoothing: 0.0 })
+        .map_err(|e| PlanError::Internal(e.to_string()))?;
+    clamp_ctrl(&mut spline, &obj1);
+    let n_ctrl_seed = n_ctrl;
+    times.fit_ms = ms(t);
+    let dense = |samples: usize| (samples - 1) * cfg.check_density;
+    let t = Instant::now();
+    let seed_val = validate::check(e, &sc.paths, &spline, dense(m), cfg.position_tolerance_m, cfg.orientation_tolerance_rad);
+    times.validate_ms += ms(t);
+    let vmax = obj1.vmax.clone();
+    let mut fk_calls = ik_fig.fk_calls + seed_val.samples;
+    let amax = vec![f64::INFINITY; n];
+    let profile = time_profile(&sc.config.process)
+        .map_err(|r| PlanError::Scenario(ScenarioError { field: "process.profile".into(), reason: r }))?;
+    let seed_limit = min_duration(&spline, profile, &vmax, &amax, 1000).map_err(|e| PlanError::Internal(e.to_string()))?;
+    progress(&format!(
+        "seed: {n_ctrl} control points, tool up to {:.3} mm / {:.4} rad off the path",
+        seed_val.max_position_error_m * 1e3,
+        seed_val.max_orientation_error_rad
+    ));
+
+    // 5. Successive refinement rounds.
+    let cyclic = sc.config.process.cyclic;
+    let mut s_opt = s0.clone();
+    let mut rounds: Vec<Round> = Vec::new();
+    let lm = |tol: f64| LmSettings { max_iterations: 40, rel_tolerance: 1e-3, pose_tolerance_m: tol, deadline };
+    let validation = loop {
+        let samples = Samples::new(&sc.paths, s_opt.clone());
+        let t = Instant::now();
+        let mut r1 = Refiner::new(e, &sc.paths, obj1.clone(), DEGREE, spline.knots(), &samples);
+        let st1 = r1.run(&mut spline, &samples, lm(cfg.position_tolerance_m * 0.1));
+        fk_calls += st1.fk_calls;
+        let st2 = if cyclic {
+            let mut r2 = Refiner::new(e, &sc.paths, objective(sc, true), DEGREE, spline.knots(), &samples);
+            let rep = r2.run(&mut spline, &samples, lm(cfg.position_tolerance_m * 0.1));
+            fk_calls += rep.fk_calls;
+            Some(rep)
+        } else {
+            None
+        };
+        times.refine_ms += ms(t);
+        let t = Instant::now();
+        let val =
+            validate::check(e, &sc.paths, &spline, dense(s_opt.len()), cfg.position_tolerance_m, cfg.orientation_tolerance_rad);
+        fk_calls += val.samples;
+        times.validate_ms += ms(t);
+        let last = st2.unwrap_or(st1);
+        progress(&format!(
+            "round {}: {n_ctrl} control points, {} samples, {} LM iterations: at the samples {:.3} mm, along the path {:.3} mm / {:.4} rad",
+            rounds.len() + 1,
+            s_opt.len(),
+            st1.iterations + st2.map_or(0, |r| r.iterations),
+            last.max_position_error_m * 1e3,
+            val.max_position_error_m * 1e3,
+            val.max_orientation_error_rad
+        ));
+        rounds.push(Round {
+            n_ctrl,
+            samples: s_opt.len(),
+            stage1: st1,
+            stage2: st2,
+            max_position_error_m: val.max_position_error_m,
+            max_orientation_error_rad: val.max_orientation_error_rad,
+        });
+        let cyclic_ok = !cyclic || {
+            let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
+            spline.position(0.0, &mut a);
+            spline.position(1.0, &mut b);
+            a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6)
+        };
+        if val.ok && cyclic_ok {
+            break val;
+        }
+        let best = format!(
+            "best along the path {:.3} mm / {:.4} rad (tolerance {:.3} mm / {:.4} rad) with {n_ctrl} control points",
+            val.max_position_error_m * 1e3,
+            val.max_orientation_error_rad,
+            cfg.position_tolerance_m * 1e3,
+            cfg.orientation_tolerance_rad
+        );
+        if last.timed_out || Instant::now() >= deadline {
+            return Err(PlanError::TimeLimit { stage: "refinement", limit_s: cfg.time_limit_s, detail: best });
+        }
+        if let Some(b) = &val.limit_breach {
+            return Err(PlanError::Internal(format!("joint {} left its limits at s = {} ({})", b.joint, b.s, b.value)));
+        }
+        if rounds.len() >= MAX_ROUNDS {
+            let what = if val.ok { "cyclic motion (eq 4.20)".to_string() } else { "path tolerance".to_string() };
+            return Err(PlanError::NotMet { constraint: what, detail: format!("after {MAX_ROUNDS} rounds: {best}") });
+        }
+        // Not met at the samples themselves: the spline lacks freedom; grow it (and keep at
+        // least two samples per control point). Met at the samples but not between them:
+        // sample where it fails.
+        let at_samples = last.max_position_error_m > 0.5 * cfg.position_tolerance_m
+            || last.max_orientation_error_rad > 0.5 * cfg.orientation_tolerance_rad;
+        if at_samples || val.bad_s.is_empty() {
+            if n_ctrl >= cap {
+                return Err(PlanError::NotMet {
+                    constraint: "path tolerance".into(),
+                    detail: format!("{best}: no more control points fit (solver.max_ctrl or the message capacity {cap})"),
+                });
+            }
+            // Cubic splines converge like h³–h⁴: aim at half the tolerance in one step.
+            let ratio = (last.max_position_error_m / (0.5 * cfg.position_tolerance_m))
+                .max(last.max_orientation_error_rad / (0.5 * cfg.orientation_tolerance_rad));
+            let factor = ratio.powf(1.0 / 3.0).clamp(1.25, 2.5);
+            n_ctrl = ((n_ctrl as f64 * factor).ceil() as usize).min(cap);
+            spline = regrow(&spline, n_ctrl)?;
+            clamp_ctrl(&mut spline, &obj1);
+            let want = 2 * n_ctrl + 1;
+            if s_opt.len() < want {
+                let even: Vec<f64> = (0..want).map(|k| k as f64 / (want - 1) as f64).collect();
+                s_opt = merge_samples(&s_opt, &even);
+            }
+        } else {
+            // Midpoints of the intervals holding the bad spots, and the spots themselves.
+            let mut extra = Vec::new();
+            for &b in &val.bad_s {
+                extra.push(b);
+                let i = s_opt.partition_point(|&v| v < b);
+                if i > 0 && i < s_opt.len() {
+                    extra.push(0.5 * (s_opt[i - 1] + b));
+                    extra.push(0.5 * (b + s_opt[i]));
+                }
+            }
+            s_opt = merge_samples(&s_opt, &extra);
+        }
+    };
+
+    // 6. Time scaling.
+    let t = Instant::now();
+    let t_limits = min_duration(&spline, profile, &vmax, &amax, 1000).map_err(|e| PlanError::Internal(e.to_string()))?;
+    let pr = &sc.config.process;
+    let length = sc.paths[0].curve.length();
+    let t_feed = length * profile.peak_rate() / pr.tool_speed_mps;
+    let duration = t_feed.max(t_limits).max(1e-3);
+    let cruise = length * profile.peak_rate() / duration;
+    if pr.min_tool_speed_mps > 0.0 && length > 0.0 && cruise < pr.min_tool_speed_mps {
+        return Err(PlanError::NotMet {
+            constraint: format!("process.min_tool_speed_mps = {}", pr.min_tool_speed_mps),
+            detail: format!(
+                "the joint speed limits allow a cruise feed of {cruise:.4} m/s at most ({t_limits:.2} s for {length:.3} m)"
+            ),
+        });
+    }
+    let timing = TimeScaling::new(profile, duration).map_err(|e| PlanError::Internal(e.to_string()))?;
+    let names: Vec<String> = e.joint_names().to_vec();
+    let trajectory = TrajectoryFile::from_spline(&spline, &names, timing, StartPolicy::Now);
+    let mut msg = Trajectory::boxed();
+    trajectory.to_wire(&mut msg).map_err(|e| PlanError::Internal(e.to_string()))?;
+    msg.validate().map_err(|e| PlanError::Internal(e.to_string()))?;
+    msg.check_limits(e.limits()).map_err(|e| PlanError::Internal(e.to_string()))?;
+    times.timing_ms = ms(t);
+    times.total_ms = ms(t0);
+    let timing_fig = TimingFigures {
+        duration_s: duration,
+        feed_duration_s: t_feed,
+        limit_duration_s: t_limits,
+        limited_by: if t_feed >= t_limits { "feed speed".into() } else { "joint speed limits".into() },
+        cruise_speed_mps: cruise,
+        seed_limit_duration_s: seed_limit,
+    };
+    progress(&format!(
+        "done in {:.0} ms: {:.2} s trajectory ({}), tool within {:.3} mm",
+        times.total_ms,
+        duration,
+        timing_fig.limited_by,
+        validation.max_position_error_m * 1e3
+    ));
+    let report = PlanReport {
+        scenario: sc.config.name.clone(),
+        file: sc.file.display(),
+        cell: sc.cell.config.name.clone(),
+        joints: n,
+        paths: sc.paths.len(),
+        path_length_m: length,
+        curvature_peaks: peaks,
+        samples_initial: m,
+        samples_final: s_opt.len(),
+        n_seg_estimate: n_seg,
+        n_cp_estimate: n_cp,
+        n_ctrl_seed,
+        n_ctrl,
+        ik: ik_fig,
+        seed: seed_val,
+        rounds,
+        validation,
+        timing: timing_fig,
+        min_clearance_m: None,
+        fk_calls,
+        stage_ms: times,
+    };
+    Ok(Plan { report, spline, timing, trajectory, ik_samples: (s0, q_ik), samples: s_opt })
+}

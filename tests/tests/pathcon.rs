@@ -1,0 +1,372 @@
+//! `planner plan` on every scenario in configs/scenarios, checked independently of the
+//! planner: the cell rebuilt from its TOML with the `k` crate's FK, the trajectory evaluated
+//! with a Cox–de Boor recursion written here, and each path's target recomputed here from the
+//! scenario's numbers (arcs as rigid rotations, the raster by arc length, the sine by its own
+//! arc-length table). Checked at 10× the optimiser's final sample density: position error
+//! ≤ the scenario's tolerance (≤ 1 mm), orientation within tolerance, joint position and
+//! speed limits; then `executor dry-run` accepts the file. Bad input ends with a clear error.
+
+use std::collections::HashMap;
+use std::f64::consts::{PI, TAU};
+
+use cell_tests::{repo_file, run, temp_dir};
+use k::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde_json::Value;
+
+fn basis(i: usize, p: usize, knots: &[f64], s: f64) -> f64 {
+    if p == 0 {
+        let last = knots[knots.len() - 1];
+        let inside = knots[i] <= s && s < knots[i + 1];
+        let at_end = s == last && knots[i] < knots[i + 1] && knots[i + 1] == last;
+        return if inside || at_end { 1.0 } else { 0.0 };
+    }
+    let mut v = 0.0;
+    let d1 = knots[i + p] - knots[i];
+    if d1 > 0.0 {
+        v += (s - knots[i]) / d1 * basis(i, p - 1, knots, s);
+    }
+    let d2 = knots[i + p + 1] - knots[i + 1];
+    if d2 > 0.0 {
+        v += (knots[i + p + 1] - s) / d2 * basis(i + 1, p - 1, knots, s);
+    }
+    v
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+}
+
+fn eval_joint(j: &Value, s: f64) -> f64 {
+    let p = j["degree"].as_u64().unwrap() as usize;
+    let knots = floats(&j["knots"]);
+    floats(&j["control_points"]).iter().enumerate().map(|(i, c)| c * basis(i, p, &knots, s)).sum()
+}
+
+fn arr3(v: &toml::Value) -> [f64; 3] {
+    let a = v.as_array().unwrap();
+    let f = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)).unwrap();
+    [f(&a[0]), f(&a[1]), f(&a[2])]
+}
+
+fn num(v: &toml::Value) -> f64 {
+    v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).unwrap()
+}
+
+fn rpy(r: [f64; 3]) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(r[0], r[1], r[2])
+}
+
+/// The cell rebuilt with `k`: every member's chain and mount, as its TOML says.
+struct Cell {
+    members: Vec<Member>,
+}
+
+struct Member {
+    name: String,
+    chain: k::SerialChain<f64>,
+    mount_frame: String,
+    mount: Isometry3<f64>,
+    tip: String,
+}
+
+impl Cell {
+    fn load(path: &std::path::Path) -> Cell {
+        let text = std::fs::read_to_string(path).unwrap();
+        let t: toml::Value = toml::from_str(&text).unwrap();
+        let dir = path.parent().unwrap();
+        let members = t["members"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| {
+                let urdf = dir.join(m["urdf"].as_str().unwrap());
+                let tip = m["tip"].as_str().unwrap().to_string();
+                let c = k::Chain::<f64>::from_urdf_file(&urdf).unwrap();
+                let chain = k::SerialChain::from_end(c.find_link(&tip).unwrap());
+                let (frame, mount) = match m.get("mount") {
+                    None => ("world".to_string(), Isometry3::identity()),
+                    Some(mt) => {
+                        let xyz = mt.get("xyz").map_or([0.0; 3], arr3);
+                        let r = mt.get("rpy").map_or([0.0; 3], arr3);
+                        let f = mt.get("frame").map_or("world", |f| f.as_str().unwrap()).to_string();
+                        (f, Isometry3::from_parts(Translation3::new(xyz[0], xyz[1], xyz[2]), rpy(r)))
+                    }
+                };
+                Member { name: m["name"].as_str().unwrap().to_string(), chain, mount_frame: frame, mount, tip }
+            })
+            .collect();
+        Cell { members }
+    }
+
+    fn dof(&self) -> usize {
+        self.members.iter().map(|m| m.chain.dof()).sum()
+    }
+
+    /// Poses of every member's tip frame (`member/tip`) at q, members in order.
+    fn tips(&self, q: &[f64]) -> HashMap<String, Isometry3<f64>> {
+        let mut out = HashMap::new();
+        out.insert("world".to_string(), Isometry3::identity());
+        let mut at = 0;
+        for m in &self.members {
+            let n = m.chain.dof();
+            m.chain.set_joint_positions_unchecked(&q[at..at + n]);
+            at += n;
+            let parent =
+                *out.get(&m.mount_frame).unwrap_or_else(|| panic!("mount '{}' is not a tip: test assumes tips", m.mount_frame));
+            out.insert(format!("{}/{}", m.name, m.tip), parent * m.mount * m.chain.end_transform());
+        }
+        out
+    }
+
+    fn limits(&self) -> Vec<(f64, f64, f64)> {
+        // Velocity from k's joint limits is not carried; read it from each URDF's text by
+        // joint name below.
+        self.members
+            .iter()
+            .flat_map(|m| m.chain.iter_joints().map(|j| j.limits.map_or((f64::NEG_INFINITY, f64::INFINITY), |l| (l.min, l.max))))
+            .map(|(a, b)| (a, b, 0.0))
+            .collect()
+    }
+}
+
+/// The target of one path at s, recomputed from the scenario's numbers.
+fn target(shape: &toml::Value, s: f64, sine_table: &Option<Vec<f64>>) -> Isometry3<f64> {
+    match shape["kind"].as_str().unwrap() {
+        "arc" => {
+            let c = Vector3::from(arr3(&shape["center"]));
+            let axis = k::nalgebra::Unit::new_normalize(Vector3::from(arr3(&shape["axis"])));
+            let r = UnitQuaternion::from_axis_angle(&axis, num(&shape["angle_rad"]) * s);
+            let p0 = Vector3::from(arr3(&shape["start_xyz"]));
+            let p = c + r * (p0 - c);
+            Isometry3::from_parts(Translation3::from(p), r * rpy(arr3(&shape["start_rpy"])))
+        }
+        "raster" => {
+            let (w, h, passes) =
+                (num(&shape["width_m"]), num(&shape["height_m"]), shape["passes"].as_integer().unwrap() as usize);
+            let sp = h / (passes - 1) as f64;
+            let r = sp / 2.0;
+            let arc = PI * r;
+            let total = passes as f64 * w + (passes - 1) as f64 * arc;
+            let mut d = s * total;
+            let mut xy = [0.0; 2];
+            for k in 0..passes {
+                let y = -h / 2.0 + k as f64 * sp;
+                let dir = if k % 2 == 0 { 1.0 } else { -1.0 };
+                if d <= w || k + 1 == passes {
+                    xy = [-dir * w / 2.0 + dir * d.min(w), y];
+                    break;
+                }
+                d -= w;
+                if d <= arc {
+                    let a = d / r;
+                    xy = [dir * w / 2.0 + dir * r * a.sin(), y + r - r * a.cos()];
+                    break;
+                }
+                d -= arc;
+            }
+            let z = shape.get("standoff_m").map_or(0.0, num);
+            Isometry3::from_parts(Translation3::new(xy[0], xy[1], z), rpy([PI, 0.0, 0.0]))
+        }
+        "sine" => {
+            let u_of = sine_table.as_ref().unwrap();
+            let x = s * (u_of.len() - 1) as f64;
+            let i = (x.floor() as usize).min(u_of.len() - 2);
+            let u = u_of[i] + (u_of[i + 1] - u_of[i]) * (x - i as f64);
+            Isometry3::from_parts(Translation3::from(sine_point(shape, u)), rpy(arr3(&shape["rpy"])))
+        }
+        other => panic!("test has no reference for shape '{other}'"),
+    }
+}
+
+fn sine_point(shape: &toml::Value, u: f64) -> Vector3<f64> {
+    let a = Vector3::from(arr3(&shape["start"]));
+    let b = Vector3::from(arr3(&shape["end"]));
+    let dir = (b - a).normalize();
+    let c = Vector3::from(arr3(&shape["across"]));
+    let c = (c - dir * dir.dot(&c)).normalize();
+    a + (b - a) * u + c * num(&shape["amplitude_m"]) * (TAU * num(&shape["cycles"]) * u).sin()
+}
+
+/// u at even arc-length fractions (Simpson-free: a fine polyline, inverted by bisection).
+fn sine_table(shape: &toml::Value) -> Vec<f64> {
+    let n = 200_000;
+    let mut cum = vec![0.0; n + 1];
+    for k in 1..=n {
+        cum[k] = cum[k - 1] + (sine_point(shape, k as f64 / n as f64) - sine_point(shape, (k - 1) as f64 / n as f64)).norm();
+    }
+    let total = cum[n];
+    (0..=2000)
+        .map(|i| {
+            let t = total * i as f64 / 2000.0;
+            let k = cum.partition_point(|&c| c < t).clamp(1, n);
+            let f = (t - cum[k - 1]) / (cum[k] - cum[k - 1]).max(1e-300);
+            ((k - 1) as f64 + f) / n as f64
+        })
+        .collect()
+}
+
+/// Speed limits of every movable joint of a URDF, by joint name.
+fn velocity_limits(urdf: &std::path::Path) -> HashMap<String, f64> {
+    let text = std::fs::read_to_string(urdf).unwrap();
+    let mut out = HashMap::new();
+    for block in text.split("<joint ").skip(1) {
+        let name = block.split("name=\"").nth(1).unwrap().split('"').next().unwrap().to_string();
+        if let Some(v) = block.split("velocity=\"").nth(1) {
+            out.insert(name, v.split('"').next().unwrap().parse().unwrap());
+        }
+    }
+    out
+}
+
+fn check_scenario(file: &str) {
+    let dir = temp_dir(&format!("pathcon-{}", file.replace('/', "-")));
+    let traj_path = dir.join("t.json");
+    let report_path = dir.join("r.json");
+    let path = repo_file(file);
+    let out = run(
+        "planner",
+        &["plan", "--scenario", &path, "--out", traj_path.to_str().unwrap(), "--report", report_path.to_str().unwrap()],
+        "",
+    );
+    assert!(out.status.success(), "{file}: {}", String::from_utf8_lossy(&out.stderr));
+    let traj: Value = serde_json::from_str(&std::fs::read_to_string(&traj_path).unwrap()).unwrap();
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(&report_path).unwrap()).unwrap();
+    let sc: toml::Value = toml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let sc_path = std::path::Path::new(&path);
+    let cell_path = sc_path.parent().unwrap().join(sc["cell"].as_str().unwrap());
+    let cell = Cell::load(&cell_path);
+    let cell_toml: toml::Value = toml::from_str(&std::fs::read_to_string(&cell_path).unwrap()).unwrap();
+    let joints = traj["joints"].as_array().unwrap();
+    assert_eq!(joints.len(), cell.dof(), "{file}");
+
+    let solver = sc.get("solver");
+    let pos_tol = solver.and_then(|s| s.get("position_tolerance_m")).map_or(1e-3, num);
+    let ori_tol = solver.and_then(|s| s.get("orientation_tolerance_rad")).map_or(0.01, num);
+    assert!(pos_tol <= 1e-3, "{file}: the issue asks for 1 mm or tighter");
+    let paths: Vec<&toml::Value> = sc["paths"].as_array().unwrap().iter().collect();
+    let tables: Vec<Option<Vec<f64>>> =
+        paths.iter().map(|p| (p["shape"]["kind"].as_str() == Some("sine")).then(|| sine_table(&p["shape"]))).collect();
+
+    // Velocity limits by joint name ("member/joint" in the trajectory).
+    let mut vmax = HashMap::new();
+    for m in cell_toml["members"].as_array().unwrap() {
+        let urdf = cell_path.parent().unwrap().join(m["urdf"].as_str().unwrap());
+        for (j, v) in velocity_limits(&urdf) {
+            vmax.insert(format!("{}/{j}", m["name"].as_str().unwrap()), v);
+        }
+    }
+    let limits = cell.limits();
+    let samples = 10 * report["samples_final"].as_u64().unwrap() as usize;
+    let t = traj["duration_s"].as_f64().unwrap();
+    let f = traj["timing"]["blend_fraction"].as_f64().unwrap_or(0.0);
+    let s_rate = 1.0 / ((1.0 - f) * t);
+    let (mut worst_p, mut worst_o) = (0.0f64, 0.0f64);
+    let mut prev: Option<Vec<f64>> = None;
+    for k in 0..=samples {
+        let s = k as f64 / samples as f64;
+        let q: Vec<f64> = joints.iter().map(|j| eval_joint(j, s)).collect();
+        for (i, (v, (lo, hi, _))) in q.iter().zip(&limits).enumerate() {
+            assert!(*v >= lo - 1e-9 && *v <= hi + 1e-9, "{file}: joint {i} = {v} outside [{lo}, {hi}] at s = {s}");
+        }
+        if let Some(p) = &prev {
+            for (i, j) in joints.iter().enumerate() {
+                let name = j["name"].as_str().unwrap();
+                let rate = (q[i] - p[i]).abs() * samples as f64 * s_rate;
+                assert!(rate <= vmax[name] * 1.001, "{file}: {name} at {rate} > {} near s = {s}", vmax[name]);
+            }
+        }
+        let tips = cell.tips(&q);
+        let frame_pose = |name: &str| -> Isometry3<f64> {
+            if let Some(p) = tips.get(name) {
+                return *p;
+            }
+            // A link that is not a tip: the tip of a fixed (0-DOF) member chain ends there.
+            panic!("{file}: frame '{name}' is not a member tip; extend the test")
+        };
+        for (p, table) in paths.iter().zip(&tables) {
+            let fr = p.get("frame").map_or(cell_toml["tool"].as_str().unwrap(), |v| v.as_str().unwrap());
+            let rf = p.get("reference").map_or(cell_toml["part"].as_str().unwrap(), |v| v.as_str().unwrap());
+            let rel = frame_pose(rf).inverse() * frame_pose(fr);
+            let want = target(&p["shape"], s, table);
+            worst_p = worst_p.max((rel.translation.vector - want.translation.vector).norm());
+            let o = match p.get("orientation").map_or("full", |v| v.as_str().unwrap()) {
+                "full" => rel.rotation.angle_to(&want.rotation),
+                "axis" => {
+                    let a = p.get("axis").map_or(Vector3::z(), |v| Vector3::from(arr3(v)).normalize());
+                    (rel.rotation * a).angle(&(want.rotation * a))
+                }
+                other => panic!("test has no reference for orientation '{other}'"),
+            };
+            worst_o = worst_o.max(o);
+        }
+        prev = Some(q);
+    }
+    assert!(worst_p <= pos_tol, "{file}: tool {:.3} mm off the path (tolerance {:.3} mm)", worst_p * 1e3, pos_tol * 1e3);
+    assert!(worst_o <= ori_tol, "{file}: orientation {worst_o} rad off (tolerance {ori_tol})");
+    let reported = report["validation"]["max_position_error_m"].as_f64().unwrap();
+    assert!((reported - worst_p).abs() < 0.25 * pos_tol, "{file}: report {reported} vs measured {worst_p}");
+    if sc.get("process").and_then(|p| p.get("cyclic")).and_then(|c| c.as_bool()) == Some(true) {
+        let (a, b): (Vec<f64>, Vec<f64>) = joints.iter().map(|j| (eval_joint(j, 0.0), eval_joint(j, 1.0))).unzip();
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-5), "{file}: not cyclic");
+    }
+    let out = run("executor", &["dry-run", "--cell", cell_path.to_str().unwrap(), traj_path.to_str().unwrap()], "");
+    assert!(out.status.success(), "{file}: executor rejected it: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn every_scenario_plans_within_tolerance_under_independent_checks() {
+    let dir = std::path::Path::new(&repo_file("configs/scenarios")).to_path_buf();
+    let mut files: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|f| f.ends_with(".toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 5, "{files:?}");
+    for f in files {
+        check_scenario(&format!("configs/scenarios/{f}"));
+    }
+}
+
+fn plan_err(dir: &std::path::Path, name: &str, text: &str, extra: &[&str]) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    let mut args = vec!["plan", "--scenario", p.to_str().unwrap(), "--out"];
+    let out_path = dir.join(format!("{name}.json"));
+    args.push(out_path.to_str().unwrap());
+    args.extend_from_slice(extra);
+    let out = run("planner", &args, "");
+    assert!(!out.status.success(), "{name} should fail");
+    assert!(!out_path.exists(), "{name}: no trajectory may be written on failure");
+    String::from_utf8_lossy(&out.stderr).to_string()
+}
+
+#[test]
+fn bad_unreachable_and_late_scenarios_end_with_a_clear_error() {
+    let dir = temp_dir("pathcon-bad");
+    let cell = repo_file("configs/cell.toml");
+    let head = format!("name = \"t\"\ncell = \"{cell}\"\n");
+    let raster = "shape = { kind = \"raster\", width_m = 0.1, height_m = 0.05, passes = 2 }\n";
+
+    let e = plan_err(&dir, "bad_orientation.toml", &format!("{head}[[paths]]\norientation = \"sideways\"\n{raster}"), &[]);
+    assert!(e.contains("paths[0].orientation") && e.contains("sideways"), "{e}");
+    let e = plan_err(&dir, "bad_frame.toml", &format!("{head}[[paths]]\nframe = \"iiwa/nope\"\n{raster}"), &[]);
+    assert!(e.contains("paths[0].frame") && e.contains("iiwa/nope"), "{e}");
+    let e =
+        plan_err(&dir, "bad_radius.toml", &format!("{head}[[paths]]\nposition = \"ball\"\nball_radius_m = -1.0\n{raster}"), &[]);
+    assert!(e.contains("paths[0].ball_radius_m") && e.contains("-1"), "{e}");
+    let e = plan_err(&dir, "typo.toml", &format!("{head}[[paths]]\norientaton = \"full\"\n{raster}"), &[]);
+    assert!(e.contains("orientaton"), "{e}");
+
+    // 3 m above the part: nothing reaches; every sample is listed as unreachable.
+    let far =
+        "shape = { kind = \"waypoints\", poses = [[0.0, 0.0, 3.0, 3.14159, 0.0, 0.0], [0.1, 0.0, 3.0, 3.14159, 0.0, 0.0]] }\n";
+    let e =
+        plan_err(&dir, "far.toml", &format!("{head}[[paths]]\norientation = \"axis\"\n{far}[solver]\nik_restarts = 3\n"), &[]);
+    assert!(e.contains("unreachable") && e.contains("#0 (s = 0.0000"), "{e}");
+
+    // A time limit too short for the IK.
+    let e =
+        plan_err(&dir, "late.toml", &format!("{head}[[paths]]\norientation = \"axis\"\n{raster}"), &["--time-limit", "0.000001"]);
+    assert!(e.contains("time limit of 0.000001 s"), "{e}");
+}
