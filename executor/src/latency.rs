@@ -760,7 +760,7 @@ fn memory_row() -> Result<MemoryRow, String> {
     let text = std::fs::read_to_string(&job).map_err(|e| e.to_string())?;
     std::fs::write(
         &job,
-        text.replace("width_m = 0.24", "width_m = 0.06")
+        text.replace("width_m = 0.10", "width_m = 0.06")
             .replace("passes = 5", "passes = 2")
             .replace("height_m = 0.14", "height_m = 0.02"),
     )

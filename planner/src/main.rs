@@ -83,6 +83,9 @@ enum Command {
         /// Also run the baselines (IK + linear, IK + spline, single stage) into the report.
         #[arg(long)]
         baselines: bool,
+        /// Override the scenario's collision.model: exact or spheres.
+        #[arg(long)]
+        collision_model: Option<String>,
     },
     /// Bench the path-constrained planner on every scenario (median of --runs solves, with the
     /// baselines and peak memory); writes bench.json and bench.md.
@@ -98,6 +101,9 @@ enum Command {
         /// List the embedded scenarios and exit.
         #[arg(long)]
         list: bool,
+        /// Use the sphere sets (eq 4.17) inside the optimiser instead of exact distances.
+        #[arg(long)]
+        spheres: bool,
     },
     /// Run the executor daemon in this process (used by `planner run` to start one).
     #[command(name = "__executor", hide = true)]
@@ -227,7 +233,7 @@ fn run(args: Args) -> Result<(), CliError> {
         }
         Command::Run { job, out, quiet, plan_only, no_spawn, link } => run_job(job, out, quiet, plan_only, no_spawn, &link)?,
         Command::Send { file, start, no_wait, link } => send(&file, &start, no_wait, &link)?,
-        Command::Plan { scenario, embedded, out, report, progress, time_limit, baselines } => {
+        Command::Plan { scenario, embedded, out, report, progress, time_limit, baselines, collision_model } => {
             let args = cli::plan::PlanArgs {
                 scenario: scenario.as_deref(),
                 embedded: embedded.as_deref(),
@@ -236,12 +242,13 @@ fn run(args: Args) -> Result<(), CliError> {
                 progress,
                 time_limit_s: time_limit,
                 baselines,
+                collision_model: collision_model.as_deref(),
             };
             let (p, report_path) = cli::plan::run_plan(&args)?;
             println!("{}", cli::plan::summary(&p.report));
             println!("report: {}", report_path.display());
         }
-        Command::Bench { scenarios, runs, out, list } => {
+        Command::Bench { scenarios, runs, out, list, spheres } => {
             if list {
                 for s in cli::plan::embedded_scenarios() {
                     println!("{s}");
@@ -250,7 +257,7 @@ fn run(args: Args) -> Result<(), CliError> {
                 if runs == 0 {
                     return Err(CliError("--runs must be at least 1".into()));
                 }
-                cli::plan::run_bench(&scenarios, runs, std::path::Path::new(&out))?;
+                cli::plan::run_bench(&scenarios, runs, std::path::Path::new(&out), spheres)?;
                 println!("{}", std::fs::read_to_string(std::path::Path::new(&out).join("bench.md")).unwrap_or_default());
             }
         }

@@ -14,6 +14,7 @@ pub const FILES: &[(&str, &str)] = &[
     ("configs/scenarios/bimanual_raster.toml", include_str!("../../configs/scenarios/bimanual_raster.toml")),
     ("configs/cells/planar_mobile_arm.toml", include_str!("../../configs/cells/planar_mobile_arm.toml")),
     ("configs/cells/mobile_iiwa.toml", include_str!("../../configs/cells/mobile_iiwa.toml")),
+    ("configs/cells/mobile_iiwa_gripper.toml", include_str!("../../configs/cells/mobile_iiwa_gripper.toml")),
     ("configs/cells/three_iiwa.toml", include_str!("../../configs/cells/three_iiwa.toml")),
     ("configs/scenarios/door_opening.toml", include_str!("../../configs/scenarios/door_opening.toml")),
     ("configs/scenarios/mobile_sanding.toml", include_str!("../../configs/scenarios/mobile_sanding.toml")),

@@ -83,7 +83,7 @@ pub fn small_job(dir: &std::path::Path, width: f64, height: f64, passes: usize) 
     let job = std::fs::read_to_string(repo_file("configs/default_job.toml")).unwrap();
     let job = job
         .replace("cell = \"cell.toml\"", &format!("cell = \"{}\"", repo_file("configs/cell.toml")))
-        .replace("width_m = 0.24", &format!("width_m = {width}"))
+        .replace("width_m = 0.10", &format!("width_m = {width}"))
         .replace("height_m = 0.14", &format!("height_m = {height}"))
         .replace("passes = 5", &format!("passes = {passes}"));
     let path = dir.join("job.toml");

@@ -34,10 +34,10 @@ fn eval_joint(j: &Value, s: f64) -> f64 {
     ctrl.iter().enumerate().map(|(i, c)| c * basis(i, p, &knots, s)).sum()
 }
 
-/// The default job's raster (configs/default_job.toml): 0.24 × 0.14 m, 5 passes, semicircular
+/// The default job's raster (configs/default_job.toml): 0.10 × 0.14 m, 5 passes, semicircular
 /// turns, recomputed here by arc length.
 fn raster_point(s: f64) -> [f64; 2] {
-    let (w, h, passes) = (0.24, 0.14, 5usize);
+    let (w, h, passes) = (0.10, 0.14, 5usize);
     let sp = h / (passes - 1) as f64;
     let r = sp / 2.0;
     let line = w;
@@ -197,7 +197,10 @@ fn planner_runs_the_whole_cell_with_no_arguments_from_any_directory() {
     let exec: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("out/execution.json")).unwrap()).unwrap();
     let force = exec["force_mean_n"].as_f64().unwrap();
     assert!((force - 10.0).abs() < 2.0, "mean force {force} N for a 10 N set point");
-    assert!(exec["raster_s"].as_f64().unwrap() > 30.0, "{exec}");
+    // The raster is 0.72 m long (5 × 0.10 m lines, 4 semicircles of 17.5 mm) at 0.05 m/s with
+    // 10 % blends at each end: 16.0 s.
+    let raster_s = exec["raster_s"].as_f64().unwrap();
+    assert!((raster_s - 16.0).abs() < 0.5, "{exec}");
     // In-plane, the tool is held by a Cartesian spring κ_xy while the pad's Coulomb friction
     // μ F_n drags it back along the sliding direction: it trails its path by μ F_n / κ_xy
     // (≈ 2 mm with the defaults; 0.2 mm is the arm's tracking error without friction).

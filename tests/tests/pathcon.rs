@@ -56,6 +56,36 @@ fn rpy(r: [f64; 3]) -> UnitQuaternion<f64> {
     UnitQuaternion::from_euler_angles(r[0], r[1], r[2])
 }
 
+/// A parry3d shape and its pose for a k collision primitive (parry's cylinders run along y).
+fn parry_of(g: &k::link::Geometry<f64>, pose: &Isometry3<f64>) -> Option<(parry3d::math::Pose, Box<dyn parry3d::shape::Shape>)> {
+    use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder};
+    let v = |x: f64, y: f64, z: f64| parry3d::math::Vec3::new(x as f32, y as f32, z as f32);
+    let (shape, fix): (Box<dyn parry3d::shape::Shape>, Isometry3<f64>) = match g {
+        k::link::Geometry::Box { depth, width, height } => {
+            (Box::new(Cuboid::new(v(depth / 2.0, width / 2.0, height / 2.0))), Isometry3::identity())
+        }
+        k::link::Geometry::Sphere { radius } => (Box::new(Ball::new(*radius as f32)), Isometry3::identity()),
+        k::link::Geometry::Cylinder { radius, length } => (
+            Box::new(Cylinder::new(*length as f32 / 2.0, *radius as f32)),
+            Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_euler_angles(PI / 2.0, 0.0, 0.0)),
+        ),
+        k::link::Geometry::Capsule { radius, length } => {
+            (Box::new(Capsule::new_z(*length as f32 / 2.0, *radius as f32)), Isometry3::identity())
+        }
+        k::link::Geometry::Mesh { .. } => return None,
+    };
+    let p = pose * fix;
+    let q = p.rotation;
+    let t = p.translation.vector;
+    Some((
+        parry3d::math::Pose::from_parts(
+            v(t.x, t.y, t.z),
+            parry3d::math::Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
+        ),
+        shape,
+    ))
+}
+
 /// The cell rebuilt with `k`: every member's chain and mount, as its TOML says.
 struct Cell {
     members: Vec<Member>,
@@ -100,6 +130,34 @@ impl Cell {
 
     fn dof(&self) -> usize {
         self.members.iter().map(|m| m.chain.dof()).sum()
+    }
+
+    /// World-placed collision primitives of every member at q: (member, moves, shapes).
+    #[allow(clippy::type_complexity)]
+    fn bodies(&self, q: &[f64]) -> Vec<(String, bool, Vec<(parry3d::math::Pose, Box<dyn parry3d::shape::Shape>)>)> {
+        let tips = self.tips(q);
+        let mut out = Vec::new();
+        let mut moved_by_parent: HashMap<String, bool> = HashMap::new();
+        for m in &self.members {
+            let base = tips[&m.mount_frame] * m.mount;
+            m.chain.update_transforms();
+            let parent_moves = moved_by_parent.get(m.mount_frame.split('/').next().unwrap()).copied().unwrap_or(false);
+            let moves = parent_moves || m.chain.dof() > 0;
+            moved_by_parent.insert(m.name.clone(), moves);
+            let mut shapes = Vec::new();
+            for node in m.chain.iter() {
+                let w = base * node.world_transform().unwrap();
+                if let Some(link) = node.link().as_ref() {
+                    for c in &link.collisions {
+                        if let Some(sh) = parry_of(&c.geometry, &(w * c.origin())) {
+                            shapes.push(sh);
+                        }
+                    }
+                }
+            }
+            out.push((m.name.clone(), moves, shapes));
+        }
+        out
     }
 
     /// Poses of every member's tip frame (`member/tip`) at q, members in order.
@@ -262,6 +320,8 @@ fn check_scenario(file: &str) {
     let s_rate = 1.0 / ((1.0 - f) * t);
     let (mut worst_p, mut worst_o) = (0.0f64, 0.0f64);
     let mut prev: Option<Vec<f64>> = None;
+    let collision_on = sc.get("collision").and_then(|c| c.get("enabled")).and_then(|v| v.as_bool()) != Some(false);
+    let mut min_static = f64::INFINITY;
     for k in 0..=samples {
         let s = k as f64 / samples as f64;
         let q: Vec<f64> = joints.iter().map(|j| eval_joint(j, s)).collect();
@@ -295,9 +355,67 @@ fn check_scenario(file: &str) {
                     let a = p.get("axis").map_or(Vector3::z(), |v| Vector3::from(arr3(v)).normalize());
                     (rel.rotation * a).angle(&(want.rotation * a))
                 }
+                "cone" => {
+                    let a = p.get("axis").map_or(Vector3::z(), |v| Vector3::from(arr3(v)).normalize());
+                    ((rel.rotation * a).angle(&(want.rotation * a)) - num(&p["cone_half_angle_rad"])).max(0.0)
+                }
                 other => panic!("test has no reference for orientation '{other}'"),
             };
             worst_o = worst_o.max(o);
+        }
+        // Independent collision check (k FK, k's URDF primitives, parry3d): every moving
+        // member against the scenario's obstacles and the static members, except the pairs a
+        // path puts in contact (tool on part).
+        if collision_on && k % 4 == 0 {
+            let bodies = cell.bodies(&q);
+            let obstacles: Vec<(parry3d::math::Pose, Box<dyn parry3d::shape::Shape>)> = sc
+                .get("obstacles")
+                .and_then(|o| o.as_array())
+                .into_iter()
+                .flatten()
+                .filter_map(|o| {
+                    assert_eq!(o.get("frame").map_or("world", |f| f.as_str().unwrap()), "world", "test handles world obstacles");
+                    let xyz = o.get("xyz").map_or([0.0; 3], arr3);
+                    let r = o.get("rpy").map_or([0.0; 3], arr3);
+                    let sh = &o["shape"];
+                    let g = match sh["kind"].as_str().unwrap() {
+                        "box" => {
+                            let s3 = arr3(&sh["size"]);
+                            k::link::Geometry::Box { depth: s3[0], width: s3[1], height: s3[2] }
+                        }
+                        "sphere" => k::link::Geometry::Sphere { radius: num(&sh["radius_m"]) },
+                        "cylinder" => k::link::Geometry::Cylinder { radius: num(&sh["radius_m"]), length: num(&sh["length_m"]) },
+                        other => panic!("obstacle kind {other}"),
+                    };
+                    parry_of(&g, &Isometry3::from_parts(Translation3::new(xyz[0], xyz[1], xyz[2]), rpy(r)))
+                })
+                .collect();
+            let member_of = |f: &str| f.split('/').next().unwrap().to_string();
+            let touching: Vec<(String, String)> = paths
+                .iter()
+                .map(|p| {
+                    let fr = p.get("frame").map_or(cell_toml["tool"].as_str().unwrap(), |v| v.as_str().unwrap());
+                    let rf = p.get("reference").map_or(cell_toml["part"].as_str().unwrap(), |v| v.as_str().unwrap());
+                    (member_of(fr), member_of(rf))
+                })
+                .collect();
+            for (name, moves, shapes) in bodies.iter().filter(|b| b.1) {
+                let _ = moves;
+                let mut statics: Vec<&(parry3d::math::Pose, Box<dyn parry3d::shape::Shape>)> = obstacles.iter().collect();
+                for (other, other_moves, other_shapes) in &bodies {
+                    let allowed = touching.iter().any(|(a, b)| (a == name && b == other) || (a == other && b == name));
+                    if !*other_moves && !allowed {
+                        statics.extend(other_shapes.iter());
+                    }
+                }
+                for (pa, sa) in shapes {
+                    for (pb, sb) in &statics {
+                        let d = parry3d::query::distance(pa, sa.as_ref(), pb, sb.as_ref()).unwrap().distance;
+                        min_static = min_static.min(d as f64);
+                        assert!(d > 0.0, "{file}: member '{name}' touches a static body at s = {s}");
+                    }
+                }
+            }
         }
         prev = Some(q);
     }
@@ -305,6 +423,37 @@ fn check_scenario(file: &str) {
     assert!(worst_o <= ori_tol, "{file}: orientation {worst_o} rad off (tolerance {ori_tol})");
     let reported = report["validation"]["max_position_error_m"].as_f64().unwrap();
     assert!((reported - worst_p).abs() < 0.25 * pos_tol, "{file}: report {reported} vs measured {worst_p}");
+    // Collision: the planner's final check (exact primitive distances with parry3d at the
+    // dense samples) must find every checked pair apart.
+    if collision_on {
+        eprintln!("{file}: independent robot–static clearance {:.1} mm", min_static * 1e3);
+        let clearance = report["min_clearance_m"].as_f64().unwrap_or_else(|| panic!("{file}: no clearance reported"));
+        assert!(clearance > 0.0, "{file}: bodies touch ({})", report["collision"]["exact"]["pair"]);
+        assert!(report["collision"]["pairs"].as_u64().unwrap() > 0, "{file}: nothing was checked");
+    }
+    // Non-holonomic base (eq 4.19): sideways slip ∫ |x' sin φ − y' cos φ| ds by central
+    // differences of the independently evaluated splines.
+    if let Some(base) = sc.get("process").and_then(|p| p.get("nonholonomic_base")).and_then(|v| v.as_str()) {
+        let idx: Vec<usize> = joints
+            .iter()
+            .enumerate()
+            .filter(|(_, j)| j["name"].as_str().unwrap().starts_with(&format!("{base}/")))
+            .map(|(i, _)| i)
+            .take(3)
+            .collect();
+        let n = 4000;
+        let h = 1e-5;
+        let mut slip = 0.0;
+        for k in 0..=n {
+            let s = (k as f64 / n as f64).clamp(h, 1.0 - h);
+            let d = |i: usize| (eval_joint(&joints[i], s + h) - eval_joint(&joints[i], s - h)) / (2.0 * h);
+            let phi = eval_joint(&joints[idx[2]], s);
+            slip += (d(idx[0]) * phi.sin() - d(idx[1]) * phi.cos()).abs() / n as f64;
+        }
+        let allowed = sc["process"].get("max_lateral_slip_m").map_or(0.005, num);
+        assert!(slip <= allowed * 1.05, "{file}: the base slides {slip} m sideways (allowed {allowed})");
+        eprintln!("{file}: sideways slip {:.3} mm", slip * 1e3);
+    }
     if sc.get("process").and_then(|p| p.get("cyclic")).and_then(|c| c.as_bool()) == Some(true) {
         let (a, b): (Vec<f64>, Vec<f64>) = joints.iter().map(|j| (eval_joint(j, 0.0), eval_joint(j, 1.0))).unzip();
         assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-5), "{file}: not cyclic");

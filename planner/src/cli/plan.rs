@@ -54,9 +54,9 @@ pub fn summary(r: &PlanReport) -> String {
     let v = &r.validation;
     format!(
         "{}: {} joints, {} path(s), {:.3} m; {} → {} control points/joint, {} samples (checked at {}); \
-         position error max {:.3} mm mean {:.3} mm, orientation max {:.4} rad; \
+         position error max {:.3} mm mean {:.3} mm, orientation max {:.4} rad; clearance {}; \
          trajectory {:.2} s ({}; seed splines allowed {:.2} s); solve {:.0} ms \
-         (IK {:.0}, refine {:.0}, validate {:.0}); {} FK calls",
+         (IK {:.0}, refine {:.0}, validate {:.0}, collision {:.0}); {} FK calls",
         r.scenario,
         r.joints,
         r.paths,
@@ -68,6 +68,7 @@ pub fn summary(r: &PlanReport) -> String {
         v.max_position_error_m * 1e3,
         v.paths.iter().map(|p| p.mean_position_error_m).fold(0.0, f64::max) * 1e3,
         v.max_orientation_error_rad,
+        r.min_clearance_m.map_or("not checked".to_string(), |c| format!("{:.1} mm", c * 1e3)),
         r.timing.duration_s,
         r.timing.limited_by,
         r.timing.seed_limit_duration_s,
@@ -75,6 +76,7 @@ pub fn summary(r: &PlanReport) -> String {
         r.stage_ms.ik_ms,
         r.stage_ms.refine_ms,
         r.stage_ms.validate_ms,
+        r.stage_ms.collision_ms,
         r.fk_calls
     )
 }
@@ -95,6 +97,8 @@ pub struct PlanArgs<'a> {
     pub time_limit_s: Option<f64>,
     /// Also run the baselines.
     pub baselines: bool,
+    /// Overrides `collision.model` ("exact" or "spheres").
+    pub collision_model: Option<&'a str>,
 }
 
 fn write(path: &Path, text: &str) -> Result<(), CliError> {
@@ -115,6 +119,13 @@ pub fn run_plan(a: &PlanArgs<'_>) -> Result<(Plan, PathBuf), CliError> {
             return Err(CliError(format!("--time-limit {t} must be positive")));
         }
         sc.config.solver.time_limit_s = t;
+    }
+    if let (Some(m), Some(model)) = (a.collision_model, sc.collision.as_mut()) {
+        model.use_spheres = match m {
+            "exact" => false,
+            "spheres" => true,
+            other => return Err(CliError(format!("--collision-model '{other}' is not one of exact, spheres"))),
+        };
     }
     let mut progress = |m: &str| {
         if a.progress {
@@ -160,8 +171,10 @@ pub struct BenchRow {
     pub solve_ms: Vec<f64>,
     /// Median solve time (ms).
     pub median_ms: f64,
-    /// Median IK / refine / validate (ms).
-    pub median_stage_ms: [f64; 3],
+    /// Median IK / refine / validate / collision check (ms).
+    pub median_stage_ms: [f64; 4],
+    /// Smallest exact clearance (m), last run.
+    pub clearance_m: Option<f64>,
     /// Worst position error along the path (m), last run.
     pub max_position_error_m: f64,
     /// Worst orientation error (rad).
@@ -191,7 +204,7 @@ fn median(v: &[f64]) -> f64 {
 /// Runs `planner bench`: `runs` solves per scenario in this process, one `planner plan`
 /// child per scenario for its peak memory, the baselines once. Writes bench.json and
 /// bench.md into `out`.
-pub fn run_bench(scenarios: &[String], runs: usize, out: &Path) -> Result<Vec<BenchRow>, CliError> {
+pub fn run_bench(scenarios: &[String], runs: usize, out: &Path, spheres: bool) -> Result<Vec<BenchRow>, CliError> {
     let list: Vec<(String, FileRef)> = if scenarios.is_empty() {
         embedded_scenarios()
             .into_iter()
@@ -203,10 +216,13 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path) -> Result<Vec<Be
     let exe = std::env::current_exe().map_err(|e| CliError(e.to_string()))?;
     let mut rows = Vec::new();
     for (label, file) in list {
-        let sc = Scenario::load(file.clone()).map_err(|e| CliError(format!("{label}: {e}")))?;
+        let mut sc = Scenario::load(file.clone()).map_err(|e| CliError(format!("{label}: {e}")))?;
+        if let Some(m) = sc.collision.as_mut() {
+            m.use_spheres = spheres;
+        }
         eprintln!("[bench] {} ({} joints): {runs} solves", sc.config.name, sc.cell.ensemble.dof());
         let mut solve_ms = Vec::new();
-        let mut stages = [Vec::new(), Vec::new(), Vec::new()];
+        let mut stages = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
         let mut last: Option<Plan> = None;
         let mut error = None;
         for _ in 0..runs {
@@ -216,6 +232,7 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path) -> Result<Vec<Be
                     stages[0].push(p.report.stage_ms.ik_ms);
                     stages[1].push(p.report.stage_ms.refine_ms);
                     stages[2].push(p.report.stage_ms.validate_ms);
+                    stages[3].push(p.report.stage_ms.collision_ms);
                     last = Some(p);
                 }
                 Err(e) => {
@@ -229,6 +246,9 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path) -> Result<Vec<Be
         let peak = if file.source == Source::Disk || file.source == Source::Embedded {
             let mut cmd = std::process::Command::new(&exe);
             cmd.arg("plan").arg("--out").arg(tmp.join("t.json")).arg("--report").arg(tmp.join("r.json"));
+            if spheres {
+                cmd.arg("--collision-model").arg("spheres");
+            }
             if file.source == Source::Disk {
                 cmd.arg("--scenario").arg(&file.path);
             } else {
@@ -268,7 +288,8 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path) -> Result<Vec<Be
             scenario: sc.config.name.clone(),
             joints: sc.cell.ensemble.dof(),
             median_ms: med,
-            median_stage_ms: [median(&stages[0]), median(&stages[1]), median(&stages[2])],
+            median_stage_ms: [median(&stages[0]), median(&stages[1]), median(&stages[2]), median(&stages[3])],
+            clearance_m: last.as_ref().and_then(|p| p.report.min_clearance_m),
             solve_ms,
             max_position_error_m: fields.0,
             max_orientation_error_rad: fields.1,
@@ -293,8 +314,8 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path) -> Result<Vec<Be
 pub fn bench_markdown(rows: &[BenchRow], runs: usize) -> String {
     let mut s = format!(
         "### pathcon solve (median of {runs}, one thread)\n\n\
-         | scenario | DOF | solve ms | IK / refine / validate ms | max pos err mm | max ori err rad | N_cp | duration s | FK calls | peak MiB | dissertation (Table 4.5) |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|\n"
+         | scenario | DOF | solve ms | IK / refine / validate / collision ms | max pos err mm | max ori err rad | clearance mm | N_cp | duration s | FK calls | peak MiB | dissertation (Table 4.5) |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
     for r in rows {
         let diss = if r.dissertation.is_empty() {
@@ -303,17 +324,19 @@ pub fn bench_markdown(rows: &[BenchRow], runs: usize) -> String {
             r.dissertation.iter().map(|(c, t, x)| format!("case {c}: {t:.1} s ({x:.0}×)")).collect::<Vec<_>>().join(", ")
         };
         match &r.error {
-            Some(e) => s.push_str(&format!("| {} | {} | failed: {e} | | | | | | | | |\n", r.scenario, r.joints)),
+            Some(e) => s.push_str(&format!("| {} | {} | failed: {e} | | | | | | | | | |\n", r.scenario, r.joints)),
             None => s.push_str(&format!(
-                "| {} | {} | {:.0} | {:.0} / {:.0} / {:.0} | {:.3} | {:.4} | {} | {:.2} | {} | {} | {} |\n",
+                "| {} | {} | {:.0} | {:.0} / {:.0} / {:.0} / {:.0} | {:.3} | {:.4} | {} | {} | {:.2} | {} | {} | {} |\n",
                 r.scenario,
                 r.joints,
                 r.median_ms,
                 r.median_stage_ms[0],
                 r.median_stage_ms[1],
                 r.median_stage_ms[2],
+                r.median_stage_ms[3],
                 r.max_position_error_m * 1e3,
                 r.max_orientation_error_rad,
+                r.clearance_m.map_or("—".into(), |c| format!("{:.1}", c * 1e3)),
                 r.n_ctrl,
                 r.duration_s,
                 r.fk_calls,
@@ -323,22 +346,23 @@ pub fn bench_markdown(rows: &[BenchRow], runs: usize) -> String {
         }
     }
     s.push_str(
-        "\n### Baselines (same samples and validation; section 4.4)\n\n| scenario | method | N_cp | max pos err mm | mean pos err mm | max ori err rad | within tolerance | ms |\n|---|---|---|---|---|---|---|---|\n",
+        "\n### Baselines (same samples and validation; section 4.4)\n\n| scenario | method | N_cp | max pos err mm | mean pos err mm | max ori err rad | within tolerance | clearance mm | ms |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         if r.error.is_none() {
             s.push_str(&format!(
-                "| {} | **pathcon (this planner)** | {} | {:.3} | | {:.4} | yes | {:.0} |\n",
+                "| {} | **pathcon (this planner)** | {} | {:.3} | | {:.4} | yes | {} | {:.0} |\n",
                 r.scenario,
                 r.n_ctrl,
                 r.max_position_error_m * 1e3,
                 r.max_orientation_error_rad,
+                r.clearance_m.map_or("—".into(), |c| format!("{:.1}", c * 1e3)),
                 r.median_ms
             ));
         }
         for b in &r.baselines {
             s.push_str(&format!(
-                "| {} | {} | {} | {:.3} | {:.3} | {:.4} | {} | {:.0} |\n",
+                "| {} | {} | {} | {:.3} | {:.3} | {:.4} | {} | {} | {:.0} |\n",
                 r.scenario,
                 b.method,
                 b.n_ctrl,
@@ -346,6 +370,7 @@ pub fn bench_markdown(rows: &[BenchRow], runs: usize) -> String {
                 b.mean_position_error_m * 1e3,
                 b.max_orientation_error_rad,
                 if b.ok { "yes" } else { "no" },
+                b.clearance_m.map_or("—".into(), |c| if c > 0.0 { format!("{:.1}", c * 1e3) } else { "contact".into() }),
                 b.time_ms
             ));
         }

@@ -28,13 +28,15 @@ pub struct BaselineResult {
     pub mean_position_error_m: f64,
     /// Worst orientation error (rad).
     pub max_orientation_error_rad: f64,
-    /// Whether every tolerance holds.
+    /// Whether every tolerance holds (collision not included; see `clearance_m`).
     pub ok: bool,
+    /// Smallest exact clearance along the path (m), when the scenario checks collisions.
+    pub clearance_m: Option<f64>,
     /// Wall time beyond the shared IK (ms).
     pub time_ms: f64,
 }
 
-fn result(method: &str, n_ctrl: usize, v: &validate::Validation, time_ms: f64) -> BaselineResult {
+fn result(method: &str, n_ctrl: usize, v: &validate::Validation, time_ms: f64, clearance_m: Option<f64>) -> BaselineResult {
     let mean = v.paths.iter().map(|p| p.mean_position_error_m).fold(0.0, f64::max);
     BaselineResult {
         method: method.into(),
@@ -43,6 +45,7 @@ fn result(method: &str, n_ctrl: usize, v: &validate::Validation, time_ms: f64) -
         mean_position_error_m: mean,
         max_orientation_error_rad: v.max_orientation_error_rad,
         ok: v.ok,
+        clearance_m,
         time_ms,
     }
 }
@@ -57,6 +60,7 @@ pub fn run(sc: &Scenario, plan: &Plan, time_limit: Duration) -> Vec<BaselineResu
     let m = s.len();
     let dense = plan.report.validation.samples - 1;
     let check = |sp: &BSpline| validate::check(e, &sc.paths, sp, dense, cfg.position_tolerance_m, cfg.orientation_tolerance_rad);
+    let clear = |sp: &BSpline| sc.collision.as_ref().map(|m| m.check(e, sp, dense).0.min_m);
     let mut out = Vec::new();
 
     // IK + linear: degree 1, knots at the samples.
@@ -66,7 +70,7 @@ pub fn run(sc: &Scenario, plan: &Plan, time_limit: Duration) -> Vec<BaselineResu
     knots.push(1.0);
     if let Ok(lin) = BSpline::new(1, n, knots, q.clone()) {
         let v = check(&lin);
-        out.push(result("IK + linear interpolation", m, &v, t.elapsed().as_secs_f64() * 1e3));
+        out.push(result("IK + linear interpolation", m, &v, t.elapsed().as_secs_f64() * 1e3, clear(&lin)));
     }
 
     // IK + spline with the planner's control points.
@@ -74,7 +78,7 @@ pub fn run(sc: &Scenario, plan: &Plan, time_limit: Duration) -> Vec<BaselineResu
     let n_ctrl = plan.report.n_ctrl.min(m);
     if let Ok((sp, _)) = fit(s, q, n, DEGREE, n_ctrl, FitOptions { fix_endpoints: true, smoothing: 0.0 }) {
         let v = check(&sp);
-        out.push(result("IK + spline fit (same N_cp)", n_ctrl, &v, t.elapsed().as_secs_f64() * 1e3));
+        out.push(result("IK + spline fit (same N_cp)", n_ctrl, &v, t.elapsed().as_secs_f64() * 1e3, clear(&sp)));
     }
 
     // Single stage from a constant seed.
@@ -82,7 +86,10 @@ pub fn run(sc: &Scenario, plan: &Plan, time_limit: Duration) -> Vec<BaselineResu
     let ctrl: Vec<f64> = (0..plan.report.n_ctrl).flat_map(|_| sc.start.iter().copied()).collect();
     if let Ok(mut sp) = BSpline::new(DEGREE, n, plan.spline.knots().to_vec(), ctrl) {
         let samples = Samples::new(&sc.paths, plan.samples.clone());
-        let mut r = Refiner::new(e, &sc.paths, objective(sc, sc.config.process.cyclic), DEGREE, sp.knots(), &samples);
+        let mut r = Refiner::new(e, &sc.paths, objective(sc, true), DEGREE, sp.knots(), &samples);
+        if let Some(model) = &sc.collision {
+            r = r.with_collision(model);
+        }
         let st = LmSettings {
             max_iterations: 400,
             rel_tolerance: 1e-9,
@@ -91,7 +98,8 @@ pub fn run(sc: &Scenario, plan: &Plan, time_limit: Duration) -> Vec<BaselineResu
         };
         r.run(&mut sp, &samples, st);
         let v = check(&sp);
-        out.push(result("single stage, constant seed", plan.report.n_ctrl, &v, t.elapsed().as_secs_f64() * 1e3));
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        out.push(result("single stage, constant seed", plan.report.n_ctrl, &v, ms, clear(&sp)));
     }
     out
 }

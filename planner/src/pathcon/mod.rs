@@ -19,8 +19,17 @@
 //!    exceeds half the tolerance between samples, samples are added there; where the
 //!    optimiser cannot meet it at the samples, the control points grow (Algorithm 2's
 //!    N_cp growth). Repeat until the validation holds or the time limit is reached;
-//! 6. time scaling: the feed speed along the first path at cruise, slowed where the joint
+//! 6. collision ([`collide`]): the pose-valid result is checked at the dense samples with
+//!    exact distances; where bodies touch, samples are added there (adaptive collision
+//!    checking) and stage 3 re-solves with everything, collision rows included, until the
+//!    dense check finds every pair apart (Table 4.1's sequence: {t, pose} → {+c, +process}
+//!    → {+collision});
+//! 7. time scaling: the feed speed along the first path at cruise, slowed where the joint
 //!    speed limits demand, checked as the executor checks it.
+//!
+//! The IK seed's branch is chosen at the first sample (the solution farthest from the joint
+//! limits among 25 seeds around the start configuration); later samples follow it, and a step
+//! that fails or jumps more than [`MAX_IK_STEP_RAD`] is redone by continuation in sub-steps.
 //!
 //! One spline with N_cp control points per joint replaces the dissertation's N_seg segments
 //! of N_cp each: a uniform clamped spline with N_seg·(N_cp − 3) + 3 control points is the
@@ -29,11 +38,12 @@
 //! split into segments because its dense interior-point solves grow with the cube of the
 //! variables; the banded normal equations here grow linearly.
 //!
-//! Not yet here (later steps of the same issue): the collision stage (sphere penetration
-//! score eq 4.17, parry3d final check), the non-holonomic base constraint (eq 4.19).
+//! Not yet here: the non-holonomic base constraint (eq 4.19); IK with collision terms (the
+//! seed ignores collisions, stage 3 removes them).
 
 pub mod band;
 pub mod baseline;
+pub mod collide;
 pub mod curve;
 pub mod refine;
 pub mod scenario;
@@ -55,6 +65,9 @@ use validate::Validation;
 pub const DEGREE: usize = 3;
 /// Orientation rows scale in the optimiser (m/rad), as in the IK.
 pub const ROT_WEIGHT_M: f64 = 0.2;
+/// Largest joint step between neighbouring IK samples before the step is redone by
+/// continuation in sub-steps (rad or m): more means the IK jumped to another branch.
+pub const MAX_IK_STEP_RAD: f64 = 0.3;
 /// Refinement rounds (validate, add samples or control points, re-solve) at most.
 pub const MAX_ROUNDS: usize = 16;
 
@@ -162,6 +175,8 @@ pub struct StageTimes {
     pub refine_ms: f64,
     /// Dense validations.
     pub validate_ms: f64,
+    /// Dense collision checks (spheres, then the exact final check).
+    pub collision_ms: f64,
     /// Time scaling and wire checks.
     pub timing_ms: f64,
     /// Everything.
@@ -189,13 +204,32 @@ pub struct Round {
     /// Optimiser samples.
     pub samples: usize,
     /// Stage 1: pose + time.
-    pub stage1: RefineReport,
-    /// Stage 2: + cyclic (when the process asks for it).
+    pub stage1: Option<RefineReport>,
+    /// Stage 2: + the process constraints (cyclic, non-holonomic base), when asked for.
     pub stage2: Option<RefineReport>,
+    /// Stage 3: everything with collision (after a collision was found).
+    pub stage3: Option<RefineReport>,
     /// Dense worst position error after the round (m).
     pub max_position_error_m: f64,
     /// Dense worst orientation error (rad).
     pub max_orientation_error_rad: f64,
+}
+
+/// Collision figures of the result.
+#[derive(Debug, Clone, Serialize)]
+pub struct CollisionFigures {
+    /// Bodies (links with geometry, obstacles).
+    pub bodies: usize,
+    /// Spheres over all bodies (their bounds make the broad phase).
+    pub spheres: usize,
+    /// Body pairs checked.
+    pub pairs: usize,
+    /// Optimiser margin (m).
+    pub margin_m: f64,
+    /// Final check: exact distances of the primitives (parry3d) at the dense samples.
+    pub exact: collide::Clearance,
+    /// Links with geometry off every chain (not checked).
+    pub unattached: Vec<String>,
 }
 
 /// Timing of the result.
@@ -254,8 +288,11 @@ pub struct PlanReport {
     pub validation: Validation,
     /// Timing.
     pub timing: TimingFigures,
-    /// Minimum clearance (m): not computed until the collision stage lands.
+    /// Minimum clearance (m) of every checked pair along the path (exact primitives), when
+    /// the scenario checks collisions.
     pub min_clearance_m: Option<f64>,
+    /// Collision figures.
+    pub collision: Option<CollisionFigures>,
     /// FK (+ Jacobian) evaluations over all stages, IK included.
     pub fk_calls: usize,
     /// Stage wall times.
@@ -350,7 +387,7 @@ fn targets_at(paths: &[PathConstraint], s: f64, out: &mut Vec<RelativeTarget>) {
 
 /// IK at every `s`, seeded from the neighbour. Returns the solutions and figures, or every
 /// sample that failed.
-fn ik_along(
+pub fn ik_along(
     sc: &Scenario,
     s: &[f64],
     deadline: Instant,
@@ -382,7 +419,38 @@ fn ik_along(
         let out = &mut rest[..n];
         // The first sample (and the first after a failure) may restart; the others follow.
         let restart_ok = k == 0 || failed.last().is_none_or(|u: &Unreachable| u.index + 1 != k);
-        let mut res = if k == 0 { ik_first.solve(&targets, &seed, out) } else { ik.solve(&targets, &seed, out) };
+        let mut res =
+            if k == 0 { first_sample(e, &mut ik, &mut ik_first, &targets, &seed, out) } else { ik.solve(&targets, &seed, out) };
+        // A failed or jumping follow-up (another IK branch) is retried by continuation: walk
+        // from the previous sample in sub-steps, each seeded from the last.
+        let jump = |q: &[f64], seed: &[f64]| q.iter().zip(seed).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        if k > 0 && (res.is_err() || jump(out, &seed) > MAX_IK_STEP_RAD) && last_good == Some(k - 1) {
+            let mut tmp = vec![0.0; n];
+            'subs: for subs in [4usize, 16] {
+                let mut q = seed.clone();
+                let mut iters = 0;
+                for i in 1..=subs {
+                    let si = s[k - 1] + (s[k] - s[k - 1]) * i as f64 / subs as f64;
+                    targets_at(&sc.paths, si, &mut targets);
+                    match ik.solve(&targets, &q, &mut tmp) {
+                        Ok(r) if jump(&tmp, &q) <= MAX_IK_STEP_RAD => {
+                            iters += r.iterations;
+                            q.copy_from_slice(&tmp);
+                        }
+                        _ => continue 'subs,
+                    }
+                }
+                out.copy_from_slice(&q);
+                targets_at(&sc.paths, s[k], &mut targets);
+                res = ik.solve(&targets, &q, out).map(|mut r| {
+                    r.iterations += iters;
+                    r
+                });
+                if res.is_ok() {
+                    break;
+                }
+            }
+        }
         if k > 0 && matches!(res, Err(IkError::NotConverged(_))) && restart_ok {
             res = ik_first.solve(&targets, &seed, out);
         }
@@ -419,8 +487,66 @@ fn ik_along(
     Ok((qs, fig))
 }
 
+/// The first sample fixes the IK branch for the whole path: of the solutions from the start
+/// configuration and from 24 seeds scattered around it, take the one farthest from its joint
+/// limits (relative to each range), so the path does not begin against a limit.
+fn first_sample(
+    e: &shared::kinematics::Ensemble,
+    ik: &mut EnsembleIk<'_>,
+    ik_restarts: &mut EnsembleIk<'_>,
+    targets: &[RelativeTarget],
+    start: &[f64],
+    out: &mut [f64],
+) -> Result<shared::ik::IkReport, IkError> {
+    let n = start.len();
+    let limits = e.limits();
+    let margin = |q: &[f64]| {
+        q.iter()
+            .zip(limits)
+            .filter(|(_, l)| l.lower.is_finite() && l.upper.is_finite() && l.upper > l.lower)
+            .map(|(v, l)| ((v - l.lower).min(l.upper - v)) / (l.upper - l.lower))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut best: Option<(f64, shared::ik::IkReport)> = None;
+    let mut iterations = 0;
+    let mut cand = vec![0.0; n];
+    let mut seed = start.to_vec();
+    let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+    for attempt in 0..25 {
+        if attempt > 0 {
+            for (j, v) in seed.iter_mut().enumerate() {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let u = (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+                let l = &limits[j];
+                let span = if l.upper.is_finite() && l.lower.is_finite() { (l.upper - l.lower).min(2.0) } else { 2.0 };
+                *v = l.clamp(start[j] + u * span);
+            }
+        }
+        if let Ok(r) = ik.solve(targets, &seed, &mut cand) {
+            iterations += r.iterations;
+            let m = margin(&cand);
+            if best.as_ref().is_none_or(|(bm, _)| m > *bm) {
+                best = Some((m, r));
+                out.copy_from_slice(&cand);
+            }
+        }
+    }
+    match best {
+        Some((_, mut r)) => {
+            r.iterations = iterations;
+            Ok(r)
+        }
+        None => ik_restarts.solve(targets, start, out),
+    }
+}
+
 /// The objective for a stage.
-fn objective(sc: &Scenario, cyclic: bool) -> Objective {
+/// The objective of stage 1 (`process = false`: pose + time) or of stages 2 and 3 (`true`:
+/// + the process constraints the scenario names, cyclic eq 4.20 and non-holonomic eq 4.19).
+fn objective(sc: &Scenario, process: bool) -> Objective {
+    let cyclic = process && sc.config.process.cyclic;
     let l = sc.cell.ensemble.limits();
     Objective {
         rot_weight_m: ROT_WEIGHT_M,
@@ -429,7 +555,28 @@ fn objective(sc: &Scenario, cyclic: bool) -> Objective {
         vmax: l.iter().map(|l| if l.velocity.is_finite() && l.velocity > 0.0 { l.velocity } else { 1.0 }).collect(),
         lower: l.iter().map(|l| l.lower + 1e-7).collect(),
         upper: l.iter().map(|l| l.upper - 1e-7).collect(),
+        nonholonomic: sc.nonholonomic.filter(|_| process).map(|j| (j, NONHOLONOMIC_WEIGHT)),
     }
+}
+
+/// Weight of the non-holonomic rows (eq 4.19): a sideways base speed of 1 m per unit s
+/// weighs like 0.3 m of pose error at one sample.
+pub const NONHOLONOMIC_WEIGHT: f64 = 0.3;
+
+/// Sideways slip of the non-holonomic base over the whole path (m): ∫ |x' sin φ − y' cos φ| ds
+/// at `dense + 1` points.
+pub fn lateral_slip(spline: &BSpline, joints: [usize; 3], dense: usize) -> f64 {
+    let n = spline.dim();
+    let mut out = vec![0.0; 2 * n];
+    let mut total = 0.0;
+    for k in 0..=dense {
+        let s = k as f64 / dense as f64;
+        spline.evaluate(s, 1, &mut out);
+        let (xd, yd, phi) = (out[n + joints[0]], out[n + joints[1]], out[joints[2]]);
+        let w = if k == 0 || k == dense { 0.5 } else { 1.0 };
+        total += w * (xd * phi.sin() - yd * phi.cos()).abs() / dense as f64;
+    }
+    total
 }
 
 /// Clamps every control point into the joint limits (hull property: the spline follows).
@@ -529,32 +676,43 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
     let mut s_opt = s0.clone();
     let mut rounds: Vec<Round> = Vec::new();
     let lm = |tol: f64| LmSettings { max_iterations: 40, rel_tolerance: 1e-3, pose_tolerance_m: tol, deadline };
+    let mut collision_active = false;
+    let mut sphere_clearance = None;
     let validation = loop {
         let samples = Samples::new(&sc.paths, s_opt.clone());
         let t = Instant::now();
-        let mut r1 = Refiner::new(e, &sc.paths, obj1.clone(), DEGREE, spline.knots(), &samples);
-        let st1 = r1.run(&mut spline, &samples, lm(cfg.position_tolerance_m * 0.1));
-        fk_calls += st1.fk_calls;
-        let st2 = if cyclic {
-            let mut r2 = Refiner::new(e, &sc.paths, objective(sc, true), DEGREE, spline.knots(), &samples);
-            let rep = r2.run(&mut spline, &samples, lm(cfg.position_tolerance_m * 0.1));
-            fk_calls += rep.fk_calls;
-            Some(rep)
+        // Stage 1 (pose + time), stage 2 (+ cyclic); once collisions were found, stage 3 only
+        // (everything, warm-started from the previous round).
+        let (st1, st2, st3) = if collision_active {
+            let model = sc.collision.as_ref().expect("collision stage without a model");
+            let mut r3 = Refiner::new(e, &sc.paths, objective(sc, true), DEGREE, spline.knots(), &samples).with_collision(model);
+            let rep = r3.run(&mut spline, &samples, lm(cfg.position_tolerance_m * 0.1));
+            (None, None, Some(rep))
         } else {
-            None
+            let mut r1 = Refiner::new(e, &sc.paths, obj1.clone(), DEGREE, spline.knots(), &samples);
+            let st1 = r1.run(&mut spline, &samples, lm(cfg.position_tolerance_m * 0.1));
+            let st2 = (cyclic || sc.nonholonomic.is_some()).then(|| {
+                let mut r2 = Refiner::new(e, &sc.paths, objective(sc, true), DEGREE, spline.knots(), &samples);
+                r2.run(&mut spline, &samples, lm(cfg.position_tolerance_m * 0.1))
+            });
+            (Some(st1), st2, None)
         };
+        for r in [st1, st2, st3].iter().flatten() {
+            fk_calls += r.fk_calls;
+        }
         times.refine_ms += ms(t);
         let t = Instant::now();
         let val =
             validate::check(e, &sc.paths, &spline, dense(s_opt.len()), cfg.position_tolerance_m, cfg.orientation_tolerance_rad);
         fk_calls += val.samples;
         times.validate_ms += ms(t);
-        let last = st2.unwrap_or(st1);
+        let last = st3.or(st2).or(st1).expect("a stage ran");
+        let iterations: usize = [st1, st2, st3].iter().flatten().map(|r| r.iterations).sum();
         progress(&format!(
-            "round {}: {n_ctrl} control points, {} samples, {} LM iterations: at the samples {:.3} mm, along the path {:.3} mm / {:.4} rad",
+            "round {}: {n_ctrl} control points, {} samples, {iterations} LM iterations{}: at the samples {:.3} mm, along the path {:.3} mm / {:.4} rad",
             rounds.len() + 1,
             s_opt.len(),
-            st1.iterations + st2.map_or(0, |r| r.iterations),
+            if collision_active { " (with collision)" } else { "" },
             last.max_position_error_m * 1e3,
             val.max_position_error_m * 1e3,
             val.max_orientation_error_rad
@@ -564,6 +722,7 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
             samples: s_opt.len(),
             stage1: st1,
             stage2: st2,
+            stage3: st3,
             max_position_error_m: val.max_position_error_m,
             max_orientation_error_rad: val.max_orientation_error_rad,
         });
@@ -573,8 +732,33 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
             spline.position(1.0, &mut b);
             a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6)
         };
+        let slip = sc.nonholonomic.map(|j| lateral_slip(&spline, j, dense(s_opt.len())));
+        let slip_ok = slip.is_none_or(|v| v <= sc.config.process.max_lateral_slip_m);
+        if let Some(v) = slip {
+            progress(&format!("non-holonomic base: {:.2} mm sideways slip over the path", v * 1e3));
+        }
+        let cyclic_ok = cyclic_ok && slip_ok;
+        let mut collision_bad = Vec::new();
         if val.ok && cyclic_ok {
-            break val;
+            let Some(model) = &sc.collision else { break val };
+            let t = Instant::now();
+            let (clr, bad) = model.check(e, &spline, dense(s_opt.len()));
+            fk_calls += dense(s_opt.len()) + 1;
+            times.collision_ms += ms(t);
+            progress(&format!(
+                "collision: closest {:.1} mm ({} at s = {:.3}), {} samples in contact",
+                clr.min_m * 1e3,
+                clr.pair,
+                clr.s,
+                clr.colliding_samples
+            ));
+            let clear = clr.min_m > 0.0;
+            sphere_clearance = Some(clr);
+            if clear {
+                break val;
+            }
+            collision_active = true;
+            collision_bad = bad;
         }
         let best = format!(
             "best along the path {:.3} mm / {:.4} rad (tolerance {:.3} mm / {:.4} rad) with {n_ctrl} control points",
@@ -590,7 +774,22 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
             return Err(PlanError::Internal(format!("joint {} left its limits at s = {} ({})", b.joint, b.s, b.value)));
         }
         if rounds.len() >= MAX_ROUNDS {
-            let what = if val.ok { "cyclic motion (eq 4.20)".to_string() } else { "path tolerance".to_string() };
+            let what = if !val.ok {
+                "path tolerance".to_string()
+            } else if !slip_ok {
+                format!(
+                    "non-holonomic base (eq 4.19): {:.1} mm sideways slip, process.max_lateral_slip_m = {}",
+                    slip.unwrap_or(0.0) * 1e3,
+                    sc.config.process.max_lateral_slip_m
+                )
+            } else if !cyclic_ok {
+                "cyclic motion (eq 4.20)".to_string()
+            } else {
+                let c = sphere_clearance
+                    .as_ref()
+                    .map_or(String::new(), |c| format!(" ({} penetrates by {:.1} mm at s = {:.3})", c.pair, -c.min_m * 1e3, c.s));
+                format!("collision avoidance{c}")
+            };
             return Err(PlanError::NotMet { constraint: what, detail: format!("after {MAX_ROUNDS} rounds: {best}") });
         }
         // Not met at the samples themselves: the spline lacks freedom; grow it (and keep at
@@ -598,7 +797,36 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
         // sample where it fails.
         let at_samples = last.max_position_error_m > 0.5 * cfg.position_tolerance_m
             || last.max_orientation_error_rad > 0.5 * cfg.orientation_tolerance_rad;
-        if at_samples || val.bad_s.is_empty() {
+        if !collision_bad.is_empty() {
+            // Adaptive collision checking: a contact region the optimiser's samples miss gets
+            // samples at its contact points and halfway to the neighbouring samples.
+            let mut extra = Vec::new();
+            for &b in &collision_bad {
+                let i = s_opt.partition_point(|&v| v < b);
+                let near = |j: usize| s_opt.get(j).is_some_and(|v| (v - b).abs() < 1e-9);
+                if near(i) || (i > 0 && near(i - 1)) {
+                    continue;
+                }
+                extra.push(b);
+                if i > 0 && i < s_opt.len() {
+                    extra.push(0.5 * (s_opt[i - 1] + b));
+                    extra.push(0.5 * (b + s_opt[i]));
+                }
+            }
+            if extra.is_empty() {
+                // Every contact is at a sample already: the optimiser needs more freedom.
+                if n_ctrl >= cap {
+                    return Err(PlanError::NotMet {
+                        constraint: "collision avoidance".into(),
+                        detail: format!("contact remains with {n_ctrl} control points (the most that fit)"),
+                    });
+                }
+                n_ctrl = ((n_ctrl as f64 * 1.5).ceil() as usize).min(cap);
+                spline = regrow(&spline, n_ctrl)?;
+                clamp_ctrl(&mut spline, &obj1);
+            }
+            s_opt = merge_samples(&s_opt, &extra);
+        } else if at_samples || val.bad_s.is_empty() {
             if n_ctrl >= cap {
                 return Err(PlanError::NotMet {
                     constraint: "path tolerance".into(),
@@ -631,6 +859,16 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
             s_opt = merge_samples(&s_opt, &extra);
         }
     };
+
+    // The last dense check is the final one (exact primitives, parry3d).
+    let collision = sc.collision.as_ref().map(|model| CollisionFigures {
+        bodies: model.bodies.len(),
+        spheres: model.spheres(),
+        pairs: model.pairs.len(),
+        margin_m: model.margin_m,
+        exact: sphere_clearance.clone().unwrap_or_default(),
+        unattached: model.unattached.clone(),
+    });
 
     // 6. Time scaling.
     let t = Instant::now();
@@ -691,7 +929,8 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
         rounds,
         validation,
         timing: timing_fig,
-        min_clearance_m: None,
+        min_clearance_m: collision.as_ref().map(|c| c.exact.min_m),
+        collision,
         fk_calls,
         stage_ms: times,
     };

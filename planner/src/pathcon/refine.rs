@@ -29,6 +29,7 @@ use shared::kinematics::{Ensemble, EnsembleScratch};
 use shared::spline::{BSpline, BasisDerivs, basis_derivs, find_span};
 
 use super::band::{Band, solve_low_rank};
+use super::collide::{CollisionModel, Contact};
 use super::scenario::PathConstraint;
 
 /// Weights and bounds of the objective.
@@ -46,6 +47,8 @@ pub struct Objective {
     pub lower: Vec<f64>,
     /// Upper joint bounds.
     pub upper: Vec<f64>,
+    /// Non-holonomic base (joint indices x, y, yaw) and its weight (eq 4.19).
+    pub nonholonomic: Option<([usize; 3], f64)>,
 }
 
 /// The optimiser's samples: s values with their pose targets, one per path.
@@ -103,6 +106,8 @@ pub struct RefineReport {
     pub max_position_error_m: f64,
     /// Worst orientation error at the samples (rad), after.
     pub max_orientation_error_rad: f64,
+    /// Smallest sphere gap at the samples (m; negative: penetration), when collision is on.
+    pub min_sphere_gap_m: Option<f64>,
     /// Whether it stopped at the deadline.
     pub timed_out: bool,
 }
@@ -112,7 +117,10 @@ struct Eval {
     cost: f64,
     max_p: f64,
     max_o: f64,
+    min_gap: f64,
 }
+
+const BAD: Eval = Eval { cost: f64::INFINITY, max_p: f64::INFINITY, max_o: f64::INFINITY, min_gap: f64::NEG_INFINITY };
 
 /// The optimiser's workspace for one (spline layout, samples) pair.
 pub struct Refiner<'a> {
@@ -126,6 +134,7 @@ pub struct Refiner<'a> {
     /// Per sample: first control point index and basis values.
     first: Vec<usize>,
     basis: Vec<[f64; 8]>,
+    dbasis: Vec<[f64; 8]>,
     h: Band,
     g: Vec<f64>,
     q: Vec<f64>,
@@ -137,6 +146,11 @@ pub struct Refiner<'a> {
     atr: Vec<f64>,
     coef: Vec<f64>,
     fk_calls: usize,
+    collision: Option<&'a CollisionModel>,
+    poses: Vec<shared::math::Pose>,
+    contacts: Vec<Contact>,
+    jac_b: Vec<[f64; 6]>,
+    row: Vec<f64>,
 }
 
 impl<'a> Refiner<'a> {
@@ -154,14 +168,17 @@ impl<'a> Refiner<'a> {
         let m = samples.len();
         let mut first = Vec::with_capacity(m);
         let mut basis = Vec::with_capacity(m);
+        let mut dbasis = Vec::with_capacity(m);
         let mut ders: BasisDerivs = Default::default();
         for &s in &samples.s {
             let span = find_span(n_ctrl, degree, knots, s);
-            basis_derivs(span, s, degree, knots, 0, &mut ders);
-            let mut b = [0.0; 8];
+            basis_derivs(span, s, degree, knots, 1, &mut ders);
+            let (mut b, mut db) = ([0.0; 8], [0.0; 8]);
             b[..=degree].copy_from_slice(&ders[0][..=degree]);
+            db[..=degree].copy_from_slice(&ders[1][..=degree]);
             first.push(span - degree);
             basis.push(b);
+            dbasis.push(db);
         }
         // Coupled control points: a sample's own span, and two neighbouring samples (time rows).
         let mut reach = degree;
@@ -180,6 +197,7 @@ impl<'a> Refiner<'a> {
             n,
             first,
             basis,
+            dbasis,
             h: Band::zeros(n_ctrl * n, w),
             g: vec![0.0; n_ctrl * n],
             q: vec![0.0; m * n],
@@ -191,7 +209,18 @@ impl<'a> Refiner<'a> {
             atr: vec![0.0; n],
             coef: vec![0.0; reach + 1],
             fk_calls: 0,
+            collision: None,
+            poses: Vec::new(),
+            contacts: Vec::new(),
+            jac_b: vec![[0.0; 6]; n],
+            row: vec![0.0; n],
         }
+    }
+
+    /// Adds the collision rows of `model` (stage 3).
+    pub fn with_collision(mut self, model: &'a CollisionModel) -> Self {
+        self.collision = Some(model);
+        self
     }
 
     /// Configurations at every sample from control points `x`.
@@ -218,12 +247,13 @@ impl<'a> Refiner<'a> {
             self.g.iter_mut().for_each(|v| *v = 0.0);
         }
         let (mut cost, mut max_p, mut max_o) = (0.0, 0.0f64, 0.0f64);
+        let mut min_gap = f64::INFINITY;
         let m = samples.len();
         for k in 0..m {
             let q = &self.q[k * n..(k + 1) * n];
             self.fk_calls += 1;
             if self.ensemble.update(q, &mut self.scratch).is_err() {
-                return Eval { cost: f64::INFINITY, max_p: f64::INFINITY, max_o: f64::INFINITY };
+                return BAD;
             }
             let mut rows = 0;
             for i in 0..self.n_paths {
@@ -231,7 +261,7 @@ impl<'a> Refiner<'a> {
                 let pose =
                     match self.ensemble.relative_jacobian(&self.scratch, fr, rf, &nalgebra::Vector3::zeros(), &mut self.jac) {
                         Ok(pose) => pose,
-                        Err(_) => return Eval { cost: f64::INFINITY, max_p: f64::INFINITY, max_o: f64::INFINITY },
+                        Err(_) => return BAD,
                     };
                 let t = &samples.targets[k * self.n_paths + i];
                 let (kr, e) =
@@ -241,7 +271,18 @@ impl<'a> Refiner<'a> {
                 max_o = max_o.max(e.orientation_rad);
             }
             cost += self.r[..rows].iter().map(|v| v * v).sum::<f64>();
-            if !assemble || rows == 0 {
+            // Collision rows: w·(m − d) for every primitive pair closer than the margin m.
+            self.contacts.clear();
+            if let Some(model) = self.collision {
+                model.body_poses(self.ensemble, &self.scratch, &mut self.poses);
+                let (gap, _) = model.contacts(&self.poses, model.margin_m, &mut self.contacts);
+                min_gap = min_gap.min(gap);
+                for c in &self.contacts {
+                    let rho = model.weight * (model.margin_m - c.dist);
+                    cost += rho * rho;
+                }
+            }
+            if !assemble || (rows == 0 && self.contacts.is_empty()) {
                 continue;
             }
             // G = AᵀA and Aᵀr for this sample (joint space), then spread over its span.
@@ -257,6 +298,35 @@ impl<'a> Refiner<'a> {
                         s += self.a[row * n + u] * self.a[row * n + v];
                     }
                     self.gram[u * n + v] = s;
+                }
+            }
+            if let Some(model) = self.collision {
+                for ci in 0..self.contacts.len() {
+                    let c = self.contacts[ci];
+                    let (ba, bb) = (&model.bodies[c.a], &model.bodies[c.b]);
+                    // Witness points in their bodies' frames, for the point Jacobians.
+                    let pa = self.poses[c.a].inverse_transform_point(&c.point_a.into()).coords;
+                    let pb = self.poses[c.b].inverse_transform_point(&c.point_b.into()).coords;
+                    let (depth, nrm) = (model.margin_m - c.dist, c.normal);
+                    let w = shared::kinematics::FrameId::WORLD;
+                    if self.ensemble.relative_jacobian(&self.scratch, ba.frame, w, &pa, &mut self.jac).is_err()
+                        || self.ensemble.relative_jacobian(&self.scratch, bb.frame, w, &pb, &mut self.jac_b).is_err()
+                    {
+                        continue;
+                    }
+                    // r(q + dq) ≈ r − A dq with A = w n̂ᵀ (J_a − J_b) (the gap grows along n̂).
+                    let rho = model.weight * depth;
+                    for c in 0..n {
+                        let (ja, jb) = (self.jac[c], self.jac_b[c]);
+                        self.row[c] =
+                            model.weight * (nrm.x * (ja[0] - jb[0]) + nrm.y * (ja[1] - jb[1]) + nrm.z * (ja[2] - jb[2]));
+                    }
+                    for u in 0..n {
+                        self.atr[u] += self.row[u] * rho;
+                        for v in u..n {
+                            self.gram[u * n + v] += self.row[u] * self.row[v];
+                        }
+                    }
                 }
             }
             let f = self.first[k];
@@ -323,6 +393,44 @@ impl<'a> Refiner<'a> {
             }
             self.coef = coef;
         }
+        // Non-holonomic base (eq 4.19), in s (the time law only scales it): no sideways
+        // velocity, r = w (x' sin φ − y' cos φ) per sample, with ' = d/ds.
+        if let Some(([ix, iy, iphi], w)) = self.obj.nonholonomic {
+            for k in 0..m {
+                let (f, b, db) = (self.first[k], self.basis[k], self.dbasis[k]);
+                let (mut xd, mut yd) = (0.0, 0.0);
+                for c in 0..=p {
+                    xd += db[c] * x[(f + c) * n + ix];
+                    yd += db[c] * x[(f + c) * n + iy];
+                }
+                let phi = self.q[k * n + iphi];
+                let (sn, cs) = phi.sin_cos();
+                let rho = w * (xd * sn - yd * cs);
+                cost += rho * rho;
+                if !assemble {
+                    continue;
+                }
+                // Coefficients over (control point, joint) of this span.
+                let mut idx = [0usize; 24];
+                let mut val = [0.0f64; 24];
+                let mut cnt = 0;
+                for c in 0..=p {
+                    for (j, v) in [(ix, w * db[c] * sn), (iy, -w * db[c] * cs), (iphi, w * b[c] * (xd * cs + yd * sn))] {
+                        idx[cnt] = (f + c) * n + j;
+                        val[cnt] = v;
+                        cnt += 1;
+                    }
+                }
+                for a in 0..cnt {
+                    self.g[idx[a]] -= val[a] * rho;
+                    for bb in 0..cnt {
+                        if idx[bb] >= idx[a] {
+                            self.h.add(idx[a], idx[bb], val[a] * val[bb]);
+                        }
+                    }
+                }
+            }
+        }
         // Cyclic rows: the low-rank part, assembled in `step`.
         if let Some(wc) = self.obj.cyclic_weight {
             let last = (self.n_ctrl - 1) * n;
@@ -335,7 +443,7 @@ impl<'a> Refiner<'a> {
                 }
             }
         }
-        Eval { cost, max_p, max_o }
+        Eval { cost, max_p, max_o, min_gap }
     }
 
     /// Runs LM from the spline's control points; writes the result back into it.
@@ -418,6 +526,7 @@ impl<'a> Refiner<'a> {
         rep.cost_end = cur.cost;
         rep.max_position_error_m = cur.max_p;
         rep.max_orientation_error_rad = cur.max_o;
+        rep.min_sphere_gap_m = self.collision.map(|_| cur.min_gap);
         rep.fk_calls = self.fk_calls;
         rep
     }
@@ -446,16 +555,25 @@ mod tests {
     /// every term on: pose rows (axis match), time rows, cyclic rows.
     #[test]
     fn analytic_gradient_matches_finite_differences() {
-        for (file, cyclic) in [("configs/scenarios/bimanual_raster.toml", true), ("configs/scenarios/door_opening.toml", false)] {
+        for (file, cyclic, collide) in [
+            ("configs/scenarios/bimanual_raster.toml", true, false),
+            ("configs/scenarios/door_opening.toml", false, false),
+            ("configs/scenarios/mobile_sanding.toml", false, true),
+        ] {
             let sc = scenario(file);
             let e = &sc.cell.ensemble;
             let n = e.dof();
             let n_ctrl = 9;
             let knots = BSpline::uniform_knots(3, n_ctrl);
-            // Home, bent a little differently at every control point.
+            // Home, bent a little differently at every control point; with collision, the base
+            // driven into the board so that contacts exist.
+            let mut start = sc.start.clone();
+            if collide {
+                start[0] = 0.45;
+            }
             let ctrl: Vec<f64> = (0..n_ctrl)
                 .flat_map(|i| {
-                    sc.start.iter().enumerate().map(move |(j, q)| q + 0.05 * ((i * 7 + j * 3) as f64).sin()).collect::<Vec<_>>()
+                    start.iter().enumerate().map(move |(j, q)| q + 0.05 * ((i * 7 + j * 3) as f64).sin()).collect::<Vec<_>>()
                 })
                 .collect();
             let samples = Samples::new(&sc.paths, (0..40).map(|k| k as f64 / 39.0).collect());
@@ -467,19 +585,29 @@ mod tests {
                 vmax: l.iter().map(|l| l.velocity).collect(),
                 lower: vec![f64::NEG_INFINITY; n],
                 upper: vec![f64::INFINITY; n],
+                nonholonomic: collide.then_some(([0, 1, 2], 0.7)),
             };
+            let model = sc.collision.as_ref().unwrap();
             let mut r = Refiner::new(e, &sc.paths, obj, 3, &knots, &samples);
-            r.evaluate(&ctrl, &samples, true);
+            if collide {
+                r = r.with_collision(model);
+            }
+            let ev = r.evaluate(&ctrl, &samples, true);
+            if collide {
+                assert!(ev.min_gap < 0.0, "{file}: the test needs contacts (closest {})", ev.min_gap);
+            }
             let g = r.g.clone();
-            let h = 1e-6;
-            for idx in [0, 5, n + 2, 4 * n + 6, (n_ctrl - 1) * n + 3] {
+            // parry works in f32: larger steps for the collision terms.
+            let h = if collide { 1e-4 } else { 1e-6 };
+            let tol = if collide { 2e-3 } else { 1e-5 };
+            for idx in [0, 1, 2, 5, n + 2, 2 * n + 2, 4 * n + 6, (n_ctrl - 1) * n + 3] {
                 let (mut a, mut b) = (ctrl.clone(), ctrl.clone());
                 a[idx] += h;
                 b[idx] -= h;
                 let fd = (r.evaluate(&a, &samples, false).cost - r.evaluate(&b, &samples, false).cost) / (2.0 * h);
                 let an = -2.0 * g[idx];
                 assert!(
-                    (fd - an).abs() <= 1e-5 * (1.0 + an.abs()),
+                    (fd - an).abs() <= tol * (1.0 + an.abs()),
                     "{file}: dcost/dx[{idx}]: analytic {an}, finite differences {fd}"
                 );
             }

@@ -12,6 +12,7 @@ use shared::ik::{OrientationMatch, PoseTarget, PositionMatch};
 use shared::kinematics::FrameId;
 use shared::math::pose_from_xyz_rpy;
 
+use super::collide::{CollisionConfig, CollisionModel, ObstacleConfig};
 use super::curve::Curve;
 use crate::path::Path;
 
@@ -37,6 +38,12 @@ pub struct ScenarioConfig {
     /// Solver settings.
     #[serde(default)]
     pub solver: SolverConfig,
+    /// Static obstacles (fixed to the world or to a link).
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleConfig>,
+    /// Collision settings.
+    #[serde(default)]
+    pub collision: CollisionConfig,
 }
 
 /// One path constraint c_i(s).
@@ -153,6 +160,13 @@ pub struct ProcessConfig {
     /// Cyclic motion (eq 4.20): the trajectory must end in the configuration it starts in.
     #[serde(default)]
     pub cyclic: bool,
+    /// A member whose first three joints are a planar base (x, y prismatic, yaw revolute)
+    /// that cannot slide sideways (eq 4.19: a differential-drive or car-like base).
+    #[serde(default)]
+    pub nonholonomic_base: Option<String>,
+    /// Sideways slip the non-holonomic base may accumulate over the whole path (m).
+    #[serde(default = "slip")]
+    pub max_lateral_slip_m: f64,
     /// Time profile: "linear", "quintic" or "trapezoid".
     #[serde(default = "trapezoid")]
     pub profile: String,
@@ -163,6 +177,10 @@ pub struct ProcessConfig {
 
 fn feed() -> f64 {
     0.05
+}
+
+fn slip() -> f64 {
+    0.005
 }
 
 fn trapezoid() -> String {
@@ -179,6 +197,8 @@ impl Default for ProcessConfig {
             tool_speed_mps: feed(),
             min_tool_speed_mps: 0.0,
             cyclic: false,
+            nonholonomic_base: None,
+            max_lateral_slip_m: slip(),
             profile: trapezoid(),
             blend_fraction: blend(),
         }
@@ -316,9 +336,13 @@ pub struct Scenario {
     pub paths: Vec<PathConstraint>,
     /// Start configuration of the first IK solve.
     pub start: Vec<f64>,
+    /// Collision model (None when disabled or nothing to check).
+    pub collision: Option<CollisionModel>,
+    /// Joint indices (x, y, yaw) of the non-holonomic base, if any.
+    pub nonholonomic: Option<[usize; 3]>,
 }
 
-fn err(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
+pub(super) fn err(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
     ScenarioError { field: field.into(), reason: reason.into() }
 }
 
@@ -449,7 +473,38 @@ impl Scenario {
                 q.clone()
             }
         };
-        Ok(Scenario { file, config, cell, paths, start })
+        let nonholonomic = match &config.process.nonholonomic_base {
+            None => None,
+            Some(name) => {
+                let f = "process.nonholonomic_base";
+                let (chain, range) = e.member(name).ok_or_else(|| err(f, format!("'{name}' is not a member of the cell")))?;
+                use shared::kinematics::JointKind;
+                let j = chain.joints();
+                let ok = j.len() >= 3
+                    && j[0].kind == JointKind::Prismatic
+                    && j[1].kind == JointKind::Prismatic
+                    && matches!(j[2].kind, JointKind::Revolute | JointKind::Continuous);
+                if !ok {
+                    return Err(err(
+                        f,
+                        format!("member '{name}' does not start with x, y (prismatic) and yaw (revolute) joints"),
+                    ));
+                }
+                Some([range.start, range.start + 1, range.start + 2])
+            }
+        };
+        if !(config.process.max_lateral_slip_m.is_finite() && config.process.max_lateral_slip_m > 0.0) {
+            return Err(err("process.max_lateral_slip_m", format!("{} must be positive", config.process.max_lateral_slip_m)));
+        }
+        let cell_file = file.relative(&config.cell);
+        let frames: Vec<_> = paths.iter().map(|p| (p.frame, p.reference)).collect();
+        let collision = if config.collision.enabled {
+            let m = CollisionModel::build(e, &cell.config, &cell_file, &config.obstacles, &config.collision, &frames)?;
+            (!m.pairs.is_empty()).then_some(m)
+        } else {
+            None
+        };
+        Ok(Scenario { file, config, cell, paths, start, collision, nonholonomic })
     }
 }
 
