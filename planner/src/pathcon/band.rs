@@ -6,7 +6,10 @@
 //! with 60 control points). Low-rank corner couplings (the cyclic constraint, eq 4.20, ties
 //! the first and last control points) are added with the Woodbury identity.
 
-/// Upper band of a symmetric N × N matrix: entry (i, i + d) for d ≤ w at `i·(w + 1) + d`.
+/// A symmetric N × N matrix of half bandwidth w, stored as its lower band row by row: entry
+/// (i, j), i − w ≤ j ≤ i, at `i·(w + 1) + (j + w − i)`. Row-major lower storage makes every
+/// inner product of the Cholesky factorisation and the forward solve a contiguous dot
+/// product of two rows (the upper-row layout measured 2–3× slower: strided columns).
 #[derive(Debug, Clone)]
 pub struct Band {
     n: usize,
@@ -39,17 +42,19 @@ impl Band {
         self.a.iter_mut().for_each(|v| *v = 0.0);
     }
 
-    /// Adds `v` at (i, j), i ≤ j ≤ i + w.
+    /// Adds `v` at (i, j) (and (j, i)), i ≤ j ≤ i + w.
     #[inline]
     pub fn add(&mut self, i: usize, j: usize, v: f64) {
         debug_assert!(i <= j && j - i <= self.w && j < self.n, "({i}, {j}) outside the band {}", self.w);
-        self.a[i * (self.w + 1) + (j - i)] += v;
+        // Lower storage: row j, column i.
+        self.a[j * (self.w + 1) + (i + self.w - j)] += v;
     }
 
     /// Entry (i, i + d).
     #[inline]
     pub fn get(&self, i: usize, d: usize) -> f64 {
-        self.a[i * (self.w + 1) + d]
+        let j = i + d;
+        self.a[j * (self.w + 1) + (self.w - d)]
     }
 
     /// `self · x` (both triangles).
@@ -65,51 +70,71 @@ impl Band {
         }
     }
 
-    /// Factors in place into U with A = UᵀU (U upper, same band).
+    /// Factors in place into L with A = LLᵀ (L lower, same band).
     pub fn cholesky(&mut self) -> Result<(), NotPositiveDefinite> {
         let (n, w) = (self.n, self.w);
         let s = w + 1;
         for i in 0..n {
-            let top = i.saturating_sub(w);
-            for d in 0..=w.min(n - 1 - i) {
-                let j = i + d;
-                let mut sum = self.a[i * s + d];
-                // Σ_k U[k][i] U[k][j] over rows k that reach column j.
-                for k in j.saturating_sub(w).max(top)..i {
-                    sum -= self.a[k * s + (i - k)] * self.a[k * s + (j - k)];
-                }
-                if d == 0 {
-                    if !(sum > 0.0) {
+            let lo = i.saturating_sub(w);
+            for j in lo..=i {
+                // L_ij = (A_ij − Σ_{k=lo}^{j−1} L_ik L_jk) / L_jj; rows i and j are contiguous in k.
+                let ri = i * s + (lo + w - i);
+                let rj = j * s + (lo + w - j);
+                let len = j - lo;
+                let dot = dot(&self.a[ri..ri + len], &self.a[rj..rj + len]);
+                let idx = i * s + (j + w - i);
+                let v = self.a[idx] - dot;
+                if j == i {
+                    if !(v > 0.0) {
                         return Err(NotPositiveDefinite(i));
                     }
-                    self.a[i * s] = sum.sqrt();
+                    self.a[idx] = v.sqrt();
                 } else {
-                    self.a[i * s + d] = sum / self.a[i * s];
+                    self.a[idx] = v / self.a[j * s + w];
                 }
             }
         }
         Ok(())
     }
 
-    /// Solves UᵀU x = b in place (after [`Band::cholesky`]).
+    /// Solves LLᵀ x = b in place (after [`Band::cholesky`]).
     pub fn solve(&self, b: &mut [f64]) {
         let (n, w) = (self.n, self.w);
         let s = w + 1;
+        // L y = b: row-wise dot products.
         for i in 0..n {
-            let mut v = b[i];
-            for k in i.saturating_sub(w)..i {
-                v -= self.a[k * s + (i - k)] * b[k];
-            }
-            b[i] = v / self.a[i * s];
+            let lo = i.saturating_sub(w);
+            let r = i * s + (lo + w - i);
+            let dot = dot(&self.a[r..r + (i - lo)], &b[lo..i]);
+            b[i] = (b[i] - dot) / self.a[i * s + w];
         }
+        // Lᵀ x = y: column-oriented, so row i of L is again read contiguously.
         for i in (0..n).rev() {
-            let mut v = b[i];
-            for d in 1..=w.min(n - 1 - i) {
-                v -= self.a[i * s + d] * b[i + d];
+            b[i] /= self.a[i * s + w];
+            let xi = b[i];
+            let lo = i.saturating_sub(w);
+            let r = i * s + (lo + w - i);
+            for (bk, l) in b[lo..i].iter_mut().zip(&self.a[r..r + (i - lo)]) {
+                *bk -= l * xi;
             }
-            b[i] = v / self.a[i * s];
         }
     }
+}
+
+/// Dot product with four independent partial sums, so the compiler can keep them in one
+/// vector register (a single running sum forces a serial dependency chain).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    let mut acc = [0.0f64; 4];
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// Solves (B + Σ_r u_r u_rᵀ) x = b with B factored ([`Band::cholesky`]) and the columns
@@ -214,5 +239,9 @@ mod tests {
         b.add(1, 1, 1.0);
         b.add(2, 2, 1.0);
         assert_eq!(b.cholesky(), Err(NotPositiveDefinite(1)));
+        // Entry access is symmetric: (0, 1) was written as (0, 1).
+        let mut c = Band::zeros(3, 1);
+        c.add(0, 1, 5.0);
+        assert_eq!(c.get(0, 1), 5.0);
     }
 }

@@ -38,8 +38,12 @@
 //! split into segments because its dense interior-point solves grow with the cube of the
 //! variables; the banded normal equations here grow linearly.
 //!
-//! Not yet here: the non-holonomic base constraint (eq 4.19); IK with collision terms (the
-//! seed ignores collisions, stage 3 removes them).
+//! IK with collision (Algorithm 3, step 4): when IK solutions put bodies in contact, all
+//! samples are re-solved at once with pose and collision rows over the piecewise-linear path
+//! through them, before the spline size is estimated.
+//!
+//! Not here: Algorithm 5's segment repair (see above), the chained relative constraints of
+//! case 4, acceleration limits in the time scaling (the URDFs carry none).
 
 pub mod band;
 pub mod baseline;
@@ -194,6 +198,8 @@ pub struct IkFigures {
     pub max_position_error_m: f64,
     /// Largest joint step between neighbouring samples (rad or m).
     pub max_joint_step: f64,
+    /// Samples with bodies in contact before and after IK with collision.
+    pub samples_in_contact: [usize; 2],
 }
 
 /// One refinement round.
@@ -543,6 +549,21 @@ fn first_sample(
 }
 
 /// The objective for a stage.
+/// Samples (configurations `q`, sample-major) at which checked bodies touch.
+fn contacts_at(model: &collide::CollisionModel, e: &shared::kinematics::Ensemble, q: &[f64], m: usize) -> usize {
+    let n = e.dof();
+    let mut scratch = e.scratch();
+    let (mut poses, mut out) = (Vec::new(), Vec::new());
+    (0..m)
+        .filter(|&k| {
+            e.update(&q[k * n..(k + 1) * n], &mut scratch).is_ok() && {
+                model.body_poses(e, &scratch, &mut poses);
+                model.contacts(&poses, 0.0, &mut out).0 < 0.0
+            }
+        })
+        .count()
+}
+
 /// The objective of stage 1 (`process = false`: pose + time) or of stages 2 and 3 (`true`:
 /// + the process constraints the scenario names, cyclic eq 4.20 and non-holonomic eq 4.19).
 fn objective(sc: &Scenario, process: bool) -> Objective {
@@ -633,8 +654,39 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
 
     // 2. IK along the path.
     let t = Instant::now();
-    let (q_ik, ik_fig) = ik_along(sc, &s0, deadline, progress)?;
+    let (mut q_ik, mut ik_fig) = ik_along(sc, &s0, deadline, progress)?;
     times.ik_ms = ms(t);
+
+    // 2b. IK with collision (Algorithm 3, step 4): where the IK solutions put bodies in
+    // contact, all samples are re-solved at once with pose and collision rows, over the
+    // piecewise-linear joint path through them (one control point per sample).
+    if let Some(model) = &sc.collision {
+        let t = Instant::now();
+        let mut knots = vec![0.0];
+        knots.extend_from_slice(&s0);
+        knots.push(1.0);
+        let touching = contacts_at(model, e, &q_ik, m);
+        if touching > 0 {
+            let mut lin = BSpline::new(1, n, knots, q_ik.clone()).map_err(|e| PlanError::Internal(e.to_string()))?;
+            let samples = Samples::new(&sc.paths, s0.clone());
+            let mut r = Refiner::new(e, &sc.paths, objective(sc, false), 1, lin.knots(), &samples).with_collision(model);
+            let rep = r.run(
+                &mut lin,
+                &samples,
+                LmSettings { max_iterations: 60, rel_tolerance: 1e-4, pose_tolerance_m: 0.0, deadline },
+            );
+            ik_fig.fk_calls += rep.fk_calls;
+            let after = contacts_at(model, e, lin.ctrl(), m);
+            progress(&format!(
+                "IK with collision: {touching} of {m} samples in contact → {after} ({} LM iterations, pose within {:.3} mm)",
+                rep.iterations,
+                rep.max_position_error_m * 1e3
+            ));
+            ik_fig.samples_in_contact = [touching, after];
+            q_ik.copy_from_slice(lin.ctrl());
+        }
+        times.collision_ms += ms(t);
+    }
 
     // 3. Spline size (eq 4.23).
     let t = Instant::now();
@@ -661,7 +713,12 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
     times.validate_ms += ms(t);
     let vmax = obj1.vmax.clone();
     let mut fk_calls = ik_fig.fk_calls + seed_val.samples;
-    let amax = vec![f64::INFINITY; n];
+    // Acceleration bounds: the URDF's, tightened by the scenario's where it gives one.
+    let amax: Vec<f64> = e
+        .limits()
+        .iter()
+        .map(|l| l.acceleration.min(sc.config.process.max_joint_acceleration.unwrap_or(f64::INFINITY)))
+        .collect();
     let profile = time_profile(&sc.config.process)
         .map_err(|r| PlanError::Scenario(ScenarioError { field: "process.profile".into(), reason: r }))?;
     let seed_limit = min_duration(&spline, profile, &vmax, &amax, 1000).map_err(|e| PlanError::Internal(e.to_string()))?;

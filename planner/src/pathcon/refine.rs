@@ -4,9 +4,14 @@
 //! ```text
 //!   min_X  Σ_{s∈S} Σ_i ‖r_i(Θ(s, X))‖²                 pose error, eq 4.12–4.16
 //!        + w_t² Σ_k Σ_j ((θ_j(s_{k+1}) − θ_j(s_k)) / θ̇max_j)²      execution time, eq 4.18
-//!        + w_c² ‖Θ(1, X) − Θ(0, X)‖²                   cyclic motion, eq 4.20 (stage 2)
+//!        + w_c² ‖Θ(1, X) − Θ(0, X)‖²                   cyclic motion, eq 4.20 (stages 2, 3)
+//!        + w_n² Σ_{s∈S} (x' sin φ − y' cos φ)²          non-holonomic base, eq 4.19 (stages 2, 3)
+//!        + w_k² Σ_{s∈S} Σ_pairs max(0, m − d_ab)²       collision, eq 4.17 (stage 3)
 //!   s.t.   θ_min ≤ X ≤ θ_max                          joint limits, eq 4.10 (hull property)
 //! ```
+//!
+//! (' = d/ds; the non-holonomic rows hold for any time law, since ṡ only scales them; d_ab
+//! is the signed distance of two bodies, see [`super::collide`].)
 //!
 //! `r_i` are the residual rows of [`shared::ik::residual_rows`] for path i at s (zero exactly
 //! when the tolerance variant holds), Θ(s, X) = Σ_c N_c(s) X_c the clamped cubic B-spline of
@@ -17,7 +22,11 @@
 //! Why Gauss–Newton/LM and not an interior-point NLP as in the dissertation: the objective is
 //! a sum of squares whose Jacobian we have in closed form, and its normal equations are
 //! banded ([`super::band`]), so an iteration costs one FK+Jacobian pass over the samples plus
-//! a banded Cholesky: about a millisecond for the 13-joint cell. eq 4.18 takes the ∞-norm of
+//! a banded Cholesky: about a millisecond for the 13-joint cell (the banded factor-and-solve
+//! against a dense Cholesky of the same system: `cargo bench -p planner --bench
+//! normal_equations`, BENCHMARKS.md). An SQP with clarabel would solve a QP of the same size
+//! per iteration and treat the joint bounds exactly; projecting the LM step onto the bounds
+//! was enough here because the bounds sit on the control points (convex hull). eq 4.18 takes the ∞-norm of
 //! each step; the sum of squares here is its smooth stand-in (both shrink the joint motion
 //! per unit of path, weighted by the speed limits), and the true duration is computed by the
 //! time scaling afterwards.

@@ -164,6 +164,10 @@ pub struct ProcessConfig {
     /// that cannot slide sideways (eq 4.19: a differential-drive or car-like base).
     #[serde(default)]
     pub nonholonomic_base: Option<String>,
+    /// Joint acceleration bound for the time scaling (rad/s² or m/s²), for every joint whose
+    /// URDF gives none or a larger one.
+    #[serde(default)]
+    pub max_joint_acceleration: Option<f64>,
     /// Sideways slip the non-holonomic base may accumulate over the whole path (m).
     #[serde(default = "slip")]
     pub max_lateral_slip_m: f64,
@@ -198,6 +202,7 @@ impl Default for ProcessConfig {
             min_tool_speed_mps: 0.0,
             cyclic: false,
             nonholonomic_base: None,
+            max_joint_acceleration: None,
             max_lateral_slip_m: slip(),
             profile: trapezoid(),
             blend_fraction: blend(),
@@ -493,6 +498,11 @@ impl Scenario {
                 Some([range.start, range.start + 1, range.start + 2])
             }
         };
+        if let Some(a) = config.process.max_joint_acceleration
+            && !(a.is_finite() && a > 0.0)
+        {
+            return Err(err("process.max_joint_acceleration", format!("{a} must be positive")));
+        }
         if !(config.process.max_lateral_slip_m.is_finite() && config.process.max_lateral_slip_m > 0.0) {
             return Err(err("process.max_lateral_slip_m", format!("{} must be positive", config.process.max_lateral_slip_m)));
         }
