@@ -90,11 +90,16 @@ pub struct ExecOptions {
 
 /// A straight joint-space move from `a` to `b`, quintic in time, under half the speed limits.
 pub fn joint_move(a: &[f64], b: &[f64], vmax: &[f64], names: &[String]) -> Result<TrajectoryFile, ExecError> {
+    joint_move_at(a, b, vmax, 0.5, names)
+}
+
+/// [`joint_move`] under `fraction` of the speed limits.
+pub fn joint_move_at(a: &[f64], b: &[f64], vmax: &[f64], fraction: f64, names: &[String]) -> Result<TrajectoryFile, ExecError> {
     let n = a.len();
     let m = 6;
     let ctrl: Vec<f64> = (0..m).flat_map(|i| (0..n).map(move |j| a[j] + (b[j] - a[j]) * i as f64 / (m - 1) as f64)).collect();
     let sp = BSpline::new(3, n, BSpline::uniform_knots(3, m), ctrl).map_err(|e| ExecError::Plan(e.to_string()))?;
-    let half: Vec<f64> = vmax.iter().map(|v| 0.5 * v).collect();
+    let half: Vec<f64> = vmax.iter().map(|v| fraction * v).collect();
     let t = min_duration(&sp, TimeProfile::Quintic, &half, &vec![f64::INFINITY; n], 200)
         .map_err(|e| ExecError::Plan(e.to_string()))?;
     let timing = TimeScaling::new(TimeProfile::Quintic, t.max(0.5)).map_err(|e| ExecError::Plan(e.to_string()))?;

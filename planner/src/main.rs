@@ -57,6 +57,15 @@ enum Command {
         /// motion after `heartbeat_timeout_s` if a planner had been beating before.
         #[arg(long)]
         no_wait: bool,
+        /// First move from where the robot is to the trajectory's start (a joint-space move
+        /// at a quarter of the speed limits, not collision-checked), then run the trajectory
+        /// queued behind it. For files from `planner plan`, which start wherever the path starts.
+        #[arg(long)]
+        approach: bool,
+        /// The cell the executor runs (TOML): namespace and speed limits; default: the
+        /// embedded bi-manual cell.
+        #[arg(long)]
+        cell: Option<String>,
         #[command(flatten)]
         link: LinkArgs,
     },
@@ -232,7 +241,9 @@ fn run(args: Args) -> Result<(), CliError> {
             }
         }
         Command::Run { job, out, quiet, plan_only, no_spawn, link } => run_job(job, out, quiet, plan_only, no_spawn, &link)?,
-        Command::Send { file, start, no_wait, link } => send(&file, &start, no_wait, &link)?,
+        Command::Send { file, start, no_wait, approach, cell, link } => {
+            send(&file, &start, no_wait, approach, cell.as_deref(), &link)?
+        }
         Command::Plan { scenario, embedded, out, report, progress, time_limit, baselines, collision_model } => {
             let args = cli::plan::PlanArgs {
                 scenario: scenario.as_deref(),
@@ -400,11 +411,18 @@ fn run_job(
     Ok(())
 }
 
-fn send(file: &str, start: &str, no_wait: bool, link_args: &LinkArgs) -> Result<(), CliError> {
+fn send(
+    file: &str,
+    start: &str,
+    no_wait: bool,
+    approach: bool,
+    cell_file: Option<&str>,
+    link_args: &LinkArgs,
+) -> Result<(), CliError> {
     let interrupted = interrupt_flag()?;
     let text = std::fs::read_to_string(file).map_err(|e| CliError(format!("cannot read '{file}': {e}")))?;
     let traj = shared::msg::TrajectoryFile::from_json(&text).map_err(|e| CliError(format!("{file}: {e}")))?;
-    let policy = match start {
+    let mut policy = match start {
         "now" => shared::msg::StartPolicy::Now,
         "queued" => shared::msg::StartPolicy::Queued,
         s if s.starts_with("blend:") => shared::msg::StartPolicy::Blend {
@@ -412,24 +430,57 @@ fn send(file: &str, start: &str, no_wait: bool, link_args: &LinkArgs) -> Result<
         },
         s => return Err(CliError(format!("--start {s}: expected now, queued or blend:SECONDS"))),
     };
-    let cell = shared::config::Cell::load(&FileRef::default_cell()).map_err(|e| CliError(e.to_string()))?;
+    let cell_ref = cell_file.map_or_else(FileRef::default_cell, FileRef::disk);
+    let cell = shared::config::Cell::load(&cell_ref).map_err(|e| CliError(e.to_string()))?;
     let namespace = link_args.namespace.clone().unwrap_or_else(|| cell.config.name.clone());
     let mut link = Link::connect(&link_args.ipc()?, &namespace, "planner-send").map_err(|e| CliError(e.to_string()))?;
     let t0 = std::time::Instant::now();
-    while link.executors() == 0 {
+    let names: Vec<String> = traj.joints.iter().map(|j| j.name.clone()).collect();
+    let mut q_now: Option<Vec<f64>> = None;
+    let mut last_beat = std::time::Instant::now();
+    // Wait for an executor (and, to approach, for its state).
+    while link.executors() == 0 || (approach && q_now.is_none()) {
         if t0.elapsed().as_secs_f64() > link_args.executor_timeout || interrupted.load(Ordering::Relaxed) {
             return Err(CliError(format!("no executor on cell/{namespace}/* within {:.0} s", link_args.executor_timeout)));
         }
+        if let Some(st) = link.poll().state
+            && st.n_joints as usize == names.len()
+        {
+            q_now = Some(st.q[..names.len()].to_vec());
+        }
+        if last_beat.elapsed().as_millis() >= 100 {
+            link.beat();
+            last_beat = std::time::Instant::now();
+        }
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
+    let mut approach_id = None;
+    if let Some(q) = q_now.filter(|_| approach) {
+        if cell.ensemble.joint_names() != names.as_slice() {
+            return Err(CliError(format!(
+                "--approach: the trajectory's joints are not those of cell '{}' (pass the scenario's cell with --cell)",
+                cell.config.name
+            )));
+        }
+        let (sp, _, _, _) = traj.to_parts().map_err(|e| CliError(format!("{file}: {e}")))?;
+        let mut q0 = vec![0.0; names.len()];
+        sp.position(0.0, &mut q0);
+        let vmax: Vec<f64> = cell.ensemble.limits().iter().map(|l| l.velocity).collect();
+        // A quarter of the speed limits: long approaches (a base driving up to a door) are
+        // where a drive lags most, and this move is not what the user planned.
+        let mv = planner::execute::joint_move_at(&q, &q0, &vmax, 0.25, &names).map_err(|e| CliError(e.to_string()))?;
+        let id = link.send_trajectory(&mv, shared::msg::StartPolicy::Now).map_err(CliError)?;
+        println!("approach {id:#x}: {:.2} s to the start", mv.duration_s);
+        approach_id = Some(id);
+        policy = shared::msg::StartPolicy::Queued;
+    }
     let id = link.send_trajectory(&traj, policy).map_err(CliError)?;
-    let names: Vec<String> = traj.joints.iter().map(|j| j.name.clone()).collect();
-    let mut last_beat = std::time::Instant::now();
+    let budget = link_args.executor_timeout + traj.duration_s + 5.0 + if approach_id.is_some() { 60.0 } else { 0.0 };
     loop {
         if interrupted.load(Ordering::Relaxed) {
             return Err(CliError("interrupted".into()));
         }
-        if t0.elapsed().as_secs_f64() > link_args.executor_timeout + traj.duration_s + 5.0 {
+        if t0.elapsed().as_secs_f64() > budget {
             return Err(CliError(format!("no answer about trajectory {id:#x}")));
         }
         if last_beat.elapsed().as_millis() >= 100 {
@@ -437,22 +488,29 @@ fn send(file: &str, start: &str, no_wait: bool, link_args: &LinkArgs) -> Result<
             last_beat = std::time::Instant::now();
         }
         for ev in link.poll().events {
-            if ev.header.trajectory_id != id && ev.kind != shared::msg::event_kind::FAULT {
+            let ours = ev.header.trajectory_id == id;
+            let approach_ev = approach_id == Some(ev.header.trajectory_id);
+            if !ours && !approach_ev && ev.kind != shared::msg::event_kind::FAULT {
                 continue;
             }
             match ev.kind {
-                shared::msg::event_kind::ACCEPTED => {
+                shared::msg::event_kind::ACCEPTED if ours => {
                     println!("trajectory {id:#x} accepted ({} joints, {:.2} s)", names.len(), traj.duration_s);
                     if no_wait {
                         return Ok(());
                     }
                 }
-                shared::msg::event_kind::FINISHED => {
+                shared::msg::event_kind::FINISHED if ours => {
                     println!("trajectory {id:#x} finished");
                     return Ok(());
                 }
                 shared::msg::event_kind::REJECTED => {
-                    return Err(CliError(format!("trajectory {id:#x} rejected: {}", planner::link::describe(&ev, &names))));
+                    return Err(CliError(format!(
+                        "{} {:#x} rejected: {}",
+                        if ours { "trajectory" } else { "approach" },
+                        ev.header.trajectory_id,
+                        planner::link::describe(&ev, &names)
+                    )));
                 }
                 shared::msg::event_kind::FAULT => {
                     return Err(CliError(format!("executor fault: {}", planner::link::describe(&ev, &names))));

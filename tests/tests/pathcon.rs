@@ -514,8 +514,68 @@ fn bad_unreachable_and_late_scenarios_end_with_a_clear_error() {
         plan_err(&dir, "far.toml", &format!("{head}[[paths]]\norientation = \"axis\"\n{far}[solver]\nik_restarts = 3\n"), &[]);
     assert!(e.contains("unreachable") && e.contains("#0 (s = 0.0000"), "{e}");
 
+    // A feed the joints cannot reach: the process constraint is named.
+    let e = plan_err(
+        &dir,
+        "fast.toml",
+        &format!(
+            "{head}[[paths]]\norientation = \"axis\"\n{raster}[process]\ntool_speed_mps = 50.0\nmin_tool_speed_mps = 20.0\n"
+        ),
+        &[],
+    );
+    assert!(e.contains("process.min_tool_speed_mps = 20") && e.contains("cruise feed"), "{e}");
+
+    // An obstacle on the path itself (a block on the panel, fixed to it): contact cannot be
+    // avoided; the plan ends within its time limit naming what failed.
+    let t0 = std::time::Instant::now();
+    let e = plan_err(
+        &dir,
+        "blocked.toml",
+        &format!(
+            "{head}[[paths]]\norientation = \"axis\"\n{raster}[solver]\ntime_limit_s = 4.0\n\
+             [[obstacles]]\nname = \"block\"\nframe = \"part/surface\"\nxyz = [0.0, 0.0, 0.03]\nshape = {{ kind = \"box\", size = [0.04, 0.04, 0.06] }}\n"
+        ),
+        &[],
+    );
+    assert!(t0.elapsed().as_secs_f64() < 8.0, "took {:?}", t0.elapsed());
+    assert!(e.contains("collision") || e.contains("time limit of 4 s"), "{e}");
+
     // A time limit too short for the IK.
     let e =
         plan_err(&dir, "late.toml", &format!("{head}[[paths]]\norientation = \"axis\"\n{raster}"), &["--time-limit", "0.000001"]);
     assert!(e.contains("time limit of 0.000001 s"), "{e}");
+}
+
+/// `planner plan` output runs on a live executor: `planner send --approach` moves the robot
+/// from home to the path's start and then runs the door-opening motion to its end (a separate
+/// executor process on the scenario's cell, the simulated drive).
+#[test]
+fn a_planned_scenario_executes_on_the_executor() {
+    let _l = cell_tests::daemon_lock();
+    let dir = temp_dir("pathcon-send");
+    let traj = dir.join("door.json");
+    // At a third of the shipped feed: this shared VM stalls up to ~0.1 s at times, and the
+    // executor's time-based setpoint then jumps ahead of the simulated drive; slower joints
+    // keep such a jump inside the path tolerance.
+    let cell = repo_file("configs/cells/mobile_iiwa_gripper.toml");
+    let text = std::fs::read_to_string(repo_file("configs/scenarios/door_opening.toml"))
+        .unwrap()
+        .replace("cell = \"../cells/mobile_iiwa_gripper.toml\"", &format!("cell = \"{cell}\""))
+        .replace("tool_speed_mps = 0.15", "tool_speed_mps = 0.05");
+    assert!(text.contains(&cell) && text.contains("0.05"), "the scenario this test edits changed");
+    let scenario = dir.join("door.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let out = run("planner", &["plan", "--scenario", scenario.to_str().unwrap(), "--out", traj.to_str().unwrap()], "");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let ns = cell_tests::unique_namespace("pathcon");
+    let exec = cell_tests::Daemon::executor(&ns, &["--cell", &cell]);
+    let out = run(
+        "planner",
+        &["send", traj.to_str().unwrap(), "--approach", "--cell", &cell, "--namespace", &ns, "--executor-timeout", "10"],
+        "",
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("approach") && text.contains("finished"), "{text}");
+    drop(exec);
 }

@@ -734,7 +734,7 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
     let mut rounds: Vec<Round> = Vec::new();
     let lm = |tol: f64| LmSettings { max_iterations: 40, rel_tolerance: 1e-3, pose_tolerance_m: tol, deadline };
     let mut collision_active = false;
-    let mut sphere_clearance = None;
+    let mut last_clearance = None;
     let validation = loop {
         let samples = Samples::new(&sc.paths, s_opt.clone());
         let t = Instant::now();
@@ -810,15 +810,24 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
                 clr.colliding_samples
             ));
             let clear = clr.min_m > 0.0;
-            sphere_clearance = Some(clr);
+            last_clearance = Some(clr);
             if clear {
                 break val;
             }
             collision_active = true;
             collision_bad = bad;
         }
+        // With collision rows on, a pose that cannot be met is collision avoidance and the
+        // path contradicting each other: say which bodies were in the way.
+        let obstruction = match (&last_clearance, collision_active) {
+            (Some(c), true) => format!(
+                " while avoiding collisions — the path is obstructed: {} touched at s = {:.3} before stage 3",
+                c.pair, c.s
+            ),
+            _ => String::new(),
+        };
         let best = format!(
-            "best along the path {:.3} mm / {:.4} rad (tolerance {:.3} mm / {:.4} rad) with {n_ctrl} control points",
+            "best along the path {:.3} mm / {:.4} rad (tolerance {:.3} mm / {:.4} rad) with {n_ctrl} control points{obstruction}",
             val.max_position_error_m * 1e3,
             val.max_orientation_error_rad,
             cfg.position_tolerance_m * 1e3,
@@ -842,7 +851,7 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
             } else if !cyclic_ok {
                 "cyclic motion (eq 4.20)".to_string()
             } else {
-                let c = sphere_clearance
+                let c = last_clearance
                     .as_ref()
                     .map_or(String::new(), |c| format!(" ({} penetrates by {:.1} mm at s = {:.3})", c.pair, -c.min_m * 1e3, c.s));
                 format!("collision avoidance{c}")
@@ -923,7 +932,7 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
         spheres: model.spheres(),
         pairs: model.pairs.len(),
         margin_m: model.margin_m,
-        exact: sphere_clearance.clone().unwrap_or_default(),
+        exact: last_clearance.clone().unwrap_or_default(),
         unattached: model.unattached.clone(),
     });
 
