@@ -579,3 +579,23 @@ fn a_planned_scenario_executes_on_the_executor() {
     assert!(text.contains("approach") && text.contains("finished"), "{text}");
     drop(exec);
 }
+
+/// `planner bench` on one scenario writes both tables, with the baselines and peak memory.
+#[test]
+fn bench_command_writes_its_tables() {
+    let dir = temp_dir("pathcon-bench");
+    let out = run(
+        "planner",
+        &["bench", &repo_file("configs/scenarios/door_opening.toml"), "--runs", "1", "--out", dir.to_str().unwrap()],
+        "",
+    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let md = std::fs::read_to_string(dir.join("bench.md")).unwrap();
+    assert!(md.contains("| door-opening | 10 |") && md.contains("single stage, constant seed"), "{md}");
+    let rows: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("bench.json")).unwrap()).unwrap();
+    let row = &rows[0];
+    assert!(row["error"].is_null(), "{row}");
+    assert!(row["max_position_error_m"].as_f64().unwrap() <= 1e-3);
+    assert!(row["peak_rss_mib"].as_f64().unwrap() > 1.0, "peak memory of the child process is measured");
+    assert_eq!(row["baselines"].as_array().unwrap().len(), 3);
+}

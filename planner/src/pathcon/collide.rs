@@ -181,16 +181,16 @@ pub struct CollisionModel {
     pub use_spheres: bool,
 }
 
-/// The closest (or deepest) pair found.
+/// The closest pair found along a trajectory.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Clearance {
-    /// Smallest gap (m): sphere gap minus nothing (sphere checks) or exact distance (parry).
+    /// Smallest exact distance between checked bodies (m; 0 when touching or overlapping).
     pub min_m: f64,
     /// The pair.
     pub pair: String,
     /// Where (s).
     pub s: f64,
-    /// Samples with a penetration (spheres) or a contact (exact).
+    /// Samples where checked bodies touch.
     pub colliding_samples: usize,
 }
 

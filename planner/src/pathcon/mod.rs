@@ -179,7 +179,7 @@ pub struct StageTimes {
     pub refine_ms: f64,
     /// Dense validations.
     pub validate_ms: f64,
-    /// Dense collision checks (spheres, then the exact final check).
+    /// IK with collision and the dense exact collision checks.
     pub collision_ms: f64,
     /// Time scaling and wire checks.
     pub timing_ms: f64,
@@ -851,9 +851,9 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
             } else if !cyclic_ok {
                 "cyclic motion (eq 4.20)".to_string()
             } else {
-                let c = last_clearance
-                    .as_ref()
-                    .map_or(String::new(), |c| format!(" ({} penetrates by {:.1} mm at s = {:.3})", c.pair, -c.min_m * 1e3, c.s));
+                let c = last_clearance.as_ref().map_or(String::new(), |c| {
+                    format!(" ({} touch at s = {:.3}, {} dense samples in contact)", c.pair, c.s, c.colliding_samples)
+                });
                 format!("collision avoidance{c}")
             };
             return Err(PlanError::NotMet { constraint: what, detail: format!("after {MAX_ROUNDS} rounds: {best}") });
