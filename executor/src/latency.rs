@@ -68,35 +68,27 @@ trait Blob: Copy + Default + core::fmt::Debug + ZeroCopySend + 'static {
     fn seq(&self) -> u64;
 }
 
-impl Blob for RawBig {
-    fn fill(&mut self, seq: u64) {
-        self.seq = seq;
-        for (i, w) in self.data.iter_mut().enumerate() {
-            *w = seq ^ i as u64;
+/// Both raw payloads are a sequence number and a word array: one implementation.
+macro_rules! impl_blob {
+    ($($t:ty),*) => {$(
+        impl Blob for $t {
+            fn fill(&mut self, seq: u64) {
+                self.seq = seq;
+                for (i, w) in self.data.iter_mut().enumerate() {
+                    *w = seq ^ i as u64;
+                }
+            }
+            fn read(&self) -> u64 {
+                self.data.iter().fold(self.seq, |a, w| a.wrapping_add(*w))
+            }
+            fn seq(&self) -> u64 {
+                self.seq
+            }
         }
-    }
-    fn read(&self) -> u64 {
-        self.data.iter().fold(self.seq, |a, w| a.wrapping_add(*w))
-    }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
+    )*};
 }
 
-impl Blob for RawSmall {
-    fn fill(&mut self, seq: u64) {
-        self.seq = seq;
-        for (i, w) in self.data.iter_mut().enumerate() {
-            *w = seq ^ i as u64;
-        }
-    }
-    fn read(&self) -> u64 {
-        self.data.iter().fold(self.seq, |a, w| a.wrapping_add(*w))
-    }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-}
+impl_blob!(RawBig, RawSmall);
 
 fn hist() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("valid bounds")
@@ -732,7 +724,8 @@ pub struct MemoryRow {
     pub shared_memory_mib: f64,
 }
 
-fn vm_hwm_kib(pid: u32) -> Option<u64> {
+/// Peak resident set of process `pid` (KiB, `VmHWM` in /proc/PID/status).
+pub fn vm_hwm_kib(pid: u32) -> Option<u64> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()
 }

@@ -175,12 +175,8 @@ impl Job {
     }
 
     fn profile(&self) -> Result<TimeProfile, JobError> {
-        match self.config.timing.profile.as_str() {
-            "linear" => Ok(TimeProfile::Linear),
-            "quintic" => Ok(TimeProfile::Quintic),
-            "trapezoid" => Ok(TimeProfile::Trapezoid { blend_fraction: self.config.timing.blend_fraction }),
-            other => Err(JobError::Config(format!("timing.profile = '{other}' is not one of linear, quintic, trapezoid"))),
-        }
+        TimeProfile::from_name(&self.config.timing.profile, self.config.timing.blend_fraction)
+            .map_err(|r| JobError::Config(format!("timing.profile = {r}")))
     }
 }
 

@@ -303,11 +303,7 @@ fn spawn_executor(job: &Job, namespace: &str, link: &LinkArgs) -> Result<std::pr
 }
 
 fn write_json(path: &std::path::Path, value: &impl serde::Serialize) -> Result<(), CliError> {
-    // Write to a temporary name and rename, so a crash never leaves a half-written file.
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(value).expect("serialises"))
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| CliError(format!("{}: {e}", path.display())))
+    cli::write_atomic(path, &serde_json::to_string_pretty(value).expect("serialises"))
 }
 
 fn run_job(

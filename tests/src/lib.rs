@@ -10,6 +10,35 @@ use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};
 use std::sync::Once;
 
+/// B-spline basis N_{i,p}(s) by the Cox–de Boor recursion, written out here so the checks do
+/// not use the planner's splines.
+pub fn bspline_basis(i: usize, p: usize, knots: &[f64], s: f64) -> f64 {
+    if p == 0 {
+        let last = knots[knots.len() - 1];
+        let inside = knots[i] <= s && s < knots[i + 1];
+        let at_end = s == last && knots[i] < knots[i + 1] && knots[i + 1] == last;
+        return if inside || at_end { 1.0 } else { 0.0 };
+    }
+    let mut v = 0.0;
+    let d1 = knots[i + p] - knots[i];
+    if d1 > 0.0 {
+        v += (s - knots[i]) / d1 * bspline_basis(i, p - 1, knots, s);
+    }
+    let d2 = knots[i + p + 1] - knots[i + 1];
+    if d2 > 0.0 {
+        v += (knots[i + p + 1] - s) / d2 * bspline_basis(i + 1, p - 1, knots, s);
+    }
+    v
+}
+
+/// One joint of a trajectory file (`{"degree", "knots", "control_points"}`) at s.
+pub fn eval_joint(j: &serde_json::Value, s: f64) -> f64 {
+    let p = j["degree"].as_u64().unwrap() as usize;
+    let floats = |k: &str| -> Vec<f64> { j[k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
+    let knots = floats("knots");
+    floats("control_points").iter().enumerate().map(|(i, c)| c * bspline_basis(i, p, &knots, s)).sum()
+}
+
 /// The repository root.
 pub fn repo() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))

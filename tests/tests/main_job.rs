@@ -3,36 +3,9 @@
 //! B-spline evaluation and the raster geometry recomputed from the job's numbers; then
 //! `executor dry-run` accepts it and rejects a corrupted copy.
 
-use cell_tests::{bin, repo_file, run, temp_dir};
+use cell_tests::{bin, eval_joint, repo_file, run, temp_dir};
 use k::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;
-
-/// Cox–de Boor recursion, written out here so the check does not use the planner's splines.
-fn basis(i: usize, p: usize, knots: &[f64], s: f64) -> f64 {
-    if p == 0 {
-        let last = knots[knots.len() - 1];
-        let inside = knots[i] <= s && s < knots[i + 1];
-        let at_end = s == last && knots[i] < knots[i + 1] && knots[i + 1] == last;
-        return if inside || at_end { 1.0 } else { 0.0 };
-    }
-    let mut v = 0.0;
-    let d1 = knots[i + p] - knots[i];
-    if d1 > 0.0 {
-        v += (s - knots[i]) / d1 * basis(i, p - 1, knots, s);
-    }
-    let d2 = knots[i + p + 1] - knots[i + 1];
-    if d2 > 0.0 {
-        v += (knots[i + p + 1] - s) / d2 * basis(i + 1, p - 1, knots, s);
-    }
-    v
-}
-
-fn eval_joint(j: &Value, s: f64) -> f64 {
-    let p = j["degree"].as_u64().unwrap() as usize;
-    let knots: Vec<f64> = j["knots"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-    let ctrl: Vec<f64> = j["control_points"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-    ctrl.iter().enumerate().map(|(i, c)| c * basis(i, p, &knots, s)).sum()
-}
 
 /// The default job's raster (configs/default_job.toml): 0.10 × 0.14 m, 5 passes, semicircular
 /// turns, recomputed here by arc length.

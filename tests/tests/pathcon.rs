@@ -9,38 +9,9 @@
 use std::collections::HashMap;
 use std::f64::consts::{PI, TAU};
 
-use cell_tests::{repo_file, run, temp_dir};
+use cell_tests::{eval_joint, repo_file, run, temp_dir};
 use k::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;
-
-fn basis(i: usize, p: usize, knots: &[f64], s: f64) -> f64 {
-    if p == 0 {
-        let last = knots[knots.len() - 1];
-        let inside = knots[i] <= s && s < knots[i + 1];
-        let at_end = s == last && knots[i] < knots[i + 1] && knots[i + 1] == last;
-        return if inside || at_end { 1.0 } else { 0.0 };
-    }
-    let mut v = 0.0;
-    let d1 = knots[i + p] - knots[i];
-    if d1 > 0.0 {
-        v += (s - knots[i]) / d1 * basis(i, p - 1, knots, s);
-    }
-    let d2 = knots[i + p + 1] - knots[i + 1];
-    if d2 > 0.0 {
-        v += (knots[i + p + 1] - s) / d2 * basis(i + 1, p - 1, knots, s);
-    }
-    v
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
-}
-
-fn eval_joint(j: &Value, s: f64) -> f64 {
-    let p = j["degree"].as_u64().unwrap() as usize;
-    let knots = floats(&j["knots"]);
-    floats(&j["control_points"]).iter().enumerate().map(|(i, c)| c * basis(i, p, &knots, s)).sum()
-}
 
 fn arr3(v: &toml::Value) -> [f64; 3] {
     let a = v.as_array().unwrap();

@@ -20,6 +20,18 @@ impl core::fmt::Display for CliError {
 
 impl core::error::Error for CliError {}
 
+/// Writes `text` to `path` through a temporary file and a rename, so a crash never leaves a
+/// half-written file; creates the folder if needed.
+pub fn write_atomic(path: &std::path::Path, text: &str) -> Result<(), CliError> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| CliError(format!("{}: {e}", dir.display())))?;
+    }
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, path)).map_err(|e| CliError(format!("{}: {e}", path.display())))
+}
+
 /// Loads a chain from a URDF file.
 pub fn load_chain(urdf: &str, base: &str, tip: &str) -> Result<Chain, CliError> {
     let model = RobotModel::from_urdf_file(urdf).map_err(|e| CliError(format!("{urdf}: {e}")))?;

@@ -7,7 +7,7 @@ use std::time::Duration;
 use serde::Serialize;
 use shared::embedded::{FILES, FileRef, Source};
 
-use super::CliError;
+use super::{CliError, write_atomic};
 use crate::pathcon::baseline::{self, BaselineResult};
 use crate::pathcon::scenario::Scenario;
 use crate::pathcon::{Plan, PlanReport, plan};
@@ -33,10 +33,7 @@ pub fn load_scenario(path: Option<&str>, embedded: Option<&str>) -> Result<Scena
 
 /// Peak resident memory of this process (MiB), from /proc.
 pub fn peak_rss_mib() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
+    executor::latency::vm_hwm_kib(std::process::id()).map(|kib| kib as f64 / 1024.0)
 }
 
 /// The report file written next to a trajectory.
@@ -101,16 +98,6 @@ pub struct PlanArgs<'a> {
     pub collision_model: Option<&'a str>,
 }
 
-fn write(path: &Path, text: &str) -> Result<(), CliError> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| CliError(format!("{}: {e}", dir.display())))?;
-    }
-    // Write then rename: a crash never leaves half a trajectory behind.
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, text).map_err(|e| CliError(format!("{}: {e}", tmp.display())))?;
-    std::fs::rename(&tmp, path).map_err(|e| CliError(format!("{}: {e}", path.display())))
-}
-
 /// Runs `planner plan`.
 pub fn run_plan(a: &PlanArgs<'_>) -> Result<(Plan, PathBuf), CliError> {
     let mut sc = load_scenario(a.scenario, a.embedded)?;
@@ -140,11 +127,11 @@ pub fn run_plan(a: &PlanArgs<'_>) -> Result<(Plan, PathBuf), CliError> {
         out.with_file_name(format!("{stem}.report.json"))
     });
     let traj = serde_json::to_string_pretty(&p.trajectory).map_err(|e| CliError(e.to_string()))?;
-    write(&out, &traj)?;
+    write_atomic(&out, &traj)?;
     let baselines = a.baselines.then(|| baseline::run(&sc, &p, Duration::from_secs_f64(sc.config.solver.time_limit_s)));
     let rf =
         ReportFile { report: &p.report, trajectory_file: out.display().to_string(), peak_rss_mib: peak_rss_mib(), baselines };
-    write(&report_path, &serde_json::to_string_pretty(&rf).map_err(|e| CliError(e.to_string()))?)?;
+    write_atomic(&report_path, &serde_json::to_string_pretty(&rf).map_err(|e| CliError(e.to_string()))?)?;
     Ok((p, report_path))
 }
 
@@ -305,8 +292,8 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path, spheres: bool) -
         rows.push(row);
     }
     std::fs::create_dir_all(out).map_err(|e| CliError(format!("{}: {e}", out.display())))?;
-    write(&out.join("bench.json"), &serde_json::to_string_pretty(&rows).map_err(|e| CliError(e.to_string()))?)?;
-    write(&out.join("bench.md"), &bench_markdown(&rows, runs))?;
+    write_atomic(&out.join("bench.json"), &serde_json::to_string_pretty(&rows).map_err(|e| CliError(e.to_string()))?)?;
+    write_atomic(&out.join("bench.md"), &bench_markdown(&rows, runs))?;
     Ok(rows)
 }
 

@@ -177,8 +177,21 @@ pub struct CollisionModel {
     pub unattached: Vec<String>,
     /// parry3d primitives per body: pose in the body's frame, shape.
     pub shapes: Vec<Vec<(Pose, SharedShape)>>,
+    /// Index of each body's first primitive among a [`Placement`]'s placed primitives.
+    pub prim_start: Vec<usize>,
     /// The optimiser measures between sphere sets instead of primitives.
     pub use_spheres: bool,
+}
+
+/// Every body frame and primitive of a model placed at one configuration
+/// ([`CollisionModel::place`]); reused across samples, so placing allocates nothing after
+/// the first.
+#[derive(Debug, Clone, Default)]
+pub struct Placement {
+    /// World pose of each body's frame.
+    pub frames: Vec<Pose>,
+    /// parry pose of each primitive, body after body.
+    prims: Vec<PPose>,
 }
 
 /// The closest pair found along a trajectory.
@@ -363,9 +376,26 @@ impl CollisionModel {
                 pairs.push((i, j));
             }
         }
-        let shapes =
+        let shapes: Vec<Vec<(Pose, SharedShape)>> =
             bodies.iter().map(|b| b.shapes.iter().map(|(p, s)| (*p, SharedShape(parry_shape(s).into()))).collect()).collect();
-        Ok(CollisionModel { bodies, pairs, margin_m: cfg.margin_m, weight: cfg.weight, unattached, shapes, use_spheres })
+        let prim_start = shapes
+            .iter()
+            .scan(0, |n, s| {
+                let start = *n;
+                *n += s.len();
+                Some(start)
+            })
+            .collect();
+        Ok(CollisionModel {
+            bodies,
+            pairs,
+            margin_m: cfg.margin_m,
+            weight: cfg.weight,
+            unattached,
+            shapes,
+            prim_start,
+            use_spheres,
+        })
     }
 
     /// Total number of spheres.
@@ -373,10 +403,21 @@ impl CollisionModel {
         self.bodies.iter().map(|b| b.spheres.len()).sum()
     }
 
-    /// World poses of every body's frame after `e.update` (into `poses`).
-    pub fn body_poses(&self, e: &Ensemble, s: &EnsembleScratch, poses: &mut Vec<Pose>) {
-        poses.clear();
-        poses.extend(self.bodies.iter().map(|b| e.pose(s, b.frame)));
+    /// Places every body and every primitive in the world after `e.update`: each primitive's
+    /// parry pose is made once per configuration, not once per pair it is tested in.
+    pub fn place(&self, e: &Ensemble, s: &EnsembleScratch, out: &mut Placement) {
+        out.frames.clear();
+        out.frames.extend(self.bodies.iter().map(|b| e.pose(s, b.frame)));
+        out.prims.clear();
+        for (frame, shapes) in out.frames.iter().zip(&self.shapes) {
+            out.prims.extend(shapes.iter().map(|(p, _)| to_parry(&(frame * p))));
+        }
+    }
+
+    /// The primitives of body `b` with their placed poses.
+    fn placed<'p>(&'p self, pl: &'p Placement, b: usize) -> impl Iterator<Item = (&'p PPose, &'p dyn PShape)> {
+        let start = self.prim_start[b];
+        pl.prims[start..start + self.shapes[b].len()].iter().zip(self.shapes[b].iter().map(|(_, s)| s.0.as_ref()))
     }
 
     /// Lower bound of the distance of pair (a, b) from the bounding spheres.
@@ -390,7 +431,8 @@ impl CollisionModel {
     /// Every primitive pair of the checked body pairs closer than `within` (m), with witness
     /// points and normal, into `out`; returns the smallest distance seen (≥ `within` when none
     /// is closer) and its pair.
-    pub fn contacts(&self, poses: &[Pose], within: f64, out: &mut Vec<Contact>) -> (f64, Option<(usize, usize)>) {
+    pub fn contacts(&self, pl: &Placement, within: f64, out: &mut Vec<Contact>) -> (f64, Option<(usize, usize)>) {
+        let poses = &pl.frames;
         out.clear();
         let mut min_d = within;
         let mut worst = None;
@@ -419,15 +461,9 @@ impl CollisionModel {
                 }
                 continue;
             }
-            for (pa, sa) in &self.shapes[a] {
-                for (pb, sb) in &self.shapes[b] {
-                    let c = parry3d::query::contact(
-                        &to_parry(&(poses[a] * pa)),
-                        sa.0.as_ref(),
-                        &to_parry(&(poses[b] * pb)),
-                        sb.0.as_ref(),
-                        within as f32,
-                    );
+            for (pa, sa) in self.placed(pl, a) {
+                for (pb, sb) in self.placed(pl, b) {
+                    let c = parry3d::query::contact(pa, sa, pb, sb, within as f32);
                     let Ok(Some(c)) = c else { continue };
                     let dist = c.dist as f64;
                     if dist < min_d {
@@ -449,7 +485,7 @@ impl CollisionModel {
     pub fn check(&self, e: &Ensemble, spline: &BSpline, dense: usize) -> (Clearance, Vec<f64>) {
         let mut scratch = e.scratch();
         let mut q = vec![0.0; e.dof()];
-        let mut poses = Vec::new();
+        let mut pl = Placement::default();
         let mut best = Clearance { min_m: f64::INFINITY, ..Default::default() };
         let mut mins = vec![f64::INFINITY; dense + 1];
         for (k, mk) in mins.iter_mut().enumerate() {
@@ -458,24 +494,18 @@ impl CollisionModel {
             if e.update(&q, &mut scratch).is_err() {
                 continue;
             }
-            self.body_poses(e, &scratch, &mut poses);
+            self.place(e, &scratch, &mut pl);
             let mut sample_min = f64::INFINITY;
             let mut sample_pair = (0, 0);
             for &(a, b) in &self.pairs {
                 // Bounding spheres bound the distance from below: skip pairs that cannot beat
                 // the closest pair of this sample.
-                if self.bound_gap(&poses, a, b) > sample_min {
+                if self.bound_gap(&pl.frames, a, b) > sample_min {
                     continue;
                 }
-                for (pa, sa) in &self.shapes[a] {
-                    for (pb, sb) in &self.shapes[b] {
-                        let d = parry3d::query::distance(
-                            &to_parry(&(poses[a] * pa)),
-                            sa.0.as_ref(),
-                            &to_parry(&(poses[b] * pb)),
-                            sb.0.as_ref(),
-                        )
-                        .map_or(f64::INFINITY, |r| r.distance as f64);
+                for (pa, sa) in self.placed(&pl, a) {
+                    for (pb, sb) in self.placed(&pl, b) {
+                        let d = parry3d::query::distance(pa, sa, pb, sb).map_or(f64::INFINITY, |r| r.distance as f64);
                         if d < sample_min {
                             sample_min = d;
                             sample_pair = (a, b);

@@ -77,12 +77,7 @@ pub const MAX_ROUNDS: usize = 16;
 
 /// The time profile a process section names.
 pub fn time_profile(p: &ProcessConfig) -> Result<TimeProfile, String> {
-    let prof = match p.profile.as_str() {
-        "linear" => TimeProfile::Linear,
-        "quintic" => TimeProfile::Quintic,
-        "trapezoid" => TimeProfile::Trapezoid { blend_fraction: p.blend_fraction },
-        other => return Err(format!("'{other}' is not one of linear, quintic, trapezoid")),
-    };
+    let prof = TimeProfile::from_name(&p.profile, p.blend_fraction)?;
     TimeScaling::new(prof, 1.0).map_err(|e| e.to_string())?;
     Ok(prof)
 }
@@ -548,17 +543,16 @@ fn first_sample(
     }
 }
 
-/// The objective for a stage.
 /// Samples (configurations `q`, sample-major) at which checked bodies touch.
 fn contacts_at(model: &collide::CollisionModel, e: &shared::kinematics::Ensemble, q: &[f64], m: usize) -> usize {
     let n = e.dof();
     let mut scratch = e.scratch();
-    let (mut poses, mut out) = (Vec::new(), Vec::new());
+    let (mut placement, mut out) = (collide::Placement::default(), Vec::new());
     (0..m)
         .filter(|&k| {
             e.update(&q[k * n..(k + 1) * n], &mut scratch).is_ok() && {
-                model.body_poses(e, &scratch, &mut poses);
-                model.contacts(&poses, 0.0, &mut out).0 < 0.0
+                model.place(e, &scratch, &mut placement);
+                model.contacts(&placement, 0.0, &mut out).0 < 0.0
             }
         })
         .count()

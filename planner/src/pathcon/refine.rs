@@ -38,7 +38,7 @@ use shared::kinematics::{Ensemble, EnsembleScratch};
 use shared::spline::{BSpline, BasisDerivs, basis_derivs, find_span};
 
 use super::band::{Band, solve_low_rank};
-use super::collide::{CollisionModel, Contact};
+use super::collide::{CollisionModel, Contact, Placement};
 use super::scenario::PathConstraint;
 
 /// Weights and bounds of the objective.
@@ -156,7 +156,7 @@ pub struct Refiner<'a> {
     coef: Vec<f64>,
     fk_calls: usize,
     collision: Option<&'a CollisionModel>,
-    poses: Vec<shared::math::Pose>,
+    placement: Placement,
     contacts: Vec<Contact>,
     jac_b: Vec<[f64; 6]>,
     row: Vec<f64>,
@@ -219,7 +219,7 @@ impl<'a> Refiner<'a> {
             coef: vec![0.0; reach + 1],
             fk_calls: 0,
             collision: None,
-            poses: Vec::new(),
+            placement: Placement::default(),
             contacts: Vec::new(),
             jac_b: vec![[0.0; 6]; n],
             row: vec![0.0; n],
@@ -283,8 +283,8 @@ impl<'a> Refiner<'a> {
             // Collision rows: w·(m − d) for every primitive pair closer than the margin m.
             self.contacts.clear();
             if let Some(model) = self.collision {
-                model.body_poses(self.ensemble, &self.scratch, &mut self.poses);
-                let (gap, _) = model.contacts(&self.poses, model.margin_m, &mut self.contacts);
+                model.place(self.ensemble, &self.scratch, &mut self.placement);
+                let (gap, _) = model.contacts(&self.placement, model.margin_m, &mut self.contacts);
                 min_gap = min_gap.min(gap);
                 for c in &self.contacts {
                     let rho = model.weight * (model.margin_m - c.dist);
@@ -314,8 +314,8 @@ impl<'a> Refiner<'a> {
                     let c = self.contacts[ci];
                     let (ba, bb) = (&model.bodies[c.a], &model.bodies[c.b]);
                     // Witness points in their bodies' frames, for the point Jacobians.
-                    let pa = self.poses[c.a].inverse_transform_point(&c.point_a.into()).coords;
-                    let pb = self.poses[c.b].inverse_transform_point(&c.point_b.into()).coords;
+                    let pa = self.placement.frames[c.a].inverse_transform_point(&c.point_a.into()).coords;
+                    let pb = self.placement.frames[c.b].inverse_transform_point(&c.point_b.into()).coords;
                     let (depth, nrm) = (model.margin_m - c.dist, c.normal);
                     let w = shared::kinematics::FrameId::WORLD;
                     if self.ensemble.relative_jacobian(&self.scratch, ba.frame, w, &pa, &mut self.jac).is_err()
@@ -480,6 +480,16 @@ impl<'a> Refiner<'a> {
                 .collect(),
             None => Vec::new(),
         };
+        // D = diag(H) + a floor for joints the pose does not see; changes only with H.
+        let damping = |h: &Band, d: &mut [f64]| {
+            let mean = (0..nn).map(|i| h.get(i, 0)).sum::<f64>() / nn as f64;
+            for (i, v) in d.iter_mut().enumerate() {
+                *v = h.get(i, 0) + 1e-6 * mean + 1e-15;
+            }
+        };
+        let mut damp = vec![0.0; nn];
+        damping(&h_saved, &mut damp);
+        let mut dx = vec![0.0; nn];
         let mut settled = 0;
         let mut nu = 2.0;
         while rep.iterations < st.max_iterations {
@@ -488,15 +498,12 @@ impl<'a> Refiner<'a> {
                 break;
             }
             rep.iterations += 1;
-            // (H + λ D) dx = g, D = diag(H) + a floor for joints the pose does not see.
-            let mean_diag = (0..nn).map(|i| h_saved.get(i, 0)).sum::<f64>() / nn as f64;
+            // (H + λ D) dx = g.
             fact.clone_from(&h_saved);
-            let mut damp = vec![0.0; nn];
-            for (i, d) in damp.iter_mut().enumerate() {
-                *d = h_saved.get(i, 0) + 1e-6 * mean_diag + 1e-15;
-                fact.add(i, i, lambda * *d);
+            for (i, d) in damp.iter().enumerate() {
+                fact.add(i, i, lambda * d);
             }
-            let mut dx = g_saved.clone();
+            dx.copy_from_slice(&g_saved);
             if fact.cholesky().is_err() || solve_low_rank(&fact, &low_rank, &mut dx).is_err() {
                 lambda *= nu;
                 nu *= 2.0;
@@ -516,6 +523,7 @@ impl<'a> Refiner<'a> {
                 cur = ev;
                 h_saved.clone_from(&self.h);
                 g_saved.clone_from(&self.g);
+                damping(&h_saved, &mut damp);
                 // Nielsen's update: shrink λ the more the model was right.
                 lambda = (lambda * (1.0f64 / 3.0).max(1.0 - (2.0 * rho.min(1.0) - 1.0).powi(3))).max(1e-12);
                 nu = 2.0;

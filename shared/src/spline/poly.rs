@@ -194,24 +194,7 @@ impl PiecewisePoly {
         let base = i * d * (p + 1);
         for j in 0..d {
             let c = &self.coef[base + j * (p + 1)..base + (j + 1) * (p + 1)];
-            // Horner for the value and its derivatives together.
-            let (mut v0, mut v1, mut v2, mut v3) = (c[p], 0.0, 0.0, 0.0);
-            for k in (0..p).rev() {
-                v3 = v3 * x + v2;
-                v2 = v2 * x + v1;
-                v1 = v1 * x + v0;
-                v0 = v0 * x + c[k];
-            }
-            out[j] = v0;
-            if order >= 1 {
-                out[d + j] = v1;
-            }
-            if order >= 2 {
-                out[2 * d + j] = 2.0 * v2;
-            }
-            if order >= 3 {
-                out[3 * d + j] = 6.0 * v3;
-            }
+            horner(c, x, order, d, j, out);
         }
     }
 
@@ -365,4 +348,29 @@ pub(crate) fn span_slope_max(c: &[f64], h: f64) -> f64 {
         }
     }
     smax
+}
+
+/// Evaluates the power-form polynomial `c[0] + c[1] x + … + c[p] x^p` and its derivatives up
+/// to `order` (≤ 3) at `x` by Horner's rule, all four together, into `out[k * d + j]`. The
+/// one evaluation kernel of [`PiecewisePoly`] and the executor's `ControlTable`.
+#[inline(always)]
+pub(crate) fn horner(c: &[f64], x: f64, order: usize, d: usize, j: usize, out: &mut [f64]) {
+    let p = c.len() - 1;
+    let (mut v0, mut v1, mut v2, mut v3) = (c[p], 0.0, 0.0, 0.0);
+    for k in (0..p).rev() {
+        v3 = v3 * x + v2;
+        v2 = v2 * x + v1;
+        v1 = v1 * x + v0;
+        v0 = v0 * x + c[k];
+    }
+    out[j] = v0;
+    if order >= 1 {
+        out[d + j] = v1;
+    }
+    if order >= 2 {
+        out[2 * d + j] = 2.0 * v2;
+    }
+    if order >= 3 {
+        out[3 * d + j] = 6.0 * v3;
+    }
 }

@@ -35,7 +35,7 @@
 //! ```
 
 use super::basis::{MAX_DEGREE, basis_derivs_n, find_span};
-use super::poly::{span_extremes, span_slope_max};
+use super::poly::{horner, span_extremes, span_slope_max};
 use super::{SplineError, TimeProfile};
 use crate::math::MAX_DOF;
 
@@ -228,24 +228,7 @@ impl ControlTable {
         let order = order.min(3);
         for j in 0..d {
             let c = &cursor.coef[j * (p + 1)..(j + 1) * (p + 1)];
-            // Horner for the value and its derivatives together.
-            let (mut v0, mut v1, mut v2, mut v3) = (c[p], 0.0, 0.0, 0.0);
-            for k in (0..p).rev() {
-                v3 = v3 * x + v2;
-                v2 = v2 * x + v1;
-                v1 = v1 * x + v0;
-                v0 = v0 * x + c[k];
-            }
-            out[j] = v0;
-            if order >= 1 {
-                out[d + j] = v1;
-            }
-            if order >= 2 {
-                out[2 * d + j] = 2.0 * v2;
-            }
-            if order >= 3 {
-                out[3 * d + j] = 6.0 * v3;
-            }
+            horner(c, x, order, d, j, out);
         }
     }
 

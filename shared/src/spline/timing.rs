@@ -33,6 +33,17 @@ pub enum TimeProfile {
 }
 
 impl TimeProfile {
+    /// The profile a configuration names ("linear", "quintic", "trapezoid"; the blend fraction
+    /// applies to the trapezoid). The error reads "'name' is not one of …".
+    pub fn from_name(name: &str, blend_fraction: f64) -> Result<TimeProfile, String> {
+        match name {
+            "linear" => Ok(TimeProfile::Linear),
+            "quintic" => Ok(TimeProfile::Quintic),
+            "trapezoid" => Ok(TimeProfile::Trapezoid { blend_fraction }),
+            other => Err(format!("'{other}' is not one of linear, quintic, trapezoid")),
+        }
+    }
+
     /// σ, σ', σ'', σ''' at τ (clamped to [0, 1]).
     pub fn eval(&self, tau: f64) -> [f64; 4] {
         let t = tau.clamp(0.0, 1.0);
