@@ -13,6 +13,8 @@
 //! - [`pathcon`]: path-constrained trajectories for the whole cell (chapter 4: scenario files,
 //!   IK seed, successive refinement, dense validation, baselines);
 //! - [`collision`]: per-link sphere sets for fast collision checks (chapter 4, Fig 4.19);
+//! - [`learn`]: learning process parameters from few experiments (chapter 7: GP surrogates,
+//!   probability of optimality, ask/tell protocol, TP1–TP16 benchmark);
 //! - [`cli`]: the `kin` and `ik` JSON tools;
 
 #![forbid(unsafe_code)]
@@ -21,6 +23,7 @@ pub mod cli;
 pub mod collision;
 pub mod execute;
 pub mod job;
+pub mod learn;
 pub mod link;
 pub mod path;
 pub mod pathcon;

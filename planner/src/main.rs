@@ -150,6 +150,47 @@ enum Command {
         #[arg(long)]
         out: Option<String>,
     },
+    /// Learn process parameters with few experiments (chapter 7): drive any experiment over
+    /// stdin/stdout (--ask-tell), or score the learner on the test problems TP1–TP16 (--bench).
+    Learn {
+        /// Drive experiments over stdin/stdout, one JSON object per line (needs --spec).
+        #[arg(long, conflicts_with = "bench")]
+        ask_tell: bool,
+        /// The problem: {"lower":[..],"upper":[..],"n_constraints":k,"budget":N,"seed":s}.
+        #[arg(long, requires = "ask_tell")]
+        spec: Option<String>,
+        /// Experiment file (JSON lines; default: SPEC.experiments.jsonl next to the spec).
+        /// An existing file is resumed.
+        #[arg(long, requires = "ask_tell")]
+        store: Option<String>,
+        /// Start over: move an existing experiment file aside (to FILE.old).
+        #[arg(long, requires = "ask_tell")]
+        fresh: bool,
+        /// Score the learner on TP1–TP16 against random search and a grid.
+        #[arg(long)]
+        bench: bool,
+        /// Problems to run (comma-separated, default all).
+        #[arg(long, value_delimiter = ',', requires = "bench")]
+        problems: Vec<String>,
+        /// Seeds per problem and method.
+        #[arg(long, default_value_t = 10, requires = "bench")]
+        seeds: usize,
+        /// Worker threads (default: all cores).
+        #[arg(long, requires = "bench")]
+        threads: Option<usize>,
+        /// Output folder of the benchmark.
+        #[arg(long, default_value = "out/learn", requires = "bench")]
+        out: String,
+        /// GP kernel: matern52 (default) or squared_exp.
+        #[arg(long, default_value = "matern52")]
+        kernel: String,
+        /// Diagonal neighbours per tested point (0: the chapter's axis neighbours only).
+        #[arg(long)]
+        diagonal: Option<usize>,
+        /// Keep candidates worse than the best point in the ranking (the literal reading).
+        #[arg(long)]
+        keep_worse: bool,
+    },
 }
 
 /// How to reach the executor.
@@ -270,6 +311,23 @@ fn run(args: Args) -> Result<(), CliError> {
                 }
                 cli::plan::run_bench(&scenarios, runs, std::path::Path::new(&out), spheres)?;
                 println!("{}", std::fs::read_to_string(std::path::Path::new(&out).join("bench.md")).unwrap_or_default());
+            }
+        }
+        Command::Learn { ask_tell, spec, store, fresh, bench, problems, seeds, threads, out, kernel, diagonal, keep_worse } => {
+            let mut settings = planner::learn::Settings::default();
+            settings.gp.kernel = planner::learn::gp::Kernel::from_name(&kernel)
+                .ok_or_else(|| CliError(format!("--kernel: unknown kernel `{kernel}` (matern52, squared_exp)")))?;
+            if let Some(d) = diagonal {
+                settings.diagonal = d;
+            }
+            settings.keep_worse = keep_worse;
+            if ask_tell {
+                let spec = spec.ok_or_else(|| CliError("learn --ask-tell needs --spec SPEC.json".into()))?;
+                cli::learn::ask_tell(std::path::Path::new(&spec), store.as_deref().map(std::path::Path::new), fresh, settings)?;
+            } else if bench {
+                println!("{}", cli::learn::run_bench(&problems, seeds, threads, std::path::Path::new(&out), &settings)?);
+            } else {
+                return Err(CliError("learn: choose a mode: --ask-tell --spec SPEC.json, or --bench".into()));
             }
         }
         Command::Executor(args) => executor::cli::run_daemon(&args).map_err(CliError)?,

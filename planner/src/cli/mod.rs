@@ -4,6 +4,7 @@
 
 pub mod ik;
 pub mod kin;
+pub mod learn;
 pub mod plan;
 
 use shared::kinematics::{Chain, RobotModel};

@@ -1,0 +1,33 @@
+//! Prints every experiment of one learner run on a test problem (debugging aid):
+//! `cargo run --release -p planner --example learn_trace -- TP3 [seed]`.
+use planner::learn::bench::ProblemOracle;
+use planner::learn::learner::{self, Event};
+use planner::learn::{Learner, Settings, Spec, problems};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let p = problems::by_name(args.get(1).map_or("TP3", |s| s)).expect("problem name");
+    let seed = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0);
+    let spec = Spec { lower: p.lower.clone(), upper: p.upper.clone(), n_constraints: p.n_constraints, budget: p.budget(), seed };
+    let mut l = Learner::new(spec, Settings { converge: false, ..Settings::default() }).unwrap();
+    let mut o = ProblemOracle::new(&p);
+    learner::run(&mut l, &mut o, Vec::new(), &mut |_| Ok(()), &mut |l, ev| {
+        if let Event::Ran(e) = ev {
+            let s = l.stats();
+            println!(
+                "{:3} {:?} x={:?} f={:.5} feas={} res={} | cands {} pruned {} p_imp {:.2e} best {:?}",
+                e.index,
+                e.phase,
+                e.point.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>(),
+                e.f,
+                e.feasible,
+                e.resolution,
+                s.candidates,
+                s.pruned,
+                s.p_improve,
+                l.best().map(|b| b.f)
+            );
+        }
+    })
+    .unwrap();
+}

@@ -1,0 +1,144 @@
+//! Self-directed learning of process parameters (dissertation chapter 7).
+//!
+//! Problem (eq 7.1): find x in the box a ≤ x ≤ b that minimises a *known* objective f(x)
+//! subject to *black-box* constraints g_i(x) ≥ 0, i = 1…n, that can only be measured by an
+//! experiment (a trial run of the robot, a simulator, a test function). Experiments are
+//! expensive; f is free.
+//!
+//! Method (Algorithm 13): run an exploratory design ([`design`]); fit one GP per constraint
+//! ([`gp`]); keep a set of candidate points around every tested point at halving resolutions
+//! (finer around the best feasible point); rank the candidates by f and by their probability
+//! of meeting all constraints, and test the one most likely to be the optimum (eq 7.2–7.4,
+//! [`select`]); prune hopeless candidates (Algorithm 15); repeat until converged or out of
+//! budget ([`learner`]).
+//!
+//! Around it: [`store`] appends every experiment to a file as it completes and replays it on
+//! restart; [`asktell`] drives any experiment over a line protocol on stdin/stdout;
+//! [`problems`] holds the chapter's test problems TP1–TP16 and [`bench`] scores the learner
+//! on them against random search and a plain grid.
+//!
+//! Conventions: the learner's constraints are feasible when g ≥ 0 (the chapter's form); the
+//! test problems are written g ≤ 0 (the appendix's form) and are negated by their oracle.
+
+pub mod asktell;
+pub mod bench;
+pub mod design;
+pub mod gp;
+pub mod learner;
+pub mod problems;
+pub mod select;
+pub mod store;
+
+use core::fmt;
+
+pub use learner::{Experiment, Learner, Phase, Proposal, Settings, StopReason};
+
+/// What the learner is asked to solve: the box, the number of black-box constraints, the
+/// experiment budget (design included) and the seed of its random choices. This is the
+/// ask/tell protocol's SPEC.json.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Spec {
+    /// Lower bounds a_j.
+    pub lower: Vec<f64>,
+    /// Upper bounds b_j.
+    pub upper: Vec<f64>,
+    /// Number of black-box constraints n.
+    pub n_constraints: usize,
+    /// Most experiments to run, the exploratory design included.
+    pub budget: usize,
+    /// Seed of the randomized design (d > 5).
+    #[serde(default)]
+    pub seed: u64,
+}
+
+impl Spec {
+    /// Checks the spec; the error names the field and the value.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let bad = |field: &str, message: String| Err(LearnError::Spec { field: field.to_string(), message });
+        if self.lower.is_empty() {
+            return bad("lower", "must have at least one value".into());
+        }
+        if self.lower.len() != self.upper.len() {
+            return bad("upper", format!("has {} values but lower has {}", self.upper.len(), self.lower.len()));
+        }
+        for (j, (a, b)) in self.lower.iter().zip(&self.upper).enumerate() {
+            if !a.is_finite() {
+                return bad(&format!("lower[{j}]"), format!("{a} is not a finite number"));
+            }
+            if !b.is_finite() {
+                return bad(&format!("upper[{j}]"), format!("{b} is not a finite number"));
+            }
+            if !(b > a) {
+                return bad(&format!("upper[{j}]"), format!("{b} must be greater than lower[{j}] = {a}"));
+            }
+        }
+        if self.budget == 0 {
+            return bad("budget", "must be at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// Dimension d.
+    pub fn dim(&self) -> usize {
+        self.lower.len()
+    }
+}
+
+/// The measured result of one experiment: the objective at the tested point and every
+/// constraint value (feasible when all are ≥ 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// f(x).
+    pub f: f64,
+    /// g_i(x).
+    pub g: Vec<f64>,
+}
+
+/// Whatever runs the experiments: a cell, a simulator, a test function, a remote client.
+pub trait Oracle {
+    /// The known objective at each point (cheap; not an experiment).
+    fn objective(&mut self, points: &[Vec<f64>]) -> Result<Vec<f64>, LearnError>;
+    /// Runs one experiment at `point`.
+    fn experiment(&mut self, point: &[f64]) -> Result<Outcome, LearnError>;
+}
+
+/// Why learning stopped or could not go on.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LearnError {
+    /// A bad field in the spec or settings.
+    Spec {
+        /// The field.
+        field: String,
+        /// What is wrong with its value.
+        message: String,
+    },
+    /// An experiment or objective result that cannot be used.
+    BadResult(String),
+    /// The oracle failed (a protocol error, a lost link, a failed trial).
+    Oracle(String),
+    /// The experiment file is unreadable or belongs to another problem.
+    Store(String),
+    /// The surrogate could not be fitted.
+    Gp(gp::GpError),
+}
+
+impl fmt::Display for LearnError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LearnError::Spec { field, message } => write!(f, "spec field `{field}`: {message}"),
+            LearnError::BadResult(m) => write!(f, "unusable result: {m}"),
+            LearnError::Oracle(m) => f.write_str(m),
+            LearnError::Store(m) => write!(f, "experiment file: {m}"),
+            LearnError::Gp(e) => write!(f, "surrogate fit: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for LearnError {}
+
+impl From<gp::GpError> for LearnError {
+    fn from(e: gp::GpError) -> Self {
+        LearnError::Gp(e)
+    }
+}
