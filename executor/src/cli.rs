@@ -31,6 +31,9 @@ pub struct RunArgs {
     /// Ingest poll period (µs); 0 busy-polls (latency measurements).
     #[arg(long, default_value_t = 200)]
     pub ingest_poll_us: u64,
+    /// Run the simulated cell this many times faster than real time (sim.speedup).
+    #[arg(long)]
+    pub sim_speedup: Option<f64>,
     /// No live status line.
     #[arg(long)]
     pub no_status: bool,
@@ -61,8 +64,11 @@ pub fn run_daemon(a: &RunArgs) -> Result<(), String> {
     }
     if let Some(r) = a.rate {
         config.loop_.rate_hz = r;
-        config.check()?;
     }
+    if let Some(k) = a.sim_speedup {
+        config.sim.speedup = k;
+    }
+    config.check()?;
     let report = daemon::run(DaemonOptions {
         cell: file(&a.cell, FileRef::default_cell()),
         config,

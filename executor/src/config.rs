@@ -110,6 +110,13 @@ pub struct SimSection {
     pub registration_xyz_m: [f64; 3],
     /// Registration error, rotation (rad).
     pub registration_rpy: [f64; 3],
+    /// Simulated time runs this many times faster than the wall clock (1: real time). The
+    /// loop then keeps a virtual clock: every cycle advances it by exactly one period (the
+    /// controller and the simulator see the configured rate), the loop sleeps until the
+    /// scaled wall deadline and never skips a cycle, and timeouts measured in loop time
+    /// (planner heartbeats) are scaled to stay the same in wall time. For running trials of
+    /// the simulated process faster than real time; refused for real drivers.
+    pub speedup: f64,
 }
 
 impl Default for SimSection {
@@ -124,6 +131,7 @@ impl Default for SimSection {
             friction: 0.3,
             registration_xyz_m: [0.0, 0.0, 0.0005],
             registration_rpy: [0.0; 3],
+            speedup: 1.0,
         }
     }
 }
@@ -224,6 +232,15 @@ impl ExecutorConfig {
         self.sim_mode()?;
         positive("sim.bandwidth_hz", self.sim.bandwidth_hz)?;
         positive("sim.contact_stiffness_n_per_m", self.sim.contact_stiffness_n_per_m)?;
+        if !(self.sim.speedup >= 1.0 && self.sim.speedup <= 100.0) {
+            return Err(format!("sim.speedup = {} must be within [1, 100]", self.sim.speedup));
+        }
+        if self.sim.speedup != 1.0 && self.driver.kind != "sim" {
+            return Err(format!(
+                "sim.speedup = {} applies to the simulated driver only (driver.kind = '{}')",
+                self.sim.speedup, self.driver.kind
+            ));
+        }
         if self.telemetry.state_every == 0 {
             return Err("telemetry.state_every must be at least 1".into());
         }
@@ -254,11 +271,17 @@ impl ExecutorConfig {
             goal_tolerance: s.goal_tolerance,
             goal_settle_s: s.goal_settle_s,
             force_limit_n: s.force_limit_n,
-            heartbeat_timeout_s: s.heartbeat_timeout_s,
+            // Loop time runs `speedup` times faster than the planner's wall-clock beats.
+            heartbeat_timeout_s: s.heartbeat_timeout_s * self.speedup(),
             stale_policy: self.stale_policy().unwrap_or(StalePolicy::Stop),
             overrun_max: s.overrun_max,
             overrun_window: s.overrun_window,
         }
+    }
+
+    /// How much faster than the wall clock loop time runs (1 unless a simulator is sped up).
+    pub fn speedup(&self) -> f64 {
+        if self.driver.kind == "sim" { self.sim.speedup } else { 1.0 }
     }
 
     /// The simulator's settings.
@@ -309,5 +332,16 @@ mod tests {
         assert!(cfg.check().unwrap_err().contains("safety.stale_policy = 'pause'"));
         let cfg: ExecutorConfig = toml::from_str("[loop]\nrate_hz = 1000.0\nspin_us = 2000.0\n").unwrap();
         assert!(cfg.check().unwrap_err().contains("loop.spin_us = 2000"));
+        let cfg: ExecutorConfig = toml::from_str("[sim]\nspeedup = 0.5\n").unwrap();
+        assert!(cfg.check().unwrap_err().contains("sim.speedup = 0.5 must be within [1, 100]"));
+    }
+
+    #[test]
+    fn speedup_scales_loop_time_timeouts() {
+        let cfg: ExecutorConfig = toml::from_str("[sim]\nspeedup = 20.0\n[safety]\nheartbeat_timeout_s = 0.5\n").unwrap();
+        cfg.check().unwrap();
+        assert_eq!(cfg.speedup(), 20.0);
+        // 0.5 s of wall time without a beat is 10 s of loop time.
+        assert_eq!(cfg.safety_config().heartbeat_timeout_s, 10.0);
     }
 }

@@ -26,7 +26,7 @@ use crate::interpolator::{Interpolator, Prepared, StartTolerances};
 use crate::rt::{self, RtGranted};
 use crate::safety::Supervisor;
 use crate::telemetry::{self, TelemetrySetup, TimingReport};
-use crate::timing::Timeline;
+use crate::timing::{Timeline, Wake};
 
 /// How to run the daemon.
 #[derive(Debug, Clone)]
@@ -140,6 +140,7 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
             limits: cell.ensemble.limits().to_vec(),
             buffers: (0..INGEST_BUFFERS).map(|_| Box::new(Prepared::with_capacity(MAX_CTRL_PER_JOINT))).collect(),
             poll_us: opts.ingest_poll_us,
+            speedup: cfg.speedup(),
         };
         let (inbox, returns, rt_done, t0) = (Arc::clone(&inbox), Arc::clone(&returns), Arc::clone(&rt_done), Arc::clone(&t0));
         let ready = Arc::clone(&ready);
@@ -189,6 +190,7 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
         let req = cfg.rt_request();
         let spin_ns = (cfg.loop_.spin_us * 1e3) as u64;
         let run_for = opts.run_for_s;
+        let speedup = cfg.speedup();
         std::thread::Builder::new()
             .name("loop".into())
             .spawn(move || -> Result<(), String> {
@@ -215,12 +217,21 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
                 let mut timeline = Timeline::new(period_ns, start + period_ns);
                 let mut stop_sent = false;
                 let mut stop_at: Option<f64> = None;
+                let mut cycle: u64 = 0;
                 loop {
-                    rt::sleep_until(timeline.next_deadline_ns(), spin_ns);
-                    let now = rt::now_ns();
-                    let wake = timeline.advance(now);
-                    let t = (now - start) as f64 * 1e-9;
-                    let dt = wake.period_ns as f64 * 1e-9;
+                    let (now, wake, t, dt) = if speedup > 1.0 {
+                        // Virtual clock: exactly one period per cycle, wall deadlines scaled.
+                        cycle += 1;
+                        let deadline = start + (cycle as f64 * period_ns as f64 / speedup) as u64;
+                        rt::sleep_until(deadline, 0);
+                        let wake = Wake { deadline_ns: deadline, lateness_ns: 0, period_ns, missed: 0 };
+                        (rt::now_ns(), wake, cycle as f64 * period_ns as f64 * 1e-9, period_ns as f64 * 1e-9)
+                    } else {
+                        rt::sleep_until(timeline.next_deadline_ns(), spin_ns);
+                        let now = rt::now_ns();
+                        let wake = timeline.advance(now);
+                        (now, wake, (now - start) as f64 * 1e-9, wake.period_ns as f64 * 1e-9)
+                    };
                     if let Err(f) = driver.read(t, &mut meas) {
                         ctrl.driver_fault(t, f, &events);
                     }

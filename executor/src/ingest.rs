@@ -35,6 +35,8 @@ pub struct IngestSetup {
     pub buffers: Vec<Box<Prepared>>,
     /// Poll period (µs); 0 busy-polls (for latency measurements).
     pub poll_us: u64,
+    /// Loop time per wall time (sim.speedup; 1 for real time), for `at time` starts.
+    pub speedup: f64,
 }
 
 /// Publishes one rejection event.
@@ -65,6 +67,7 @@ pub fn run(
     let beat_sub = beats.subscriber_builder().create().map_err(|e| format!("heartbeat subscriber: {e:?}"))?;
     let ev_pub = events.publisher_builder().create().map_err(|e| format!("events publisher: {e:?}"))?;
     ready.fetch_add(1, Ordering::Release);
+    let speedup = s.speedup;
     let mut free = s.buffers;
     let mut ordered_limits = vec![JointLimits::UNBOUNDED; shared::math::MAX_DOF];
     let mut last_scan = std::time::Instant::now();
@@ -121,7 +124,7 @@ pub fn run(
                 continue;
             }
             let start_s = match buf.start {
-                StartPolicy::AtTime { time_ns } => (time_ns as f64 - t0_ns.load(Ordering::Relaxed) as f64) * 1e-9,
+                StartPolicy::AtTime { time_ns } => (time_ns as f64 - t0_ns.load(Ordering::Relaxed) as f64) * 1e-9 * speedup,
                 _ => 0.0,
             };
             if let Err(Inbound::Trajectory(b, _)) = inbox.push(Inbound::Trajectory(buf, start_s)) {

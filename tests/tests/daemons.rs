@@ -195,3 +195,28 @@ fn one_executor_per_cell_and_clean_restarts_after_kill() {
     assert!(again.status.success(), "restart after kill -9 failed: {}", String::from_utf8_lossy(&again.stderr));
     let _ = repo_file("configs/cell.toml");
 }
+
+#[test]
+fn a_sped_up_simulator_runs_a_job_in_contact_faster_than_real_time() {
+    // sim.speedup = 8: the loop keeps a virtual clock at its 1 kHz; the job's approach,
+    // raster in force control and retreat behave as in real time, only sooner.
+    let _l = daemon_lock();
+    let ns = unique_namespace("fast");
+    let dir = temp_dir("fast");
+    let job = small_job(&dir, 0.08, 0.0, 1);
+    let exe = Daemon::executor(&ns, &["--sim-speedup", "8"]);
+    let t0 = Instant::now();
+    let out = planner_run(&job, &ns, &dir).output().unwrap();
+    let wall = t0.elapsed().as_secs_f64();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let e = execution(&dir);
+    let raster = e["raster_s"].as_f64().unwrap();
+    let approach = e["approach_s"].as_f64().unwrap();
+    assert!(raster > 1.0, "{e}");
+    assert!((e["force_mean_n"].as_f64().unwrap() - 10.0).abs() < 2.0, "force control under speedup: {e}");
+    // Loop time covered approach + raster (+ retreat); the wall clock saw a fraction of it
+    // (planning and start-up included).
+    assert!(wall < 0.6 * (approach + raster), "wall {wall:.2} s for {approach:.2} + {raster:.2} s of loop time");
+    exe.signal(15);
+    assert!(exe.wait().status.success());
+}

@@ -1,5 +1,5 @@
 //! Gaussian-process regression: the surrogate of one black-box constraint (chapter 7, §7.3.1,
-//! "GPR [157]").
+//! "GPR \[157\]").
 //!
 //! Model: g(u) ~ GP(m, k) with inputs u ∈ [0, 1]^d (the box normalised) and outputs
 //! standardised, y = (g − ḡ)/s. The kernel is anisotropic (one length scale ℓ_i per axis):

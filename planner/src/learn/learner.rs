@@ -13,16 +13,21 @@
 //!   compute P^c (eq 7.2–7.3), pick by eq 7.4 (Algorithm 14), prune (Algorithm 15), and
 //!   remove the pick from C_x.
 //!
-//! Two rules the chapter leaves open, chosen here and stated:
+//! Rules the chapter leaves open, chosen here and stated:
 //!
 //! - **Only candidates that can improve are ranked.** Once x_best is known, a candidate with
 //!   f ≥ f(x_best) cannot be a better optimum whatever its feasibility (f is known), so it is
 //!   dropped; eq 7.4 runs on the rest. Kept in the ranking (`keep_worse`, the literal
 //!   reading), such candidates win eq 7.4 whenever nothing better looks feasible, and since
 //!   the lowest-f ones are the neighbours of x_best itself, the learner then creeps around
-//!   x_best at ever finer spacing (measured on TP3: stuck at f = 1.0 for the whole budget;
+//!   x_best at ever finer spacing (TP3 misses the target within the budget either way,
 //!   BENCHMARKS.md). Dropped, the least unlikely improvements are tested instead, which
 //!   explores the constraint boundary.
+//! - **Diagonal neighbours** ([`Settings::diagonal`]): besides the chapter's axis
+//!   neighbours, the 3^d − 1 stencil around each tested point (a random subset above
+//!   d = 4), so that a curved constraint boundary can be followed without first testing a
+//!   worse point (axis neighbours alone: TP3 needs 143 experiments instead of 13, TP4
+//!   misses).
 //! - **Convergence** ("terminate if x_best has converged", step 18), with `converge`: when
 //!   the probability that any remaining candidate is feasible, 1 − Π(1 − P^c), is below
 //!   `stop_probability`, or no candidate is left, the candidates around x_best are refined

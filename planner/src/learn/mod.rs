@@ -14,7 +14,7 @@
 //!
 //! Around it: [`store`] appends every experiment to a file as it completes and replays it on
 //! restart; [`asktell`] drives any experiment over a line protocol on stdin/stdout;
-//! [`problems`] holds the chapter's test problems TP1–TP16 and [`bench`] scores the learner
+//! [`problems`] holds the chapter's test problems TP1–TP16 and [`bench`](mod@bench) scores the learner
 //! on them against random search and a plain grid.
 //!
 //! Conventions: the learner's constraints are feasible when g ≥ 0 (the chapter's form); the
