@@ -169,17 +169,26 @@ enum Command {
         /// Score the learner on TP1–TP16 against random search and a grid.
         #[arg(long)]
         bench: bool,
+        /// Learn on the simulated process (sanding or scrubbing), scored against a dense grid.
+        #[arg(long, conflicts_with_all = ["bench", "ask_tell"])]
+        sim_process: Option<String>,
+        /// Trials per seed (--sim-process).
+        #[arg(long, default_value_t = 100)]
+        budget: usize,
+        /// Grid levels per axis (--sim-process).
+        #[arg(long, default_value_t = 6)]
+        grid_levels: usize,
         /// Problems to run (comma-separated, default all).
         #[arg(long, value_delimiter = ',', requires = "bench")]
         problems: Vec<String>,
-        /// Seeds per problem and method.
-        #[arg(long, default_value_t = 10, requires = "bench")]
-        seeds: usize,
+        /// Seeds per problem and method (--bench: default 10; --sim-process: default 5).
+        #[arg(long)]
+        seeds: Option<usize>,
         /// Worker threads (default: all cores).
-        #[arg(long, requires = "bench")]
+        #[arg(long)]
         threads: Option<usize>,
         /// Output folder of the benchmark.
-        #[arg(long, default_value = "out/learn", requires = "bench")]
+        #[arg(long, default_value = "out/learn")]
         out: String,
         /// GP kernel: matern52 (default) or squared_exp.
         #[arg(long, default_value = "matern52")]
@@ -313,7 +322,23 @@ fn run(args: Args) -> Result<(), CliError> {
                 println!("{}", std::fs::read_to_string(std::path::Path::new(&out).join("bench.md")).unwrap_or_default());
             }
         }
-        Command::Learn { ask_tell, spec, store, fresh, bench, problems, seeds, threads, out, kernel, diagonal, keep_worse } => {
+        Command::Learn {
+            ask_tell,
+            spec,
+            store,
+            fresh,
+            bench,
+            sim_process,
+            budget,
+            grid_levels,
+            problems,
+            seeds,
+            threads,
+            out,
+            kernel,
+            diagonal,
+            keep_worse,
+        } => {
             let mut settings = planner::learn::Settings::default();
             settings.gp.kernel = planner::learn::gp::Kernel::from_name(&kernel)
                 .ok_or_else(|| CliError(format!("--kernel: unknown kernel `{kernel}` (matern52, squared_exp)")))?;
@@ -325,9 +350,25 @@ fn run(args: Args) -> Result<(), CliError> {
                 let spec = spec.ok_or_else(|| CliError("learn --ask-tell needs --spec SPEC.json".into()))?;
                 cli::learn::ask_tell(std::path::Path::new(&spec), store.as_deref().map(std::path::Path::new), fresh, settings)?;
             } else if bench {
-                println!("{}", cli::learn::run_bench(&problems, seeds, threads, std::path::Path::new(&out), &settings)?);
+                println!(
+                    "{}",
+                    cli::learn::run_bench(&problems, seeds.unwrap_or(10), threads, std::path::Path::new(&out), &settings)?
+                );
+            } else if let Some(p) = sim_process {
+                let md = cli::learn::sim_process(
+                    &p,
+                    seeds.unwrap_or(5),
+                    budget,
+                    grid_levels,
+                    threads,
+                    std::path::Path::new(&out),
+                    &settings,
+                )?;
+                println!("{md}");
             } else {
-                return Err(CliError("learn: choose a mode: --ask-tell --spec SPEC.json, or --bench".into()));
+                return Err(CliError(
+                    "learn: choose a mode: --ask-tell --spec SPEC.json, --bench, or --sim-process sanding|scrubbing".into(),
+                ));
             }
         }
         Command::Executor(args) => executor::cli::run_daemon(&args).map_err(CliError)?,

@@ -4,11 +4,15 @@
 //!   [`crate::learn::asktell`] on stdin/stdout;
 //! - `--bench [--problems TP1,TP3] [--seeds 10] [--threads N] [--out out/learn]`: TP1–TP16
 //!   against random search and a grid ([`crate::learn::bench`]), written to
-//!   `OUT/bench.json` and `OUT/bench.md`.
+//!   `OUT/bench.json` and `OUT/bench.md`;
+//! - `--sim-process sanding|scrubbing [--seeds 5] [--budget N] [--grid-levels L]`: the
+//!   learner on the simulated process, scored against a dense grid of the same trials
+//!   ([`crate::learn::process`]), written to `OUT/process-NAME.{json,md}`.
 
 use std::path::Path;
 
 use super::{CliError, write_atomic};
+use crate::learn::process::{self, Process, ProcessProblem};
 use crate::learn::{Settings, asktell, bench};
 
 /// Runs the ask/tell protocol on this process' stdin/stdout.
@@ -40,5 +44,109 @@ pub fn run_bench(
     let md = bench::markdown(&report);
     write_atomic(&out.join("bench.json"), &json)?;
     write_atomic(&out.join("bench.md"), &md)?;
+    Ok(md)
+}
+
+/// The learner on the simulated process against a dense grid; returns the Markdown report.
+pub fn sim_process(
+    name: &str,
+    seeds: usize,
+    budget: usize,
+    levels: usize,
+    threads: Option<usize>,
+    out: &Path,
+    settings: &Settings,
+) -> Result<String, CliError> {
+    let p = Process::from_name(name)
+        .ok_or_else(|| CliError(format!("--sim-process: unknown process `{name}` (sanding, scrubbing)")))?;
+    if levels < 2 {
+        return Err(CliError("--grid-levels must be at least 2".into()));
+    }
+    let problem = ProcessProblem::of(p);
+    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let t0 = std::time::Instant::now();
+    eprintln!("learn: dense grid, {levels}^{} trials of {name} ...", problem.lower.len());
+    let grid = process::dense_grid(&problem, levels, threads, &|k, n| eprintln!("learn: grid {k}/{n}"))
+        .map_err(|e| CliError(e.to_string()))?;
+    let grid_s = t0.elapsed().as_secs_f64();
+    if grid.point.is_none() {
+        return Err(CliError(format!("no grid point of {name} is feasible: nothing to score against")));
+    }
+    let target = grid.f + 0.01 * grid.f.abs();
+    eprintln!(
+        "learn: grid best f = {:.5} at {:?} ({} of {} feasible, {grid_s:.0} s); target f <= {target:.5}",
+        grid.f, grid.point, grid.feasible, grid.trials
+    );
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..threads.max(1) {
+            s.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if k >= seeds {
+                        break;
+                    }
+                    let r = process::learn_on_sim(&problem, budget, k as u64, target, settings);
+                    if let Ok(run) = &r {
+                        eprintln!(
+                            "learn: seed {k}: {} trials, target {}, best f = {:.5} at trial {:?}",
+                            run.trials,
+                            run.to_target.map_or("missed".to_string(), |t| format!("at trial {t}")),
+                            run.best_f,
+                            run.best_at
+                        );
+                    }
+                    results.lock().unwrap_or_else(|e| e.into_inner()).push(r);
+                }
+            });
+        }
+    });
+    let mut runs: Vec<process::ProcessRun> = results
+        .into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| CliError(e.to_string()))?;
+    runs.sort_by_key(|r| r.seed);
+    let to_target: Vec<f64> = runs.iter().map(|r| r.to_target.map_or(f64::INFINITY, |k| k as f64)).collect();
+    let q = bench::quartiles(&to_target);
+    let reached = runs.iter().filter(|r| r.to_target.is_some()).count();
+    let show = |v: f64| if v.is_finite() { format!("{v:.0}") } else { "∞".to_string() };
+    let mut md = format!(
+        "# Learner on simulated {name}\n\n{}, {threads} threads. Dense grid: {levels} levels per axis, {} trials ({} feasible), best f = {:.5} at {:?} ({grid_s:.0} s).\n\
+         Target: a feasible trial with f ≤ {target:.5} (1 % of the grid's best). Budget {budget} trials per seed.\n\n\
+         Trials to target: median {} (IQR {}–{}), {reached}/{} seeds.\n\n| seed | trials | to target | best f | best at | best point | stop |\n|---|---|---|---|---|---|---|\n",
+        bench::machine(),
+        grid.trials,
+        grid.feasible,
+        grid.f,
+        grid.point.as_ref().map(|p| p.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>()),
+        show(q.median),
+        show(q.q1),
+        show(q.q3),
+        runs.len()
+    );
+    for r in &runs {
+        md.push_str(&format!(
+            "| {} | {} | {} | {:.5} | {} | {} | {} |\n",
+            r.seed,
+            r.trials,
+            r.to_target.map_or("–".into(), |t| t.to_string()),
+            r.best_f,
+            r.best_at.map_or("–".into(), |t| t.to_string()),
+            r.best_point
+                .as_ref()
+                .map_or("–".into(), |p| format!("{:?}", p.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>())),
+            r.stop
+        ));
+    }
+    let json =
+        serde_json::json!({"problem": problem, "grid": grid, "grid_s": grid_s, "target": target, "runs": runs, "to_target": q});
+    write_atomic(
+        &out.join(format!("process-{name}.json")),
+        &serde_json::to_string_pretty(&json).map_err(|e| CliError(e.to_string()))?,
+    )?;
+    write_atomic(&out.join(format!("process-{name}.md")), &md)?;
     Ok(md)
 }

@@ -15,7 +15,8 @@
 //! Around it: [`store`] appends every experiment to a file as it completes and replays it on
 //! restart; [`asktell`] drives any experiment over a line protocol on stdin/stdout;
 //! [`problems`] holds the chapter's test problems TP1–TP16 and [`bench`](mod@bench) scores the learner
-//! on them against random search and a plain grid.
+//! on them against random search and a plain grid; [`process`] poses the sanding and
+//! scrubbing cases on the simulated process.
 //!
 //! Conventions: the learner's constraints are feasible when g ≥ 0 (the chapter's form); the
 //! test problems are written g ≤ 0 (the appendix's form) and are negated by their oracle.
@@ -26,6 +27,7 @@ pub mod design;
 pub mod gp;
 pub mod learner;
 pub mod problems;
+pub mod process;
 pub mod select;
 pub mod store;
 
