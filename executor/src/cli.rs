@@ -34,6 +34,9 @@ pub struct RunArgs {
     /// Run the simulated cell this many times faster than real time (sim.speedup).
     #[arg(long)]
     pub sim_speedup: Option<f64>,
+    /// Simulate a process on patches of the part: none, sanding or scrubbing (sim.process).
+    #[arg(long)]
+    pub sim_process: Option<String>,
     /// No live status line.
     #[arg(long)]
     pub no_status: bool,
@@ -67,6 +70,9 @@ pub fn run_daemon(a: &RunArgs) -> Result<(), String> {
     }
     if let Some(k) = a.sim_speedup {
         config.sim.speedup = k;
+    }
+    if let Some(p) = &a.sim_process {
+        config.sim.process = p.clone();
     }
     config.check()?;
     let report = daemon::run(DaemonOptions {

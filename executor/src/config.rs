@@ -117,6 +117,13 @@ pub struct SimSection {
     /// (planner heartbeats) are scaled to stay the same in wall time. For running trials of
     /// the simulated process faster than real time; refused for real drivers.
     pub speedup: f64,
+    /// The process simulated on patches of the part: "none", "sanding" or "scrubbing"
+    /// (crate::patches): trials run on a fresh patch each and are measured afterwards.
+    pub process: String,
+    /// Where the patch frame's origin sits on the part (nominal part frame, x and y, m).
+    pub process_origin_xy_m: [f64; 2],
+    /// Seed of the first patch (the k-th patch gets seed + k).
+    pub process_seed: u64,
 }
 
 impl Default for SimSection {
@@ -132,6 +139,9 @@ impl Default for SimSection {
             registration_xyz_m: [0.0, 0.0, 0.0005],
             registration_rpy: [0.0; 3],
             speedup: 1.0,
+            process: "none".into(),
+            process_origin_xy_m: [-0.012, 0.0],
+            process_seed: 1,
         }
     }
 }
@@ -235,6 +245,10 @@ impl ExecutorConfig {
         if !(self.sim.speedup >= 1.0 && self.sim.speedup <= 100.0) {
             return Err(format!("sim.speedup = {} must be within [1, 100]", self.sim.speedup));
         }
+        crate::patches::ProcessKind::from_name(&self.sim.process)?;
+        if self.sim.process_origin_xy_m.iter().any(|v| !v.is_finite()) {
+            return Err(format!("sim.process_origin_xy_m = {:?} must be finite", self.sim.process_origin_xy_m));
+        }
         if self.sim.speedup != 1.0 && self.driver.kind != "sim" {
             return Err(format!(
                 "sim.speedup = {} applies to the simulated driver only (driver.kind = '{}')",
@@ -282,6 +296,11 @@ impl ExecutorConfig {
     /// How much faster than the wall clock loop time runs (1 unless a simulator is sped up).
     pub fn speedup(&self) -> f64 {
         if self.driver.kind == "sim" { self.sim.speedup } else { 1.0 }
+    }
+
+    /// The simulated process, if any.
+    pub fn sim_process(&self) -> Option<crate::patches::ProcessKind> {
+        crate::patches::ProcessKind::from_name(&self.sim.process).ok().flatten()
     }
 
     /// The simulator's settings.

@@ -97,9 +97,16 @@ pub struct Controller {
     cycle: u64,
     was_stopping: bool,
     last_sample: Option<Sample>,
+    params_version: u64,
 }
 
 impl Controller {
+    /// The process parameters in force, and how many times parameters were applied (the
+    /// loop tells the driver when this count changes).
+    pub fn params(&self) -> (&ProcessParams, u64) {
+        (self.law.params(), self.params_version)
+    }
+
     /// A controller holding `q0`. `max_ctrl` (control points per joint) sizes the trajectory buffers. Allocates here,
     /// never in `step`.
     pub fn new(interp: Interpolator, law: ImpedanceLaw, safety: Supervisor, q0: &[f64], max_ctrl: usize) -> Controller {
@@ -114,6 +121,7 @@ impl Controller {
             cycle: 0,
             was_stopping: false,
             last_sample: None,
+            params_version: 0,
         }
     }
 
@@ -195,6 +203,7 @@ impl Controller {
             }
             Inbound::Params(p) => {
                 self.law.set_params(&p);
+                self.params_version += 1;
                 let _ = events.push(Event::ParamsApplied(p.header.trial_id));
             }
             Inbound::Heartbeat => self.safety.heartbeat(t),

@@ -20,9 +20,10 @@ use crate::config::ExecutorConfig;
 use crate::control::{ImpedanceLaw, LawConfig};
 use crate::controller::{Controller, Event, Inbound, SLOTS, Sample};
 use crate::driver::RobotDriver;
-use crate::driver::sim::SimDriver;
+use crate::driver::sim::{SimDriver, SimProcess};
 use crate::ingest::{self, IngestSetup};
 use crate::interpolator::{Interpolator, Prepared, StartTolerances};
+use crate::patches::PatchLink;
 use crate::rt::{self, RtGranted};
 use crate::safety::Supervisor;
 use crate::telemetry::{self, TelemetrySetup, TimingReport};
@@ -70,11 +71,21 @@ fn keep_off_loop_cpu(cpu: Option<usize>) {
 
 /// The driver `[driver] kind` names, for the cell, starting (for a simulator) at `q0`.
 /// Real drivers are added here (docs/DRIVERS.md).
-fn make_driver(cfg: &ExecutorConfig, cell: &Cell, q0: &[f64]) -> Result<Box<dyn RobotDriver + Send>, String> {
+fn make_driver(
+    cfg: &ExecutorConfig,
+    cell: &Cell,
+    q0: &[f64],
+    patches: Option<&PatchLink>,
+) -> Result<Box<dyn RobotDriver + Send>, String> {
     match cfg.driver.kind.as_str() {
-        "sim" => Ok(Box::new(
-            SimDriver::new(cell.ensemble.clone(), cell.tool, cell.part, q0, cfg.sim_config()).map_err(|e| e.to_string())?,
-        )),
+        "sim" => {
+            let mut sim =
+                SimDriver::new(cell.ensemble.clone(), cell.tool, cell.part, q0, cfg.sim_config()).map_err(|e| e.to_string())?;
+            if let Some(link) = patches {
+                sim = sim.with_process(SimProcess::new(link.clone(), cfg.sim.process_origin_xy_m));
+            }
+            Ok(Box::new(sim))
+        }
         k => Err(format!("driver.kind = '{k}' is not a driver of this build")),
     }
 }
@@ -101,7 +112,9 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
     }
     let n = cell.ensemble.dof();
     let q0 = cell.home.clone();
-    let mut driver = make_driver(&cfg, &cell, &q0)?;
+    // The simulated process: patches made and measured by a worker thread, off the loop.
+    let patches = cfg.sim_process().filter(|_| cfg.driver.kind == "sim").map(|kind| (kind, PatchLink::new()));
+    let mut driver = make_driver(&cfg, &cell, &q0, patches.as_ref().map(|(_, l)| l))?;
     let caps = driver.info().capabilities;
     let joints = driver.info().joints.clone();
     let driver_name = driver.info().name.clone();
@@ -160,6 +173,7 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
             state_every: cfg.telemetry.state_every,
             status_line: cfg.telemetry.status_line,
             period_ns,
+            measured: patches.as_ref().map(|(_, l)| Arc::clone(&l.measured)),
         };
         let ready2 = Arc::clone(&ready);
         let (samples, events, rt_done, dropped) =
@@ -172,6 +186,22 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
                 telemetry::run(setup, samples, events, rt_done, dropped, rate, ready2)
             })
             .map_err(|e| e.to_string())?
+    };
+
+    let worker = match &patches {
+        Some((kind, link)) => {
+            let (kind, link, rt_done, seed) = (*kind, link.clone(), Arc::clone(&rt_done), cfg.sim.process_seed);
+            Some(
+                std::thread::Builder::new()
+                    .name("patches".into())
+                    .spawn(move || {
+                        keep_off_loop_cpu(loop_cpu);
+                        crate::patches::worker(kind, seed, link, rt_done)
+                    })
+                    .map_err(|e| e.to_string())?,
+            )
+        }
+        None => None,
     };
 
     let (granted_tx, granted_rx) = std::sync::mpsc::channel();
@@ -218,6 +248,7 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
                 let mut stop_sent = false;
                 let mut stop_at: Option<f64> = None;
                 let mut cycle: u64 = 0;
+                let mut params_seen = 0u64;
                 loop {
                     let (now, wake, t, dt) = if speedup > 1.0 {
                         // Virtual clock: exactly one period per cycle, wall deadlines scaled.
@@ -236,6 +267,11 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
                         ctrl.driver_fault(t, f, &events);
                     }
                     let cmd = *ctrl.step(t, dt, &wake, &meas, &inbox, &events, &returns);
+                    let (params, version) = ctrl.params();
+                    if version != params_seen {
+                        params_seen = version;
+                        driver.process_params(t, params);
+                    }
                     if let Err(f) = driver.write(t, &cmd) {
                         ctrl.driver_fault(t, f, &events);
                     }
@@ -273,6 +309,9 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
     let rt_result = rt_thread.join().map_err(|_| "the loop thread panicked".to_string())?;
     let ingest_result = ingest.join().map_err(|_| "the ingest thread panicked".to_string())?;
     let timing = telemetry.join().map_err(|_| "the telemetry thread panicked".to_string())??;
+    if let Some(w) = worker {
+        w.join().map_err(|_| "the patch worker panicked".to_string())??;
+    }
     rt_result?;
     ingest_result?;
     Ok(DaemonReport { granted, timing })

@@ -32,6 +32,9 @@ pub struct TelemetrySetup {
     pub status_line: bool,
     /// Nominal period (ns).
     pub period_ns: u64,
+    /// Measurements of finished process trials to publish (crate::patches), if a process
+    /// is simulated.
+    pub measured: Option<Arc<ArrayQueue<Feedback>>>,
 }
 
 /// Timing statistics of a run (ns).
@@ -208,6 +211,20 @@ pub fn run(
     let mut fault_text = String::new();
     loop {
         let mut idle = true;
+        while let Some(fb) = s.measured.as_ref().and_then(|q| q.pop()) {
+            idle = false;
+            eprintln!(
+                "{}executor: trial {} measured: Ra {:.2} µm, cleaned {:.3}, peak {:.0} °C{}{}",
+                if tty { "\r\x1b[2K" } else { "" },
+                fb.header.trial_id,
+                fb.ra_after_m * 1e6,
+                fb.cleaned_fraction,
+                fb.peak_temperature_c,
+                if fb.flags & flags::BURN != 0 { ", burnt" } else { "" },
+                if fb.flags & flags::DAMAGE != 0 { ", damaged" } else { "" }
+            );
+            let _ = fb_pub.send_copy(fb);
+        }
         while let Some(smp) = samples.pop() {
             idle = false;
             report.cycles += 1;

@@ -209,6 +209,62 @@ fn a_cycle_allocates_nothing() {
 }
 
 #[test]
+fn a_process_trial_allocates_nothing_and_sands_its_patch() {
+    use executor::driver::RobotDriver;
+    use executor::driver::sim::SimProcess;
+    use executor::patches::{self, Patch, PatchLink, ProcessKind};
+    let c = cell();
+    let (s, ys) = stroke(&c, -0.03, 0.03, 0.0, &c.home);
+    let q0 = ys[..c.ensemble.dof()].to_vec();
+    let mut rig = Rig::new(&q0, SimConfig::default(), SafetyConfig::default());
+    // A sanding patch on the stroke (x from −12 mm to +12 mm of the part frame), two ready.
+    let link = PatchLink::new();
+    for k in 0..2 {
+        link.fresh.push((k, Patch::new(ProcessKind::Sanding, k).unwrap())).unwrap();
+    }
+    rig.sim = executor::driver::sim::SimDriver::new(c.ensemble.clone(), c.tool, c.part, &q0, SimConfig::default())
+        .unwrap()
+        .with_process(SimProcess::new(link.clone(), [-0.012, 0.0]));
+    rig.meas = rig.sim.activate().unwrap();
+    let msg = message(&c, &s, &ys, 4.0, 200, StartPolicy::Now);
+    let prepared = prepare(&c, &msg);
+    let mut p = params(2.0, 400.0);
+    p.mode = shared::msg::params_mode::IMPEDANCE;
+    p.tool_rpm = 6000.0;
+    let free = ProcessParams { mode: shared::msg::params_mode::FREE, ..ProcessParams::default() };
+    let mut prepared = Some(prepared);
+    let before = allocs();
+    rig.inbox.push(Inbound::Params(p)).unwrap();
+    rig.inbox.push(Inbound::Heartbeat).unwrap();
+    for k in 0..4500 {
+        if k == 50 {
+            rig.inbox.push(Inbound::Trajectory(prepared.take().unwrap(), 0.0)).unwrap();
+        }
+        if k == 4400 {
+            rig.inbox.push(Inbound::Params(free)).unwrap();
+        }
+        if k % 500 == 0 {
+            rig.inbox.push(Inbound::Heartbeat).unwrap();
+        }
+        rig.cycle_once(0);
+        while rig.events.pop().is_some() {}
+        while rig.returns.pop().is_some() {}
+    }
+    let n = allocs() - before;
+    assert_eq!(n, 0, "{n} allocations in a trial of 4500 cycles");
+    // The trial took one fresh patch, and handed it back when the parameters went free.
+    assert_eq!(link.fresh.len(), 1);
+    let done = link.used.pop().expect("the finished trial");
+    assert_eq!(done.trial_id, 7);
+    let fb = patches::measure(&done);
+    assert!(fb.flags & shared::msg::flags::MEASUREMENT != 0);
+    // Sanded: rougher than nothing, smoother than the raw 90 µm; the spindle heated it.
+    assert!(fb.ra_after_m < 0.95 * fb.ra_before_m && fb.ra_after_m > 0.0, "Ra {} → {}", fb.ra_before_m, fb.ra_after_m);
+    assert!(fb.peak_temperature_c > 30.0, "{}", fb.peak_temperature_c);
+    fb.validate().unwrap();
+}
+
+#[test]
 fn after_activation_the_robot_holds_where_it_is_not_at_the_cell_home() {
     use executor::driver::RobotDriver;
     let c = cell();

@@ -77,6 +77,47 @@ pub struct ExecReport {
     pub reconnects: usize,
     /// Invalid messages received and dropped.
     pub invalid_messages: usize,
+    /// The measured outcome of the trial, when the executor simulates a process
+    /// (`[sim] process`) and it arrived in time.
+    pub measurement: Option<TrialMeasurement>,
+}
+
+/// What the cell's sensors measured on the part after a trial.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrialMeasurement {
+    /// The trial.
+    pub trial_id: u64,
+    /// Roughness Ra before (m).
+    pub ra_before_m: f64,
+    /// Roughness Ra after (m).
+    pub ra_after_m: f64,
+    /// Highest surface temperature (°C).
+    pub peak_temperature_c: f64,
+    /// Fraction of the stain removed.
+    pub cleaned_fraction: f64,
+    /// Fraction of the patch damaged.
+    pub damaged_fraction: f64,
+    /// The surface burnt.
+    pub burnt: bool,
+    /// The part was damaged.
+    pub damaged: bool,
+}
+
+impl TrialMeasurement {
+    /// From a measurement feedback message.
+    pub fn from_feedback(fb: &Feedback) -> TrialMeasurement {
+        use shared::msg::flags;
+        TrialMeasurement {
+            trial_id: fb.header.trial_id,
+            ra_before_m: fb.ra_before_m,
+            ra_after_m: fb.ra_after_m,
+            peak_temperature_c: fb.peak_temperature_c,
+            cleaned_fraction: fb.cleaned_fraction,
+            damaged_fraction: fb.damaged_fraction,
+            burnt: fb.flags & flags::BURN != 0,
+            damaged: fb.flags & flags::DAMAGE != 0,
+        }
+    }
 }
 
 /// How long to wait for things.
@@ -86,6 +127,9 @@ pub struct ExecOptions {
     pub executor_timeout_s: f64,
     /// Print progress lines.
     pub progress: bool,
+    /// After the retreat, wait this long (s) for the measurement of the trial (0: do not
+    /// wait; a simulated process measures within a fraction of a second).
+    pub await_measurement_s: f64,
 }
 
 /// A straight joint-space move from `a` to `b`, quintic in time, under half the speed limits.
@@ -137,6 +181,7 @@ pub fn execute(
         deadline_misses: 0,
         reconnects: 0,
         invalid_messages: 0,
+        measurement: None,
     };
     let say = |s: &str| {
         if opts.progress {
@@ -243,6 +288,7 @@ pub fn execute(
         let mut last_progress = Instant::now();
         raster_feedback = None;
         let mut done_at: Option<Instant> = None;
+        let mut retreat_started = false;
         loop {
             if interrupted() {
                 return Err(ExecError::Interrupted);
@@ -279,18 +325,26 @@ pub fn execute(
                             ids[k + 1] = link.send_trajectory(moves[k + 1].1, moves[k + 1].2).map_err(ExecError::Rejected)?;
                         }
                         say(&format!("{} started", moves[k].0));
+                        retreat_started |= k == moves.len() - 1;
                     }
                     event_kind::FINISHED if k == moves.len() - 1 => done_at = Some(Instant::now()),
                     _ => {}
                 }
             }
             for fb in r.feedback {
-                if fb.header.trajectory_id == ids[2] {
+                if fb.flags & shared::msg::flags::MEASUREMENT != 0 {
+                    // The patch is measured once the retreat has switched to free motion; an
+                    // earlier one is another run's.
+                    if retreat_started {
+                        report.measurement = Some(TrialMeasurement::from_feedback(&fb));
+                    }
+                } else if fb.header.trajectory_id == ids[2] {
                     raster_feedback = Some(fb);
                 }
             }
             if let Some(d) = done_at
                 && (raster_feedback.is_some() || d.elapsed() > Duration::from_secs(1))
+                && (report.measurement.is_some() || d.elapsed().as_secs_f64() >= opts.await_measurement_s)
             {
                 break 'session;
             }

@@ -214,6 +214,10 @@ struct LinkArgs {
     /// How long to wait for an executor (s).
     #[arg(long, default_value_t = 15.0)]
     executor_timeout: f64,
+    /// After the retreat, wait up to this long (s) for the trial's measurement from an
+    /// executor that simulates a process (`executor --sim-process sanding`).
+    #[arg(long, default_value_t = 0.0)]
+    await_measurement: f64,
 }
 
 impl LinkArgs {
@@ -256,7 +260,7 @@ fn run(args: Args) -> Result<(), CliError> {
         quiet: false,
         plan_only: false,
         no_spawn: false,
-        link: LinkArgs { namespace: None, ipc_config: None, executor_timeout: 15.0 },
+        link: LinkArgs { namespace: None, ipc_config: None, executor_timeout: 15.0, await_measurement: 0.0 },
     };
     match args.command.unwrap_or(default_run) {
         Command::Kin { chain, joints } => {
@@ -468,7 +472,11 @@ fn run_job(
     } else if !quiet {
         eprintln!("using the executor running on cell/{namespace}/*");
     }
-    let opts = ExecOptions { executor_timeout_s: link_args.executor_timeout, progress: !quiet };
+    let opts = ExecOptions {
+        executor_timeout_s: link_args.executor_timeout,
+        progress: !quiet,
+        await_measurement_s: link_args.await_measurement,
+    };
     let flag = Arc::clone(&interrupted);
     let result = execute(&job, &planned.trajectory, &mut link, opts, &move || flag.load(Ordering::Relaxed));
     drop(link);

@@ -163,6 +163,15 @@ fn params_feedback_and_state_validate() {
     f.flags = flags::BURN;
     f.cleaned_fraction = 1.5;
     assert_eq!(f.validate(), Err(FeedbackError::OutOfRange { field: "cleaned_fraction", value: 1.5 }));
+    f.cleaned_fraction = 0.97;
+    f.damaged_fraction = -0.1;
+    assert_eq!(f.validate(), Err(FeedbackError::OutOfRange { field: "damaged_fraction", value: -0.1 }));
+    f.damaged_fraction = 0.02;
+    f.peak_temperature_c = f64::NAN;
+    assert!(matches!(f.validate(), Err(FeedbackError::OutOfRange { field: "peak_temperature_c", .. })));
+    f.peak_temperature_c = 74.0;
+    f.flags = flags::MEASUREMENT | flags::BURN;
+    f.validate().unwrap();
 
     let mut s = RobotState { n_joints: 7, ..RobotState::default() };
     s.validate().unwrap();

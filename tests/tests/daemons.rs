@@ -220,3 +220,45 @@ fn a_sped_up_simulator_runs_a_job_in_contact_faster_than_real_time() {
     exe.signal(15);
     assert!(exe.wait().status.success());
 }
+
+#[test]
+fn a_simulated_process_trial_is_measured_and_reported_across_processes() {
+    // The executor sands a fresh patch of the part for each trial (`--sim-process sanding`)
+    // and publishes its measurement once the retreat has switched to free motion; `planner
+    // run --await-measurement` waits for it and reports it.
+    let _l = daemon_lock();
+    let ns = unique_namespace("proc");
+    let dir = temp_dir("proc");
+    let job = small_job(&dir, 0.08, 0.0, 1);
+    let exe = Daemon::executor(&ns, &["--sim-speedup", "8", "--sim-process", "sanding"]);
+    let original = std::fs::read_to_string(&job).unwrap();
+    assert!(original.contains("normal_force_n = 10.0"));
+    let measured = |force: f64| -> Value {
+        let text = original.replace("normal_force_n = 10.0", &format!("normal_force_n = {force:.1}"));
+        std::fs::write(&job, text).unwrap();
+        let out = planner_run(&job, &ns, &dir).args(["--await-measurement", "10"]).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let e = execution(&dir);
+        assert!(e["measurement"].is_object(), "no measurement: {e}");
+        e["measurement"].clone()
+    };
+    // 10 N at 50 mm/s over the drum: material comes off, and it burns (the model's limit
+    // is 110 °C over 0.2 mm²).
+    let hard = measured(10.0);
+    assert_eq!(hard["trial_id"], 1);
+    assert_eq!(hard["ra_before_m"].as_f64().unwrap(), 90e-6);
+    let ra_hard = hard["ra_after_m"].as_f64().unwrap();
+    assert!(ra_hard > 0.0 && ra_hard < 0.95 * 90e-6, "{hard}");
+    assert!(hard["burnt"].as_bool().unwrap() && hard["peak_temperature_c"].as_f64().unwrap() > 110.0, "{hard}");
+    // Gently (1 N, set by the same job's parameters) on the next fresh patch: cooler, and
+    // less removed.
+    let soft = measured(1.0);
+    assert_eq!(soft["ra_before_m"].as_f64().unwrap(), 90e-6, "a fresh patch: {soft}");
+    assert!(!soft["burnt"].as_bool().unwrap(), "{soft}");
+    assert!(soft["peak_temperature_c"].as_f64().unwrap() < hard["peak_temperature_c"].as_f64().unwrap());
+    assert!(soft["ra_after_m"].as_f64().unwrap() > ra_hard, "{soft} vs {hard}");
+    exe.signal(15);
+    let o = exe.wait();
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("trial 1 measured"));
+}

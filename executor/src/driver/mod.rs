@@ -184,4 +184,8 @@ pub trait RobotDriver {
     fn write(&mut self, t: f64, cmd: &JointCommand) -> Result<(), DriverFault>;
     /// Stops commanding and releases the robot. Idempotent. Not real-time.
     fn deactivate(&mut self) -> Result<(), DriverError>;
+    /// The process parameters in force changed, at time `t` (e.g. a real driver sets its
+    /// spindle speed from `tool_rpm`; the simulator starts or ends a trial on its process
+    /// patch). Real-time: must not block or allocate. Default: nothing to do.
+    fn process_params(&mut self, _t: f64, _params: &shared::msg::ProcessParams) {}
 }

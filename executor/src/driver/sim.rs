@@ -23,6 +23,14 @@
 //! same force in the tool frame plus Gaussian noise. Contact is evaluated once per call, at
 //! the start of the step (an explicit coupling: stable for the pad stiffnesses here, h·ω ≪ 1).
 //!
+//! # Process trials
+//! With a process attached ([`SimDriver::with_process`]), trial parameters (impedance mode,
+//! non-zero `trial_id`) put a fresh patch of the part ([`crate::patches`]) at its place in
+//! the *nominal* part frame; while the tool is over it, the patch's physics (Winkler pad,
+//! removal, heat — or stain and scrubbing) gives the contact force instead of the plane, and
+//! the patch's own registration error replaces the plane's. Free-motion parameters end the
+//! trial and hand the patch back for measurement.
+//!
 //! Deterministic: the same seed and the same calls give the same numbers.
 
 use nalgebra::Vector3;
@@ -31,7 +39,10 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use shared::kinematics::{Ensemble, EnsembleScratch, FrameId, JointLimits};
 use shared::math::{MAX_DOF, Pose, pose_from_xyz_rpy};
 
+use super::process::ToolState;
 use super::{Capabilities, CommandMode, DriverError, DriverFault, DriverInfo, JointCommand, JointState, RobotDriver};
+use crate::patches::{Patch, PatchLink, TrialDone};
+use shared::msg::{ProcessParams, params_mode};
 
 /// Which interface the simulated robot offers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -127,8 +138,45 @@ pub struct ContactState {
     pub tcp_in_part: [f64; 3],
 }
 
+/// A process patch on the part and the queues it comes and goes by.
+#[derive(Debug)]
+pub struct SimProcess {
+    /// Fresh patches in, finished trials out.
+    pub link: PatchLink,
+    /// Where the patch frame's origin sits in the nominal part frame (x, y, m).
+    pub origin_xy_m: [f64; 2],
+    /// The running trial: id, patch seed, patch.
+    current: Option<(u64, u64, Patch)>,
+    /// Spindle speed of the running trial (rpm).
+    rpm: f64,
+    /// Trials that found no fresh patch ready (their contact was the plane's).
+    pub missed: u64,
+}
+
+impl SimProcess {
+    /// A process fed by `link`, its patches at `origin_xy_m` of the part frame.
+    pub fn new(link: PatchLink, origin_xy_m: [f64; 2]) -> SimProcess {
+        SimProcess { link, origin_xy_m, current: None, rpm: 0.0, missed: 0 }
+    }
+
+    /// The running trial's id, if any.
+    pub fn trial(&self) -> Option<u64> {
+        self.current.as_ref().map(|c| c.0)
+    }
+
+    fn finish(&mut self) {
+        if let Some((trial_id, seed, patch)) = self.current.take() {
+            // The queue holds 8; a full one (nobody measuring) drops the oldest result.
+            if let Err(done) = self.link.used.push(TrialDone { trial_id, seed, patch }) {
+                let _ = self.link.used.pop();
+                let _ = self.link.used.push(done);
+            }
+        }
+    }
+}
+
 /// A simulated cell. See the module docs.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct SimDriver {
     info: DriverInfo,
     cfg: SimConfig,
@@ -150,6 +198,7 @@ pub struct SimDriver {
     rng: Xoshiro256PlusPlus,
     contact: ContactState,
     wrench_true: [f64; 6],
+    process: Option<SimProcess>,
 }
 
 impl SimDriver {
@@ -208,9 +257,21 @@ impl SimDriver {
             rng: Xoshiro256PlusPlus::seed_from_u64(cfg.seed),
             contact: ContactState::default(),
             wrench_true: [0.0; 6],
+            process: None,
             cfg,
             ensemble,
         })
+    }
+
+    /// Attaches a process: trials then run on patches of the part (module docs).
+    pub fn with_process(mut self, process: SimProcess) -> SimDriver {
+        self.process = Some(process);
+        self
+    }
+
+    /// The attached process, if any.
+    pub fn process(&self) -> Option<&SimProcess> {
+        self.process.as_ref()
     }
 
     /// The contact as of the last step.
@@ -225,8 +286,8 @@ impl SimDriver {
         (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
     }
 
-    /// Contact force and joint torques at the current state.
-    fn contact_torques(&mut self, tau_ext: &mut [f64; MAX_DOF]) {
+    /// Contact force and joint torques at the current state, over the next `dt` (s).
+    fn contact_torques(&mut self, dt: f64, tau_ext: &mut [f64; MAX_DOF]) {
         *tau_ext = [0.0; MAX_DOF];
         self.wrench_true = [0.0; 6];
         self.contact = ContactState::default();
@@ -239,6 +300,35 @@ impl SimDriver {
         else {
             return;
         };
+        if let Some(pr) = self.process.as_mut()
+            && let Some((_, _, patch)) = pr.current.as_mut()
+        {
+            // Over the patch, its physics (in the nominal part frame: the patch models its
+            // own registration error).
+            let pn = rel.translation.vector;
+            let mut vn = Vector3::zeros();
+            for j in 0..n {
+                vn += Vector3::new(self.jac[j][0], self.jac[j][1], self.jac[j][2]) * self.qd[j];
+            }
+            let local = [pn.x - pr.origin_xy_m[0], pn.y - pr.origin_xy_m[1], pn.z];
+            let b = patch.bounds_m();
+            if local[0] >= b[0][0] && local[0] <= b[0][1] && local[1] >= b[1][0] && local[1] <= b[1][1] {
+                let f = patch.step(dt, &ToolState { pos_m: local, vel_mps: [vn.x, vn.y, vn.z] }, pr.rpm);
+                let f_nom = Vector3::new(f.tangential_n[0], f.tangential_n[1], f.normal_n);
+                for j in 0..n {
+                    tau_ext[j] = self.jac[j][0] * f_nom.x + self.jac[j][1] * f_nom.y + self.jac[j][2] * f_nom.z;
+                }
+                let f_tool = rel.rotation.inverse() * f_nom;
+                self.wrench_true = [f_tool.x, f_tool.y, f_tool.z, 0.0, 0.0, 0.0];
+                self.contact = ContactState {
+                    touching: f.normal_n > 0.0,
+                    depth_m: (-pn.z).max(0.0),
+                    normal_force_n: f.normal_n,
+                    tcp_in_part: [pn.x, pn.y, pn.z],
+                };
+                return;
+            }
+        }
         // Into the true part frame (a constant rotation and offset of the nominal one).
         let p = self.registration_inv * nalgebra::Point3::from(rel.translation.vector);
         let r = self.registration_inv.rotation;
@@ -271,7 +361,7 @@ impl SimDriver {
     fn step(&mut self, dt: f64) {
         let n = self.n;
         let mut tau_ext = [0.0; MAX_DOF];
-        self.contact_torques(&mut tau_ext);
+        self.contact_torques(dt, &mut tau_ext);
         let h = dt / self.cfg.substeps as f64;
         let w = core::f64::consts::TAU * self.cfg.bandwidth_hz;
         let inertia = self.cfg.inertia;
@@ -369,6 +459,28 @@ impl RobotDriver for SimDriver {
     fn deactivate(&mut self) -> Result<(), DriverError> {
         self.active = false;
         self.qd = [0.0; MAX_DOF];
+        if let Some(p) = self.process.as_mut() {
+            p.finish();
+        }
         Ok(())
+    }
+
+    fn process_params(&mut self, _t: f64, params: &ProcessParams) {
+        let Some(pr) = self.process.as_mut() else { return };
+        let trial = params.header.trial_id;
+        let in_trial = params.mode == params_mode::IMPEDANCE && trial != 0;
+        match pr.current.as_ref().map(|c| c.0) {
+            Some(id) if in_trial && id == trial => pr.rpm = params.tool_rpm,
+            _ => {
+                pr.finish();
+                if in_trial {
+                    match pr.link.fresh.pop() {
+                        Some((seed, patch)) => pr.current = Some((trial, seed, patch)),
+                        None => pr.missed += 1,
+                    }
+                    pr.rpm = params.tool_rpm;
+                }
+            }
+        }
     }
 }

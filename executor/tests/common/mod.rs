@@ -88,6 +88,8 @@ pub struct Rig {
     pub t: f64,
     pub cycle: u64,
     pub log: Vec<Event>,
+    /// Parameter changes already passed to the driver (as the daemon's loop does).
+    pub params_seen: u64,
 }
 
 impl Rig {
@@ -109,6 +111,7 @@ impl Rig {
             t: 0.0,
             cycle: 0,
             log: Vec::new(),
+            params_seen: 0,
         }
     }
 
@@ -121,6 +124,11 @@ impl Rig {
             self.ctrl.driver_fault(self.t, f, &self.events);
         }
         let cmd = *self.ctrl.step(self.t, 1e-3, &wake, &self.meas, &self.inbox, &self.events, &self.returns);
+        let (params, version) = self.ctrl.params();
+        if version != self.params_seen {
+            self.params_seen = version;
+            self.sim.process_params(self.t, params);
+        }
         if let Err(f) = self.sim.write(self.t, &cmd) {
             self.ctrl.driver_fault(self.t, f, &self.events);
         }

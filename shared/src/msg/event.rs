@@ -75,7 +75,7 @@ pub mod code {
 
 /// An event of the executor.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::ExecutorEvent/v1")]
+#[type_name("finishing_cell::ExecutorEvent/v2")]
 #[repr(C)]
 pub struct ExecutorEvent {
     /// Header (`trajectory_id`, `trial_id` where they apply).
@@ -185,7 +185,7 @@ impl ExecutorEvent {
 
 /// The planner is alive (sent periodically; the executor acts on silence).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::Heartbeat/v1")]
+#[type_name("finishing_cell::Heartbeat/v2")]
 #[repr(C)]
 pub struct Heartbeat {
     /// Header (seq increases).

@@ -14,13 +14,17 @@ pub mod flags {
     pub const ABORTED: u32 = 1 << 2;
     /// The force limit tripped.
     pub const FORCE_LIMIT: u32 = 1 << 3;
+    /// This message carries the post-trial measurement of the process patch (roughness or
+    /// cleaned fraction, peak temperature, damage), not the contact statistics of a
+    /// trajectory; its `trial_id` names the trial.
+    pub const MEASUREMENT: u32 = 1 << 4;
     /// All bits defined so far.
-    pub const ALL: u32 = BURN | DAMAGE | ABORTED | FORCE_LIMIT;
+    pub const ALL: u32 = BURN | DAMAGE | ABORTED | FORCE_LIMIT | MEASUREMENT;
 }
 
 /// Outcome of a trial or pass. Roughness in metres (10 µm = 1e-5).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::Feedback/v1")]
+#[type_name("finishing_cell::Feedback/v2")]
 #[repr(C)]
 pub struct Feedback {
     /// Header (trajectory and trial ids).
@@ -56,6 +60,10 @@ pub struct Feedback {
     pub cycle_p50_s: f64,
     /// 99th percentile cycle compute time (s).
     pub cycle_p99_s: f64,
+    /// Highest surface temperature reached during the trial (°C; 0 if not measured).
+    pub peak_temperature_c: f64,
+    /// Fraction of the patch damaged (scratched substrate), in [0, 1].
+    pub damaged_fraction: f64,
 }
 
 /// A feedback field out of range.
@@ -125,8 +133,16 @@ impl Feedback {
                 return Err(FeedbackError::OutOfRange { field, value });
             }
         }
-        if !(0.0..=1.0).contains(&self.cleaned_fraction) {
-            return Err(FeedbackError::OutOfRange { field: "cleaned_fraction", value: self.cleaned_fraction });
+        for (field, value) in [("cleaned_fraction", self.cleaned_fraction), ("damaged_fraction", self.damaged_fraction)] {
+            if !value.is_finite() {
+                return Err(FeedbackError::NonFinite { field, value });
+            }
+            if !(0.0..=1.0).contains(&value) {
+                return Err(FeedbackError::OutOfRange { field, value });
+            }
+        }
+        if !(self.peak_temperature_c.is_finite() && self.peak_temperature_c > -273.15) {
+            return Err(FeedbackError::OutOfRange { field: "peak_temperature_c", value: self.peak_temperature_c });
         }
         Ok(())
     }

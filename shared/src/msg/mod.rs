@@ -38,7 +38,7 @@ use iceoryx2::prelude::ZeroCopySend;
 pub use crate::math::MAX_DOF;
 
 /// Layout version written into every header; matches the `/vN` suffix of the type names.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// Control points per joint a [`Trajectory`] can carry.
 pub const MAX_CTRL: usize = 512;
 /// Knots a [`Trajectory`] can carry (`MAX_CTRL + MAX_DEGREE + 1`).

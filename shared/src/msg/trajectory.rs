@@ -51,7 +51,7 @@ impl StartPolicy {
 
 /// A joint trajectory on the wire. See the module docs.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("finishing_cell::Trajectory/v1")]
+#[type_name("finishing_cell::Trajectory/v2")]
 #[repr(C)]
 pub struct Trajectory {
     /// Header (`trajectory_id` identifies it).
