@@ -394,6 +394,9 @@ pub struct ProcessConfig {
     pub osc_freq_hz: [f64; 2],
     /// Spindle speed (rpm).
     pub tool_rpm: f64,
+    /// The trial these parameters belong to (set by the learner; 1 for a job).
+    #[serde(skip)]
+    pub trial_id: Option<u64>,
 }
 
 impl Default for ProcessConfig {
@@ -405,12 +408,13 @@ impl Default for ProcessConfig {
             osc_amp_n: [0.0; 2],
             osc_freq_hz: [0.0; 2],
             tool_rpm: 6000.0,
+            trial_id: None,
         }
     }
 }
 
 impl ProcessConfig {
-    /// As wire parameters (trial 1).
+    /// As wire parameters (trial `trial_id`, default 1).
     pub fn params(&self) -> ProcessParams {
         let mut p =
             ProcessParams { mode: params_mode::IMPEDANCE, normal_force_n: self.normal_force_n, ..ProcessParams::default() };
@@ -421,7 +425,7 @@ impl ProcessConfig {
         p.osc_amp_n = self.osc_amp_n;
         p.osc_freq_hz = self.osc_freq_hz;
         p.tool_rpm = self.tool_rpm;
-        p.header.trial_id = 1;
+        p.header.trial_id = self.trial_id.unwrap_or(1);
         p
     }
 }

@@ -159,12 +159,12 @@ enum Command {
         /// The problem: {"lower":[..],"upper":[..],"n_constraints":k,"budget":N,"seed":s}.
         #[arg(long, requires = "ask_tell")]
         spec: Option<String>,
-        /// Experiment file (JSON lines; default: SPEC.experiments.jsonl next to the spec).
-        /// An existing file is resumed.
-        #[arg(long, requires = "ask_tell")]
+        /// Experiment file (JSON lines; default: SPEC.experiments.jsonl next to the spec, or
+        /// OUT/closed-loop-PROCESS.experiments.jsonl). An existing file is resumed.
+        #[arg(long)]
         store: Option<String>,
         /// Start over: move an existing experiment file aside (to FILE.old).
-        #[arg(long, requires = "ask_tell")]
+        #[arg(long)]
         fresh: bool,
         /// Score the learner on TP1–TP16 against random search and a grid.
         #[arg(long)]
@@ -172,6 +172,21 @@ enum Command {
         /// Learn on the simulated process (sanding or scrubbing), scored against a dense grid.
         #[arg(long, conflicts_with_all = ["bench", "ask_tell"])]
         sim_process: Option<String>,
+        /// Learn with trials on the executor: the closed loop across processes (sanding).
+        /// Starts a simulating executor unless one runs (or --no-spawn).
+        #[arg(long, conflicts_with_all = ["bench", "ask_tell", "sim_process"])]
+        closed_loop: Option<String>,
+        /// Simulated time per wall time of the executor started for --closed-loop.
+        #[arg(long, default_value_t = 20.0)]
+        speedup: f64,
+        /// Seed of the learner's random choices (--closed-loop, --ask-tell uses the spec's).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Never start an executor; wait for one (--closed-loop).
+        #[arg(long)]
+        no_spawn: bool,
+        #[command(flatten)]
+        link: LinkArgs,
         /// Trials per seed (--sim-process).
         #[arg(long, default_value_t = 100)]
         budget: usize,
@@ -333,6 +348,11 @@ fn run(args: Args) -> Result<(), CliError> {
             fresh,
             bench,
             sim_process,
+            closed_loop: closed,
+            speedup,
+            seed,
+            no_spawn,
+            link,
             budget,
             grid_levels,
             problems,
@@ -358,6 +378,8 @@ fn run(args: Args) -> Result<(), CliError> {
                     "{}",
                     cli::learn::run_bench(&problems, seeds.unwrap_or(10), threads, std::path::Path::new(&out), &settings)?
                 );
+            } else if let Some(p) = closed {
+                closed_loop(&p, budget, seed, speedup, store, fresh, &out, no_spawn, &link, settings)?;
             } else if let Some(p) = sim_process {
                 let md = cli::learn::sim_process(
                     &p,
@@ -391,9 +413,15 @@ fn interrupt_flag() -> Result<Arc<AtomicBool>, CliError> {
 /// Starts the executor daemon as a child process of this binary, tied to our lifetime
 /// through its standard input.
 fn spawn_executor(job: &Job, namespace: &str, link: &LinkArgs) -> Result<std::process::Child, CliError> {
+    spawn_executor_with(job, namespace, link, &[])
+}
+
+/// [`spawn_executor`] with extra executor arguments.
+fn spawn_executor_with(job: &Job, namespace: &str, link: &LinkArgs, extra: &[&str]) -> Result<std::process::Child, CliError> {
     let exe = std::env::current_exe().map_err(|e| CliError(format!("locate this binary: {e}")))?;
     let mut cmd = std::process::Command::new(exe);
     cmd.args(["__executor", "--namespace", namespace, "--no-status", "--stdin-lifetime"]);
+    cmd.args(extra);
     let cell = job.file.relative(&job.config.cell);
     if cell.source == shared::embedded::Source::Disk {
         cmd.arg("--cell").arg(&cell.path);
@@ -403,6 +431,152 @@ fn spawn_executor(job: &Job, namespace: &str, link: &LinkArgs) -> Result<std::pr
     }
     cmd.stdin(std::process::Stdio::piped());
     cmd.spawn().map_err(|e| CliError(format!("start the executor: {e}")))
+}
+
+/// Asks a spawned executor to stop (closing its stdin) and waits up to 5 s, then kills it.
+fn stop_child(mut c: std::process::Child) {
+    drop(c.stdin.take());
+    let t = std::time::Instant::now();
+    while t.elapsed() < std::time::Duration::from_secs(5) {
+        if let Ok(Some(_)) = c.try_wait() {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = c.kill();
+    let _ = c.wait();
+}
+
+/// `planner learn --closed-loop PROCESS`: the learner's experiments as trials on the
+/// executor (planner::learn::cell), persisted and resumable.
+#[allow(clippy::too_many_arguments)]
+fn closed_loop(
+    process: &str,
+    budget: usize,
+    seed: u64,
+    speedup: f64,
+    store: Option<String>,
+    fresh: bool,
+    out: &str,
+    no_spawn: bool,
+    link_args: &LinkArgs,
+    settings: planner::learn::Settings,
+) -> Result<(), CliError> {
+    use planner::learn::cell::{CellOracle, FIRST_TRIAL, TrialRecord};
+    use planner::learn::learner::{self, Event};
+    use planner::learn::process::{Process, ProcessProblem};
+    use planner::learn::store::Store;
+    let interrupted = interrupt_flag()?;
+    let kind =
+        Process::from_name(process).ok_or_else(|| CliError(format!("--closed-loop: unknown process `{process}` (sanding)")))?;
+    let problem = ProcessProblem::of(kind);
+    let job = Job::load(FileRef::default_job()).map_err(|e| CliError(e.to_string()))?;
+    let out_dir = std::path::PathBuf::from(out);
+    let store_path =
+        store.map(std::path::PathBuf::from).unwrap_or_else(|| out_dir.join(format!("closed-loop-{process}.experiments.jsonl")));
+    let spec = problem.spec(budget, seed);
+    let opened = Store::open(&store_path, &spec, fresh).map_err(|e| CliError(e.to_string()))?;
+    let mut store = opened.store;
+    let resumed = opened.experiments.len();
+    if resumed > 0 {
+        eprintln!("learn: resuming from {resumed} trials in {}", store_path.display());
+    }
+    let namespace = link_args.namespace.clone().unwrap_or_else(|| job.cell.config.name.clone());
+    let ipc = link_args.ipc()?;
+    let mut link = Link::connect(&ipc, &namespace, "planner").map_err(|e| CliError(e.to_string()))?;
+    let t0 = std::time::Instant::now();
+    while link.executors() == 0 && t0.elapsed() < std::time::Duration::from_millis(300) {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let mut child = None;
+    if link.executors() == 0 {
+        if no_spawn {
+            eprintln!("waiting for an executor on cell/{namespace}/* (start one with `executor --sim-process {process}`)");
+        } else {
+            let k = format!("{speedup}");
+            eprintln!(
+                "starting an executor for cell/{namespace}/* (separate process, simulated {process}, {speedup}x real time)"
+            );
+            child = Some(spawn_executor_with(&job, &namespace, link_args, &["--sim-process", process, "--sim-speedup", &k])?);
+        }
+    } else {
+        eprintln!(
+            "using the executor running on cell/{namespace}/* (it must measure the trials: --sim-process {process} on a simulator)"
+        );
+    }
+    let opts = ExecOptions { executor_timeout_s: link_args.executor_timeout, progress: false, await_measurement_s: 10.0 };
+    let flag = Arc::clone(&interrupted);
+    let is_interrupted = move || flag.load(Ordering::Relaxed);
+    let mut on_trial = |r: &TrialRecord| {
+        let m = &r.measurement;
+        eprintln!(
+            "learn: trial {} v {:.4} f_n {:.2} N k_z {:.0} k_xy {:.0} → Ra {:.2} µm, peak {:.0} °C{}, force {:.2} N",
+            r.trial_id,
+            r.point[0],
+            r.point[1],
+            r.point[2],
+            r.point[3],
+            m.ra_after_m * 1e6,
+            m.peak_temperature_c,
+            if m.burnt { ", burnt" } else { "" },
+            r.force_mean_n
+        );
+    };
+    let mut learner = planner::learn::Learner::new(spec, settings).map_err(|e| CliError(e.to_string()))?;
+    let result = {
+        let mut oracle =
+            CellOracle::new(&problem, job, &mut link, opts, &is_interrupted, FIRST_TRIAL + resumed as u64, &mut on_trial)
+                .map_err(|e| CliError(e.to_string()))?;
+        let r = learner::run(&mut learner, &mut oracle, opened.experiments, &mut |e| store.append(e), &mut |l, ev| {
+            if let Event::Ran(e) = ev {
+                let best =
+                    l.best().map(|b| format!("{:.4} (trial {})", b.f, b.index + 1)).unwrap_or_else(|| "none feasible".into());
+                eprintln!(
+                    "learn: {}/{budget} ({:?}) f = {:.4} {} | best {best}",
+                    e.index + 1,
+                    e.phase,
+                    e.f,
+                    if e.feasible { "feasible" } else { "infeasible" }
+                );
+            }
+        });
+        r.map(|reason| (reason, oracle.trials))
+    };
+    drop(link);
+    if let Some(c) = child {
+        stop_child(c);
+    }
+    let (reason, trials) =
+        result.map_err(|e| CliError(format!("learn: {e} (trials so far are kept in {})", store_path.display())))?;
+    let best = learner.best().cloned();
+    let report = serde_json::json!({
+        "process": process,
+        "problem": problem,
+        "stop": reason.label(),
+        "experiments": learner.experiments().len(),
+        "resumed": resumed,
+        "best": best.as_ref().map(|b| serde_json::json!({"point": b.point, "f": b.f, "trial": b.index + 1})),
+        "trials_this_run": trials,
+        "store": store_path.display().to_string(),
+    });
+    let report_path = out_dir.join(format!("closed-loop-{process}.json"));
+    write_json(&report_path, &report)?;
+    match &best {
+        Some(b) => println!(
+            "learned {process}: best f = {:.4} at v {:.4}, f_n {:.2} N, k_z {:.0} N/m, k_xy {:.0} N/m (trial {} of {}); {}",
+            b.f,
+            b.point[0],
+            b.point[1],
+            b.point[2],
+            b.point[3],
+            b.index + 1,
+            learner.experiments().len(),
+            reason.label()
+        ),
+        None => println!("learned {process}: no feasible trial in {} ({})", learner.experiments().len(), reason.label()),
+    }
+    println!("wrote {} and {}", report_path.display(), store_path.display());
+    Ok(())
 }
 
 fn write_json(path: &std::path::Path, value: &impl serde::Serialize) -> Result<(), CliError> {
