@@ -253,7 +253,10 @@ pub fn run(
                 st.path_err_max = st.path_err_max.max(e);
                 st.path_err_sq += e * e;
                 let f = -smp.measured.wrench[2];
-                if f > 0.5 {
+                // In contact above half the set point (at most 0.5 N, at least 0.1 N: above
+                // the sensor noise), so sub-newton set points are not judged by their spikes.
+                let contact = if smp.force_setpoint_n > 0.0 { (0.5 * smp.force_setpoint_n).clamp(0.1, 0.5) } else { 0.5 };
+                if f > contact {
                     st.in_contact += 1;
                     st.force_sum += f;
                     st.force_max = st.force_max.max(f);
