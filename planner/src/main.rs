@@ -1,6 +1,9 @@
-//! `planner`: plans jobs into joint trajectories and debugs robot models.
+//! `planner`: plans jobs into joint trajectories, learns process parameters and debugs
+//! robot models.
 //!
-//! With no arguments it runs the embedded default job (the bi-manual sanding cell).
+//! With no arguments it runs the main job: learning the sanding parameters on the
+//! simulated bi-manual cell (`learn --closed-loop sanding`), with an executor started as a
+//! separate process. `planner run` plans and executes the embedded default raster job.
 
 use std::io::Read;
 use std::process::ExitCode;
@@ -18,7 +21,12 @@ use shared::ik::IkSettings;
 use shared::kinematics::RobotModel;
 
 #[derive(Parser)]
-#[command(name = "planner", version, about = "Plans joint trajectories for the finishing cell and debugs robot models.", long_about = None)]
+#[command(
+    name = "planner",
+    version,
+    about = "Plans joint trajectories for the finishing cell, learns its process parameters and debugs robot models. With no command: learn the sanding parameters on the simulated cell (the main job).",
+    long_about = None
+)]
 struct Args {
     #[command(subcommand)]
     command: Option<Command>,
@@ -268,16 +276,30 @@ fn stdin() -> Result<String, CliError> {
     Ok(s)
 }
 
+/// Trials of the main job (the target: within 1 % of the best in ≤ 40).
+const MAIN_JOB_TRIALS: usize = 50;
+/// Simulated time per wall time of the main job's executor.
+const MAIN_JOB_SPEEDUP: f64 = 30.0;
+
 fn run(args: Args) -> Result<(), CliError> {
-    let default_run = Command::Run {
-        job: None,
-        out: None,
-        quiet: false,
-        plan_only: false,
-        no_spawn: false,
-        link: LinkArgs { namespace: None, ipc_config: None, executor_timeout: 15.0, await_measurement: 0.0 },
+    let Some(command) = args.command else {
+        // The main job: learn the sanding parameters on the simulated cell, both daemons as
+        // separate processes, and report.
+        let link = LinkArgs { namespace: None, ipc_config: None, executor_timeout: 15.0, await_measurement: 0.0 };
+        return closed_loop(
+            "sanding",
+            MAIN_JOB_TRIALS,
+            0,
+            MAIN_JOB_SPEEDUP,
+            None,
+            false,
+            "out/learn",
+            false,
+            &link,
+            planner::learn::Settings::default(),
+        );
     };
-    match args.command.unwrap_or(default_run) {
+    match command {
         Command::Kin { chain, joints } => {
             let chain = chain.load()?;
             if joints {
@@ -466,6 +488,7 @@ fn closed_loop(
     use planner::learn::learner::{self, Event};
     use planner::learn::process::{Process, ProcessProblem};
     use planner::learn::store::Store;
+    let started = std::time::Instant::now();
     let interrupted = interrupt_flag()?;
     let kind =
         Process::from_name(process).ok_or_else(|| CliError(format!("--closed-loop: unknown process `{process}` (sanding)")))?;
@@ -561,6 +584,19 @@ fn closed_loop(
     });
     let report_path = out_dir.join(format!("closed-loop-{process}.json"));
     write_json(&report_path, &report)?;
+    let title = format!("Learning {process} parameters on the cell: {} trials", learner.experiments().len());
+    let svg_path = out_dir.join(format!("closed-loop-{process}.svg"));
+    cli::write_atomic(&svg_path, &planner::learn::report::convergence_svg(learner.experiments(), &title))?;
+    let md_path = out_dir.join(format!("closed-loop-{process}.md"));
+    cli::write_atomic(
+        &md_path,
+        &planner::learn::report::sanding_markdown(
+            &problem,
+            learner.experiments(),
+            &reason.label(),
+            started.elapsed().as_secs_f64(),
+        ),
+    )?;
     match &best {
         Some(b) => println!(
             "learned {process}: best f = {:.4} at v {:.4}, f_n {:.2} N, k_z {:.0} N/m, k_xy {:.0} N/m (trial {} of {}); {}",
@@ -575,7 +611,7 @@ fn closed_loop(
         ),
         None => println!("learned {process}: no feasible trial in {} ({})", learner.experiments().len(), reason.label()),
     }
-    println!("wrote {} and {}", report_path.display(), store_path.display());
+    println!("wrote {}, {}, {} and {}", md_path.display(), svg_path.display(), report_path.display(), store_path.display());
     Ok(())
 }
 

@@ -1,7 +1,8 @@
-//! The main job end to end: `planner run` (no job argument: the embedded default) writes a
-//! trajectory; it is checked here with independent kinematics (the `k` crate), an independent
-//! B-spline evaluation and the raster geometry recomputed from the job's numbers; then
-//! `executor dry-run` accepts it and rejects a corrupted copy.
+//! The main job end to end: `planner` with no arguments learns the sanding parameters on
+//! the simulated cell; `planner run` (no job argument: the embedded default raster job)
+//! writes a trajectory, checked here with independent kinematics (the `k` crate), an
+//! independent B-spline evaluation and the raster geometry recomputed from the job's
+//! numbers; `executor dry-run` accepts it and rejects a corrupted copy.
 
 use cell_tests::{bin, eval_joint, repo_file, run, temp_dir};
 use k::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -158,10 +159,10 @@ fn default_job_plans_a_trajectory_that_keeps_the_tool_on_the_raster() {
 /// starts an executor as a separate process, runs approach, raster in contact and retreat
 /// over iceoryx2, and reports what the executor measured.
 #[test]
-fn planner_runs_the_whole_cell_with_no_arguments_from_any_directory() {
+fn planner_run_executes_the_default_raster_job_from_any_directory() {
     let _l = cell_tests::daemon_lock();
     let dir = temp_dir("no-args");
-    let out = std::process::Command::new(bin("planner")).current_dir(&dir).output().unwrap();
+    let out = std::process::Command::new(bin("planner")).arg("run").current_dir(&dir).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(dir.join("out/trajectory.json").exists());
@@ -216,8 +217,9 @@ fn bad_job_files_name_the_field() {
     assert!(err.contains("members[0].home[1]") && err.contains("iiwa_joint_2"), "{err}");
 }
 
-/// Ctrl-C in the middle of the raster: the planner asks its executor to stop, the robot
-/// decelerates under control, and both processes end within seconds.
+/// Ctrl-C in the middle of the main job (learning): the planner asks its executor to stop,
+/// the robot decelerates under control, both processes end within seconds, and the trials
+/// already measured are on disk.
 #[test]
 fn ctrl_c_during_the_main_job_stops_the_robot_and_ends_both_processes() {
     let _l = cell_tests::daemon_lock();
@@ -229,19 +231,71 @@ fn ctrl_c_during_the_main_job_stops_the_robot_and_ends_both_processes() {
         .spawn()
         .unwrap();
     let planner = cell_tests::Daemon::from_child(child);
-    // Planning ~1 s, approach and descent ~1 s: by 5 s it is in contact on the raster.
-    std::thread::sleep(std::time::Duration::from_secs(5));
+    // The first trials (the design's slowest feed: about 4 s each at 30x) are done by 9 s.
+    std::thread::sleep(std::time::Duration::from_secs(9));
     planner.signal(2);
     let t = std::time::Instant::now();
     let out = planner.wait();
     assert!(t.elapsed() < std::time::Duration::from_secs(8), "took {:?} to end", t.elapsed());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "an interrupted job is not a success: {err}");
-    assert!(err.contains("raster started"), "interrupted too early to test anything: {err}");
+    assert!(err.contains("trial 1000 measured"), "interrupted too early to test anything: {err}");
     let stop = err.find("stopping: a stop was requested").unwrap_or_else(|| panic!("no controlled stop: {err}"));
-    assert!(err[stop..].contains("executor: stopped cleanly") && err.contains("planner: interrupted"), "{err}");
+    assert!(err[stop..].contains("executor: stopped cleanly") && err.contains("interrupted"), "{err}");
+    // Every measured trial is kept.
+    let store = std::fs::read_to_string(dir.join("out/learn/closed-loop-sanding.experiments.jsonl")).unwrap();
+    let kept = store.lines().filter(|l| l.contains("\"kind\":\"experiment\"")).count();
+    let measured = err.matches(" measured: ").count();
+    assert!(kept >= 1 && kept + 1 >= measured, "{kept} trials kept, {measured} measured");
     // Nothing of this cell's executor is left running: a new one starts on the same cell.
     let again = cell_tests::Daemon::executor("bimanual-sanding", &["--run-for", "1"]);
     let o = again.wait();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// The main job with no arguments: the learner's trials run on the simulated cell (the
+/// executor a separate process, the process physics on a fresh patch per trial), and the
+/// report, plot and trial file come out; run again, it resumes from the file.
+#[test]
+fn the_main_job_learns_sanding_on_the_cell_and_resumes() {
+    let _l = cell_tests::daemon_lock();
+    let dir = temp_dir("main-learn");
+    let out = std::process::Command::new(bin("planner")).current_dir(&dir).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("starting an executor") && err.contains("trial 1000 measured") && err.contains("executor: stopped cleanly"),
+        "{err}"
+    );
+    let learn = dir.join("out/learn");
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(learn.join("closed-loop-sanding.json")).unwrap()).unwrap();
+    let n = report["experiments"].as_u64().unwrap() as usize;
+    assert!((17..=50).contains(&n), "{report}");
+    // The best is feasible by its own measurement, and is the best feasible trial.
+    let stored: Vec<Value> = std::fs::read_to_string(learn.join("closed-loop-sanding.experiments.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .filter(|v| v["kind"] == "experiment")
+        .collect();
+    assert_eq!(stored.len(), n);
+    let feasible: Vec<&Value> =
+        stored.iter().filter(|e| e["g"].as_array().unwrap().iter().all(|g| g.as_f64().unwrap() >= 0.0)).collect();
+    let best_f = feasible.iter().map(|e| e["f"].as_f64().unwrap()).fold(f64::INFINITY, f64::min);
+    assert!(best_f.is_finite(), "no feasible trial: {report}");
+    assert_eq!(report["best"]["f"].as_f64().unwrap(), best_f);
+    // Report, plot: every trial is a dot, the parameters found are named.
+    let md = std::fs::read_to_string(learn.join("closed-loop-sanding.md")).unwrap();
+    assert!(md.contains("**Found**") && md.matches("\n| ").count() >= n, "{md}");
+    let svg = std::fs::read_to_string(learn.join("closed-loop-sanding.svg")).unwrap();
+    assert_eq!(svg.matches("<circle").count(), n + 2, "one dot per trial plus the legend's two");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("learned sanding: best f ="));
+    // Again: nothing is run twice.
+    let again = std::process::Command::new(bin("planner")).current_dir(&dir).output().unwrap();
+    let err2 = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{err2}");
+    assert!(err2.contains(&format!("resuming from {n} trials")), "{err2}");
+    assert!(!err2.contains(" measured: "), "a resumed run repeats no trial: {err2}");
+    let report2: Value = serde_json::from_str(&std::fs::read_to_string(learn.join("closed-loop-sanding.json")).unwrap()).unwrap();
+    assert_eq!(report2["best"], report["best"]);
 }

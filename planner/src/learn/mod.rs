@@ -30,6 +30,7 @@ pub mod gp;
 pub mod learner;
 pub mod problems;
 pub mod process;
+pub mod report;
 pub mod select;
 pub mod store;
 
