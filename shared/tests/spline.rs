@@ -14,6 +14,9 @@ fn knots_strategy() -> impl Strategy<Value = (usize, Vec<f64>)> {
         (Just(p), prop::collection::vec(0.01f64..0.99, inner), prop::collection::vec(0usize..3, inner)).prop_map(
             |(p, mut u, reps)| {
                 u.sort_by(|a, b| a.partial_cmp(b).unwrap());
+                // Equal draws (proptest favours the range's ends) would stack multiplicities
+                // beyond p: keep each value once, its repeats come from `reps`.
+                u.dedup();
                 let mut k = vec![0.0; p + 1];
                 for (i, v) in u.iter().enumerate() {
                     for _ in 0..=(reps[i].min(p - 1)) {
