@@ -16,7 +16,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 use shared::ik::{EnsembleIk, IkSettings, OrientationMatch, PoseTarget, PositionMatch, RelativeTarget};
 use shared::msg::{
-    ExecutorEvent, Feedback, Mode, ProcessParams, RobotState, StartPolicy, TrajectoryFile, event_kind, params_mode,
+    ExecutorEvent, Feedback, Mode, ProcessParams, RobotState, StartPolicy, TrajectoryFile, event_code, event_kind, params_mode,
 };
 use shared::spline::{BSpline, TimeProfile, TimeScaling, min_duration};
 
@@ -219,6 +219,9 @@ pub fn execute(
     let contact = job.config.process.params();
 
     let mut raster_feedback: Option<Feedback>;
+    // Trajectories of an abandoned attempt: their late events are ignored.
+    let mut stale: Vec<u64> = Vec::new();
+    let mut start_retries = 0;
     'session: loop {
         // Wait for an executor and its state.
         let mut deadline = Instant::now() + Duration::from_secs_f64(opts.executor_timeout_s);
@@ -311,6 +314,22 @@ pub fn execute(
                 if ev.kind == event_kind::OFFLINE {
                     say("the executor shut down; waiting for one to come back");
                     report.reconnects += 1;
+                    continue 'session;
+                }
+                if stale.contains(&ev.header.trajectory_id) {
+                    continue;
+                }
+                // The robot crept between the state the approach was planned from and its
+                // arrival (it settles after a stop): plan the approach again from where it is.
+                if ev.kind == event_kind::REJECTED
+                    && ev.code == event_code::START_MISMATCH
+                    && ev.header.trajectory_id == ids[0]
+                    && start_retries < 3
+                {
+                    start_retries += 1;
+                    say("the robot moved since its state was read; planning the approach again");
+                    stale.extend(ids.iter().copied().filter(|&i| i != 0));
+                    std::thread::sleep(Duration::from_millis(200));
                     continue 'session;
                 }
                 handle_event(ev, &names)?;
