@@ -848,7 +848,8 @@ pub struct SuiteOptions {
     pub quick: bool,
 }
 
-fn machine() -> String {
+/// The CPU model, CPU count and kernel, for benchmark reports.
+pub fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {

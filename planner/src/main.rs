@@ -432,13 +432,8 @@ fn interrupt_flag() -> Result<Arc<AtomicBool>, CliError> {
     Ok(flag)
 }
 
-/// Starts the executor daemon as a child process of this binary, tied to our lifetime
-/// through its standard input.
-fn spawn_executor(job: &Job, namespace: &str, link: &LinkArgs) -> Result<std::process::Child, CliError> {
-    spawn_executor_with(job, namespace, link, &[])
-}
-
-/// [`spawn_executor`] with extra executor arguments.
+/// Starts the executor daemon as a child process of this binary, with `extra` arguments,
+/// tied to our lifetime through its standard input.
 fn spawn_executor_with(job: &Job, namespace: &str, link: &LinkArgs, extra: &[&str]) -> Result<std::process::Child, CliError> {
     let exe = std::env::current_exe().map_err(|e| CliError(format!("locate this binary: {e}")))?;
     let mut cmd = std::process::Command::new(exe);
@@ -453,6 +448,42 @@ fn spawn_executor_with(job: &Job, namespace: &str, link: &LinkArgs, extra: &[&st
     }
     cmd.stdin(std::process::Stdio::piped());
     cmd.spawn().map_err(|e| CliError(format!("start the executor: {e}")))
+}
+
+/// The link to the job's cell: to an executor already serving it, or to one started as a
+/// child with `extra` arguments (`how` ends the start message), or — with `no_spawn` —
+/// waiting for one (`note` ends the message about a running one).
+fn connect_executor(
+    job: &Job,
+    link_args: &LinkArgs,
+    no_spawn: bool,
+    quiet: bool,
+    extra: &[&str],
+    how: &str,
+    note: &str,
+) -> Result<(Link, Option<std::process::Child>), CliError> {
+    let namespace = link_args.namespace.clone().unwrap_or_else(|| job.cell.config.name.clone());
+    let ipc = link_args.ipc()?;
+    let link = Link::connect(&ipc, &namespace, "planner").map_err(|e| CliError(e.to_string()))?;
+    let t0 = std::time::Instant::now();
+    while link.executors() == 0 && t0.elapsed() < std::time::Duration::from_millis(300) {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let mut child = None;
+    if link.executors() == 0 {
+        if no_spawn {
+            let hint: Vec<&str> = std::iter::once("executor").chain(extra.iter().copied()).collect();
+            eprintln!("waiting for an executor on cell/{namespace}/* (start one with `{}`)", hint.join(" "));
+        } else {
+            if !quiet {
+                eprintln!("starting an executor for cell/{namespace}/* (separate process{how})");
+            }
+            child = Some(spawn_executor_with(job, &namespace, link_args, extra)?);
+        }
+    } else if !quiet {
+        eprintln!("using the executor running on cell/{namespace}/*{note}");
+    }
+    Ok((link, child))
 }
 
 /// Asks a spawned executor to stop (closing its stdin) and waits up to 5 s, then kills it.
@@ -504,29 +535,17 @@ fn closed_loop(
     if resumed > 0 {
         eprintln!("learn: resuming from {resumed} trials in {}", store_path.display());
     }
-    let namespace = link_args.namespace.clone().unwrap_or_else(|| job.cell.config.name.clone());
-    let ipc = link_args.ipc()?;
-    let mut link = Link::connect(&ipc, &namespace, "planner").map_err(|e| CliError(e.to_string()))?;
-    let t0 = std::time::Instant::now();
-    while link.executors() == 0 && t0.elapsed() < std::time::Duration::from_millis(300) {
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
-    let mut child = None;
-    if link.executors() == 0 {
-        if no_spawn {
-            eprintln!("waiting for an executor on cell/{namespace}/* (start one with `executor --sim-process {process}`)");
-        } else {
-            let k = format!("{speedup}");
-            eprintln!(
-                "starting an executor for cell/{namespace}/* (separate process, simulated {process}, {speedup}x real time)"
-            );
-            child = Some(spawn_executor_with(&job, &namespace, link_args, &["--sim-process", process, "--sim-speedup", &k])?);
-        }
-    } else {
-        eprintln!(
-            "using the executor running on cell/{namespace}/* (it must measure the trials: --sim-process {process} on a simulator)"
-        );
-    }
+    let k = format!("{speedup}");
+    let extra = ["--sim-process", process, "--sim-speedup", &k];
+    let (mut link, child) = connect_executor(
+        &job,
+        link_args,
+        no_spawn,
+        false,
+        &extra,
+        &format!(", simulated {process}, {speedup}x real time"),
+        &format!(" (it must measure the trials: --sim-process {process} on a simulator)"),
+    )?;
     let opts = ExecOptions { executor_timeout_s: link_args.executor_timeout, progress: false, await_measurement_s: 10.0 };
     let flag = Arc::clone(&interrupted);
     let is_interrupted = move || flag.load(Ordering::Relaxed);
@@ -661,27 +680,7 @@ fn run_job(
         return Ok(());
     }
 
-    let namespace = link_args.namespace.clone().unwrap_or_else(|| job.cell.config.name.clone());
-    let ipc = link_args.ipc()?;
-    let mut link = Link::connect(&ipc, &namespace, "planner").map_err(|e| CliError(e.to_string()))?;
-    // Use a running executor if there is one; otherwise start ours.
-    let t0 = std::time::Instant::now();
-    while link.executors() == 0 && t0.elapsed() < std::time::Duration::from_millis(300) {
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
-    let mut child = None;
-    if link.executors() == 0 {
-        if no_spawn {
-            eprintln!("waiting for an executor on cell/{namespace}/* (start one with `executor`)");
-        } else {
-            if !quiet {
-                eprintln!("starting an executor for cell/{namespace}/* (separate process)");
-            }
-            child = Some(spawn_executor(&job, &namespace, link_args)?);
-        }
-    } else if !quiet {
-        eprintln!("using the executor running on cell/{namespace}/*");
-    }
+    let (mut link, child) = connect_executor(&job, link_args, no_spawn, quiet, &[], "", "")?;
     let opts = ExecOptions {
         executor_timeout_s: link_args.executor_timeout,
         progress: !quiet,
@@ -690,20 +689,8 @@ fn run_job(
     let flag = Arc::clone(&interrupted);
     let result = execute(&job, &planned.trajectory, &mut link, opts, &move || flag.load(Ordering::Relaxed));
     drop(link);
-    if let Some(mut c) = child {
-        // Closing its stdin asks the executor to stop cleanly.
-        drop(c.stdin.take());
-        let t = std::time::Instant::now();
-        while t.elapsed() < std::time::Duration::from_secs(5) {
-            if let Ok(Some(_)) = c.try_wait() {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        }
-        if let Ok(None) = c.try_wait() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
+    if let Some(c) = child {
+        stop_child(c);
     }
     let r = result.map_err(|e| CliError(e.to_string()))?;
     let exec_path = dir.join("execution.json");

@@ -300,62 +300,61 @@ impl SimDriver {
         else {
             return;
         };
-        if let Some(pr) = self.process.as_mut()
-            && let Some((_, _, patch)) = pr.current.as_mut()
-        {
-            // Over the patch, its physics (in the nominal part frame: the patch models its
-            // own registration error).
-            let pn = rel.translation.vector;
-            let mut vn = Vector3::zeros();
-            for j in 0..n {
-                vn += Vector3::new(self.jac[j][0], self.jac[j][1], self.jac[j][2]) * self.qd[j];
-            }
-            let local = [pn.x - pr.origin_xy_m[0], pn.y - pr.origin_xy_m[1], pn.z];
-            let b = patch.bounds_m();
-            if local[0] >= b[0][0] && local[0] <= b[0][1] && local[1] >= b[1][0] && local[1] <= b[1][1] {
-                let f = patch.step(dt, &ToolState { pos_m: local, vel_mps: [vn.x, vn.y, vn.z] }, pr.rpm);
-                let f_nom = Vector3::new(f.tangential_n[0], f.tangential_n[1], f.normal_n);
-                for j in 0..n {
-                    tau_ext[j] = self.jac[j][0] * f_nom.x + self.jac[j][1] * f_nom.y + self.jac[j][2] * f_nom.z;
-                }
-                let f_tool = rel.rotation.inverse() * f_nom;
-                self.wrench_true = [f_tool.x, f_tool.y, f_tool.z, 0.0, 0.0, 0.0];
-                self.contact = ContactState {
-                    touching: f.normal_n > 0.0,
-                    depth_m: (-pn.z).max(0.0),
-                    normal_force_n: f.normal_n,
-                    tcp_in_part: [pn.x, pn.y, pn.z],
-                };
-                return;
-            }
-        }
-        // Into the true part frame (a constant rotation and offset of the nominal one).
-        let p = self.registration_inv * nalgebra::Point3::from(rel.translation.vector);
-        let r = self.registration_inv.rotation;
-        let mut v = Vector3::zeros();
+        // Tool velocity in the nominal part axes (where the Jacobian is expressed).
+        let mut v_nom = Vector3::zeros();
         for j in 0..n {
-            v += Vector3::new(self.jac[j][0], self.jac[j][1], self.jac[j][2]) * self.qd[j];
+            v_nom += Vector3::new(self.jac[j][0], self.jac[j][1], self.jac[j][2]) * self.qd[j];
         }
-        let v = r * v;
-        self.contact.tcp_in_part = [p.x, p.y, p.z];
-        let inside = p.x.abs() <= c.half_extent_m[0] && p.y.abs() <= c.half_extent_m[1];
-        let depth = -p.z;
-        if !inside || depth <= 0.0 {
-            return;
-        }
-        let fn_ = (c.stiffness_n_per_m * depth - c.damping_n_s_per_m * v.z).max(0.0);
-        let vt = Vector3::new(v.x, v.y, 0.0);
-        let ft = -vt * (c.friction * fn_ / (vt.norm() + 1e-3));
-        let f_true = Vector3::new(ft.x, ft.y, fn_);
-        // Back into the nominal part axes, where the Jacobian is expressed.
-        let f_nom = r.inverse() * f_true;
+        let pn = rel.translation.vector;
+        let f_nom = match self.patch_contact(dt, &pn, &v_nom) {
+            Some(f) => f,
+            None => {
+                // The plane, in the true part frame (a constant rotation and offset of the
+                // nominal one).
+                let p = self.registration_inv * nalgebra::Point3::from(pn);
+                let r = self.registration_inv.rotation;
+                let v = r * v_nom;
+                self.contact.tcp_in_part = [p.x, p.y, p.z];
+                let inside = p.x.abs() <= c.half_extent_m[0] && p.y.abs() <= c.half_extent_m[1];
+                let depth = -p.z;
+                if !inside || depth <= 0.0 {
+                    return;
+                }
+                let fn_ = (c.stiffness_n_per_m * depth - c.damping_n_s_per_m * v.z).max(0.0);
+                let vt = Vector3::new(v.x, v.y, 0.0);
+                let ft = -vt * (c.friction * fn_ / (vt.norm() + 1e-3));
+                self.contact = ContactState { touching: true, depth_m: depth, normal_force_n: fn_, tcp_in_part: [p.x, p.y, p.z] };
+                // Back into the nominal part axes.
+                r.inverse() * Vector3::new(ft.x, ft.y, fn_)
+            }
+        };
         for j in 0..n {
             tau_ext[j] = self.jac[j][0] * f_nom.x + self.jac[j][1] * f_nom.y + self.jac[j][2] * f_nom.z;
         }
         // The sensor reads the force in the tool frame.
         let f_tool = rel.rotation.inverse() * f_nom;
         self.wrench_true = [f_tool.x, f_tool.y, f_tool.z, 0.0, 0.0, 0.0];
-        self.contact = ContactState { touching: true, depth_m: depth, normal_force_n: fn_, tcp_in_part: [p.x, p.y, p.z] };
+    }
+
+    /// The force of a running trial's patch on the tool (nominal part axes) when the tool is
+    /// over it, and the contact state; `None` elsewhere or without a trial. The patch models
+    /// its own registration error, so positions are in the nominal part frame.
+    fn patch_contact(&mut self, dt: f64, pn: &Vector3<f64>, v_nom: &Vector3<f64>) -> Option<Vector3<f64>> {
+        let pr = self.process.as_mut()?;
+        let (_, _, patch) = pr.current.as_mut()?;
+        let local = [pn.x - pr.origin_xy_m[0], pn.y - pr.origin_xy_m[1], pn.z];
+        let b = patch.bounds_m();
+        if !(local[0] >= b[0][0] && local[0] <= b[0][1] && local[1] >= b[1][0] && local[1] <= b[1][1]) {
+            return None;
+        }
+        let f = patch.step(dt, &ToolState { pos_m: local, vel_mps: [v_nom.x, v_nom.y, v_nom.z] }, pr.rpm);
+        self.contact = ContactState {
+            touching: f.normal_n > 0.0,
+            depth_m: (-pn.z).max(0.0),
+            normal_force_n: f.normal_n,
+            tcp_in_part: [pn.x, pn.y, pn.z],
+        };
+        Some(Vector3::new(f.tangential_n[0], f.tangential_n[1], f.normal_n))
     }
 
     fn step(&mut self, dt: f64) {

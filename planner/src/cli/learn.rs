@@ -37,7 +37,7 @@ pub fn run_bench(
     if seeds == 0 {
         return Err(CliError("--seeds must be at least 1".into()));
     }
-    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let threads = threads.unwrap_or_else(crate::learn::cores);
     let report =
         bench::run_bench(problems, seeds, threads, settings, &|line| eprintln!("{line}")).map_err(|e| CliError(e.to_string()))?;
     let json = serde_json::to_string_pretty(&report).map_err(|e| CliError(e.to_string()))?;
@@ -63,7 +63,7 @@ pub fn sim_process(
         return Err(CliError("--grid-levels must be at least 2".into()));
     }
     let problem = ProcessProblem::of(p);
-    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let threads = threads.unwrap_or_else(crate::learn::cores);
     let t0 = std::time::Instant::now();
     eprintln!("learn: dense grid, {levels}^{} trials of {name} ...", problem.lower.len());
     let grid = process::dense_grid(&problem, levels, threads, &|k, n| eprintln!("learn: grid {k}/{n}"))
@@ -77,38 +77,22 @@ pub fn sim_process(
         "learn: grid best f = {:.5} at {:?} ({} of {} feasible, {grid_s:.0} s); target f <= {target:.5}",
         grid.f, grid.point, grid.feasible, grid.trials
     );
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results = std::sync::Mutex::new(Vec::new());
-    std::thread::scope(|s| {
-        for _ in 0..threads.max(1) {
-            s.spawn(|| {
-                loop {
-                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    if k >= seeds {
-                        break;
-                    }
-                    let r = process::learn_on_sim(&problem, budget, k as u64, target, settings);
-                    if let Ok(run) = &r {
-                        eprintln!(
-                            "learn: seed {k}: {} trials, target {}, best f = {:.5} at trial {:?}",
-                            run.trials,
-                            run.to_target.map_or("missed".to_string(), |t| format!("at trial {t}")),
-                            run.best_f,
-                            run.best_at
-                        );
-                    }
-                    results.lock().unwrap_or_else(|e| e.into_inner()).push(r);
-                }
-            });
+    let runs: Vec<process::ProcessRun> = crate::learn::par_map(seeds, threads, |k| {
+        let r = process::learn_on_sim(&problem, budget, k as u64, target, settings);
+        if let Ok(run) = &r {
+            eprintln!(
+                "learn: seed {k}: {} trials, target {}, best f = {:.5} at trial {:?}",
+                run.trials,
+                run.to_target.map_or("missed".to_string(), |t| format!("at trial {t}")),
+                run.best_f,
+                run.best_at
+            );
         }
-    });
-    let mut runs: Vec<process::ProcessRun> = results
-        .into_inner()
-        .unwrap_or_else(|e| e.into_inner())
-        .into_iter()
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| CliError(e.to_string()))?;
-    runs.sort_by_key(|r| r.seed);
+        r
+    })
+    .into_iter()
+    .collect::<Result<_, _>>()
+    .map_err(|e| CliError(e.to_string()))?;
     let to_target: Vec<f64> = runs.iter().map(|r| r.to_target.map_or(f64::INFINITY, |k| k as f64)).collect();
     let q = bench::quartiles(&to_target);
     let reached = runs.iter().filter(|r| r.to_target.is_some()).count();
@@ -117,7 +101,7 @@ pub fn sim_process(
         "# Learner on simulated {name}\n\n{}, {threads} threads. Dense grid: {levels} levels per axis, {} trials ({} feasible), best f = {:.5} at {:?} ({grid_s:.0} s).\n\
          Target: a feasible trial with f ≤ {target:.5} (1 % of the grid's best). Budget {budget} trials per seed.\n\n\
          Trials to target: median {} (IQR {}–{}), {reached}/{} seeds.\n\n| seed | trials | to target | best f | best at | best point | stop |\n|---|---|---|---|---|---|---|\n",
-        bench::machine(),
+        executor::latency::machine(),
         grid.trials,
         grid.feasible,
         grid.f,

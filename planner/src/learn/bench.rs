@@ -19,7 +19,6 @@
 //! Owns: running and scoring. Problems are [`super::problems`]'s, the method
 //! [`super::learner`]'s.
 
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -316,7 +315,7 @@ pub struct BenchReport {
     pub threads: usize,
     /// Wall time, s.
     pub wall_s: f64,
-    /// The machine (from /proc/cpuinfo).
+    /// The machine (`executor::latency::machine`).
     pub machine: String,
     /// Per problem.
     pub problems: Vec<ProblemReport>,
@@ -360,40 +359,29 @@ pub fn run_bench(
     jobs.sort_by_key(|&(p, m, _)| {
         (m != Method::Learner, std::cmp::Reverse(selected[p].budget() * selected[p].n_constraints * selected[p].dim))
     });
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<JobResult>> = Mutex::new(Vec::new());
     let done = AtomicUsize::new(0);
-    let threads = threads.max(1);
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| {
-                loop {
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(p, m, s)) = jobs.get(k) else { break };
-                    let r = run_one(&selected[p], m, s, settings);
-                    let n = done.fetch_add(1, Ordering::Relaxed) + 1;
-                    if m == Method::Learner {
-                        let line = match &r {
-                            Ok(run) => format!(
-                                "[{n}/{}] {} {} seed {s}: {} after {} experiments, best {:.6e} ({:.1} s)",
-                                jobs.len(),
-                                selected[p].name,
-                                m.name(),
-                                run.to_target.map(|k| format!("target at {k}")).unwrap_or_else(|| "target missed".into()),
-                                run.experiments,
-                                run.best,
-                                run.wall_s
-                            ),
-                            Err(e) => format!("[{n}/{}] {} {} seed {s}: error: {e}", jobs.len(), selected[p].name, m.name()),
-                        };
-                        progress(&line);
-                    }
-                    results.lock().unwrap_or_else(|e| e.into_inner()).push((p, m, r));
-                }
-            });
+    let mut results: Vec<JobResult> = super::par_map(jobs.len(), threads, |k| {
+        let (p, m, s) = jobs[k];
+        let r = run_one(&selected[p], m, s, settings);
+        let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+        if m == Method::Learner {
+            let line = match &r {
+                Ok(run) => format!(
+                    "[{n}/{}] {} {} seed {s}: {} after {} experiments, best {:.6e} ({:.1} s)",
+                    jobs.len(),
+                    selected[p].name,
+                    m.name(),
+                    run.to_target.map(|k| format!("target at {k}")).unwrap_or_else(|| "target missed".into()),
+                    run.experiments,
+                    run.best,
+                    run.wall_s
+                ),
+                Err(e) => format!("[{n}/{}] {} {} seed {s}: error: {e}", jobs.len(), selected[p].name, m.name()),
+            };
+            progress(&line);
         }
+        (p, m, r)
     });
-    let mut results = results.into_inner().unwrap_or_else(|e| e.into_inner());
     results.sort_by_key(|(p, m, r)| (*p, Method::ALL.iter().position(|x| x == m), r.as_ref().map(|r| r.seed).unwrap_or(0)));
     let mut reports = Vec::new();
     for (p, prob) in selected.iter().enumerate() {
@@ -440,20 +428,13 @@ pub fn run_bench(
             ratio_is_lower_bound: lower,
         });
     }
-    Ok(BenchReport { seeds, threads, wall_s: t0.elapsed().as_secs_f64(), machine: machine(), problems: reports })
-}
-
-/// CPU model and count, for the report.
-pub fn machine() -> String {
-    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-    let model = info
-        .lines()
-        .find(|l| l.starts_with("model name"))
-        .and_then(|l| l.split(':').nth(1))
-        .map(|s| s.trim().to_string())
-        .unwrap_or_else(|| "unknown CPU".into());
-    let n = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    format!("{n} × {model}")
+    Ok(BenchReport {
+        seeds,
+        threads,
+        wall_s: t0.elapsed().as_secs_f64(),
+        machine: executor::latency::machine(),
+        problems: reports,
+    })
 }
 
 fn num(v: f64) -> String {

@@ -24,8 +24,6 @@ use crate::execute::{ExecOptions, TrialMeasurement, execute};
 use crate::job::{Job, plan_raster};
 use crate::link::Link;
 
-/// Feed per unit of relative speed (m/s): PROCESS_MODEL.md §5.1's V_ref.
-pub const V_REF_MPS: f64 = 0.25;
 /// Stroke length over the patch (m): x from 3 to 21 mm of the 24 mm patch.
 pub const STROKE_M: f64 = 0.018;
 /// Strokes per trial (three with each grit in the model's schedule).
@@ -34,8 +32,6 @@ pub const STROKES: usize = 6;
 pub const STROKE_SPREAD_M: f64 = 0.01;
 /// First trial id (the ids of a run are consecutive from here).
 pub const FIRST_TRIAL: u64 = 1000;
-/// Burn temperature of the simulated part (°C), for the continuous burn margin.
-pub const BURN_C: f64 = 110.0;
 
 /// One trial as run.
 #[derive(Debug, Clone, Serialize)]
@@ -56,11 +52,9 @@ pub struct TrialRecord {
     pub g: Vec<f64>,
 }
 
-/// Sanding constraints from a measurement: g₁ = (Ra_th − Ra)/Ra_th, g₂ = (T_burn −
-/// T_peak)/T_burn (negative, at least −1e-3, when the cell reports a burn).
+/// Sanding constraints from a cell measurement ([`super::process::sanding_constraints`]).
 pub fn sanding_constraints(threshold_m: f64, m: &TrialMeasurement) -> Vec<f64> {
-    let burn = (BURN_C - m.peak_temperature_c) / BURN_C;
-    vec![(threshold_m - m.ra_after_m) / threshold_m, if m.burnt { burn.min(-1e-3) } else { burn }]
+    super::process::sanding_constraints(threshold_m, m.ra_after_m, m.peak_temperature_c, m.burnt)
 }
 
 /// Trials on the cell behind `link`.
@@ -109,7 +103,7 @@ impl<'a> CellOracle<'a> {
         c.raster.passes = STROKES;
         c.raster.step_m = 0.0005;
         c.raster.standoff_m = 0.0;
-        c.timing.tool_speed_mps = x[0] * V_REF_MPS;
+        c.timing.tool_speed_mps = x[0] * super::process::v_ref_mps();
         c.process.normal_force_n = x[1];
         c.process.stiffness_n_per_m = [x[3], x[3], x[2]];
         c.process.tool_rpm = 6000.0;

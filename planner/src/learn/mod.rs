@@ -142,6 +142,36 @@ impl fmt::Display for LearnError {
 
 impl core::error::Error for LearnError {}
 
+/// `f(0) … f(n−1)` on `threads` worker threads taking the next index as they finish (the
+/// benchmarks' runs, the dense grids' trials); results in index order.
+pub fn par_map<T: Send>(n: usize, threads: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let next = AtomicUsize::new(0);
+    let out: std::sync::Mutex<Vec<(usize, T)>> = std::sync::Mutex::new(Vec::with_capacity(n));
+    std::thread::scope(|s| {
+        for _ in 0..threads.clamp(1, n.max(1)) {
+            s.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    if k >= n {
+                        break;
+                    }
+                    let r = f(k);
+                    out.lock().unwrap_or_else(|e| e.into_inner()).push((k, r));
+                }
+            });
+        }
+    });
+    let mut v = out.into_inner().unwrap_or_else(|e| e.into_inner());
+    v.sort_by_key(|(k, _)| *k);
+    v.into_iter().map(|(_, r)| r).collect()
+}
+
+/// All cores of this machine (at least 1).
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
+
 impl From<gp::GpError> for LearnError {
     fn from(e: gp::GpError) -> Self {
         LearnError::Gp(e)

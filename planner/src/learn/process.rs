@@ -17,9 +17,6 @@
 //!
 //! Owns: the problem definitions and the grid. The method is [`super::learner`]'s.
 
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use executor::driver::process::{sanding, scrubbing};
 
 use super::learner::{self, Learner, Settings};
@@ -120,12 +117,8 @@ impl ProcessProblem {
                     k_xy_n_per_m: x[3],
                     ..sanding::SandingParams::default()
                 };
-                let o = sanding::run_trial(&cfg, &p, seed).map_err(bad)?;
-                let m = o.measurement;
-                let burn_margin = (cfg.burn_temp_c - m.peak_temp_c) / cfg.burn_temp_c;
-                // A burnt patch is infeasible whatever its peak reading says.
-                let burn = if m.burnt { burn_margin.min(-1e-3) } else { burn_margin };
-                Ok(vec![(self.threshold - m.ra_m) / self.threshold, burn])
+                let m = sanding::run_trial(&cfg, &p, seed).map_err(bad)?.measurement;
+                Ok(sanding_constraints(self.threshold, m.ra_m, m.peak_temp_c, m.burnt))
             }
             Process::Scrubbing => {
                 let cfg = scrubbing::ScrubbingConfig::default();
@@ -150,6 +143,25 @@ impl ProcessProblem {
     pub fn spec(&self, budget: usize, seed: u64) -> Spec {
         Spec { lower: self.lower.clone(), upper: self.upper.clone(), n_constraints: 2, budget, seed }
     }
+}
+
+/// The simulated part's burn temperature (°C).
+pub fn burn_temp_c() -> f64 {
+    sanding::SandingConfig::default().burn_temp_c
+}
+
+/// Feed per unit of relative speed (m/s): the process model's V_ref (PROCESS_MODEL.md §5.1).
+pub fn v_ref_mps() -> f64 {
+    sanding::SandingConfig::default().robot.v_ref_mps
+}
+
+/// The sanding constraints from a measurement: g₁ = (Ra_th − Ra)/Ra_th ≥ 0 and
+/// g₂ = (T_burn − T_peak)/T_burn ≥ 0, the latter at most −1e-3 when the patch burnt (a burn
+/// is infeasible whatever the peak reading says).
+pub fn sanding_constraints(threshold_m: f64, ra_m: f64, peak_temp_c: f64, burnt: bool) -> Vec<f64> {
+    let t = burn_temp_c();
+    let burn = (t - peak_temp_c) / t;
+    vec![(threshold_m - ra_m) / threshold_m, if burnt { burn.min(-1e-3) } else { burn }]
 }
 
 /// Trials of the simulated process; trial k of run `seed` uses patch seed `seed·10⁶ + k`.
@@ -213,45 +225,24 @@ pub fn dense_grid(
             })
             .collect()
     };
-    let next = AtomicUsize::new(0);
-    /// Feasible count, best f, its point, the first error.
-    struct Acc(usize, f64, Option<Vec<f64>>, Option<LearnError>);
-    let best = Mutex::new(Acc(0, f64::INFINITY, None, None));
-    std::thread::scope(|s| {
-        for _ in 0..threads.max(1) {
-            s.spawn(|| {
-                loop {
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    if k >= total {
-                        break;
-                    }
-                    let x = point(k);
-                    let r = problem.trial(&x, 900_000_000 + k as u64);
-                    let mut b = best.lock().unwrap_or_else(|e| e.into_inner());
-                    match r {
-                        Ok(g) if g.iter().all(|v| *v >= 0.0) => {
-                            b.0 += 1;
-                            let f = problem.objective(&x);
-                            if f < b.1 {
-                                b.1 = f;
-                                b.2 = Some(x);
-                            }
-                        }
-                        Ok(_) => {}
-                        Err(e) => b.3 = Some(e),
-                    }
-                    drop(b);
-                    if k.is_multiple_of(200) {
-                        progress(k, total);
-                    }
-                }
-            });
+    // Per grid point: its objective when the trial was feasible.
+    let outcomes = super::par_map(total, threads, |k| {
+        if k.is_multiple_of(200) {
+            progress(k, total);
         }
+        let x = point(k);
+        problem.trial(&x, 900_000_000 + k as u64).map(|g| g.iter().all(|v| *v >= 0.0).then(|| problem.objective(&x)))
     });
-    let Acc(feasible, f, point, err) = best.into_inner().unwrap_or_else(|e| e.into_inner());
-    if let Some(e) = err {
-        return Err(e);
+    let (mut feasible, mut f, mut best) = (0, f64::INFINITY, None);
+    for (k, o) in outcomes.into_iter().enumerate() {
+        if let Some(fk) = o? {
+            feasible += 1;
+            if fk < f {
+                (f, best) = (fk, Some(k));
+            }
+        }
     }
+    let point = best.map(point);
     Ok(GridBest { levels, trials: total, feasible, point, f })
 }
 

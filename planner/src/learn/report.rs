@@ -154,7 +154,7 @@ pub fn convergence_svg(experiments: &[Experiment], title: &str) -> String {
 /// parameters and outcome (Ra and peak temperature recovered from the constraint values:
 /// Ra = Ra_th (1 − g₁), T = T_burn (1 − g₂)).
 pub fn sanding_markdown(problem: &ProcessProblem, experiments: &[Experiment], stop: &str, wall_s: f64) -> String {
-    let burn_c = super::cell::BURN_C;
+    let burn_c = super::process::burn_temp_c();
     let best = experiments.iter().filter(|e| e.feasible).min_by(|a, b| a.f.total_cmp(&b.f));
     let mut s = String::from("# Learning sanding parameters on the cell\n\n");
     s.push_str(&format!(
@@ -173,7 +173,7 @@ pub fn sanding_markdown(problem: &ProcessProblem, experiments: &[Experiment], st
             b.index + 1,
             experiments.len(),
             b.point[0],
-            b.point[0] * super::cell::V_REF_MPS * 1e3,
+            b.point[0] * super::process::v_ref_mps() * 1e3,
             b.point[1],
             b.point[2],
             b.point[3],
