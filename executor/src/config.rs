@@ -121,7 +121,9 @@ pub struct SimSection {
     /// (crate::patches): trials run on a fresh patch each and are measured afterwards.
     pub process: String,
     /// Where the patch frame's origin sits on the part (nominal part frame, x and y, m).
-    pub process_origin_xy_m: [f64; 2],
+    /// Default: the patch centred on the part frame's origin — sanding [−0.012, 0] (its
+    /// frame starts at the strokes' start), scrubbing [0, 0] (its frame is the stain's centre).
+    pub process_origin_xy_m: Option<[f64; 2]>,
     /// Seed of the first patch (the k-th patch gets seed + k).
     pub process_seed: u64,
 }
@@ -140,7 +142,7 @@ impl Default for SimSection {
             registration_rpy: [0.0; 3],
             speedup: 1.0,
             process: "none".into(),
-            process_origin_xy_m: [-0.012, 0.0],
+            process_origin_xy_m: None,
             process_seed: 1,
         }
     }
@@ -246,8 +248,10 @@ impl ExecutorConfig {
             return Err(format!("sim.speedup = {} must be within [1, 100]", self.sim.speedup));
         }
         crate::patches::ProcessKind::from_name(&self.sim.process)?;
-        if self.sim.process_origin_xy_m.iter().any(|v| !v.is_finite()) {
-            return Err(format!("sim.process_origin_xy_m = {:?} must be finite", self.sim.process_origin_xy_m));
+        if let Some(o) = self.sim.process_origin_xy_m
+            && o.iter().any(|v| !v.is_finite())
+        {
+            return Err(format!("sim.process_origin_xy_m = {o:?} must be finite"));
         }
         if self.sim.speedup != 1.0 && self.driver.kind != "sim" {
             return Err(format!(
@@ -301,6 +305,15 @@ impl ExecutorConfig {
     /// The simulated process, if any.
     pub fn sim_process(&self) -> Option<crate::patches::ProcessKind> {
         crate::patches::ProcessKind::from_name(&self.sim.process).ok().flatten()
+    }
+
+    /// Where the process patch's frame sits on the part (`[sim] process_origin_xy_m`, or
+    /// the default that centres the patch on the part frame's origin).
+    pub fn process_origin_xy_m(&self) -> [f64; 2] {
+        self.sim.process_origin_xy_m.unwrap_or(match self.sim_process() {
+            Some(crate::patches::ProcessKind::Scrubbing) => [0.0, 0.0],
+            _ => [-0.012, 0.0],
+        })
     }
 
     /// The simulator's settings.

@@ -82,12 +82,25 @@ fn make_driver(
             let mut sim =
                 SimDriver::new(cell.ensemble.clone(), cell.tool, cell.part, q0, cfg.sim_config()).map_err(|e| e.to_string())?;
             if let Some(link) = patches {
-                sim = sim.with_process(SimProcess::new(link.clone(), cfg.sim.process_origin_xy_m));
+                sim = sim.with_process(SimProcess::new(link.clone(), cfg.process_origin_xy_m()));
             }
             Ok(Box::new(sim))
         }
         k => Err(format!("driver.kind = '{k}' is not a driver of this build")),
     }
+}
+
+/// The controller of `cfg` for `cell`, starting at `q0`, over a driver with `caps` (the
+/// daemon's and [`crate::offline`]'s).
+pub(crate) fn controller_for(cfg: &ExecutorConfig, cell: &Cell, q0: &[f64], caps: crate::driver::Capabilities) -> Controller {
+    let interp = Interpolator::new(
+        q0,
+        cell.ensemble.limits(),
+        StartTolerances { position: cfg.start.position_tolerance, velocity: cfg.start.velocity_tolerance },
+        cfg.start.stop_deceleration,
+    );
+    let law = ImpedanceLaw::new(LawConfig::default(), caps, cell.ensemble.clone(), cell.tool, cell.part);
+    Controller::new(interp, law, Supervisor::new(cfg.safety_config()), q0, MAX_CTRL_PER_JOINT)
 }
 
 /// Runs the daemon until a signal (or `run_for_s`). Errors are start-up problems, with the
@@ -118,14 +131,7 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
     let caps = driver.info().capabilities;
     let joints = driver.info().joints.clone();
     let driver_name = driver.info().name.clone();
-    let interp = Interpolator::new(
-        &q0,
-        cell.ensemble.limits(),
-        StartTolerances { position: cfg.start.position_tolerance, velocity: cfg.start.velocity_tolerance },
-        cfg.start.stop_deceleration,
-    );
-    let law = ImpedanceLaw::new(LawConfig::default(), caps, cell.ensemble.clone(), cell.tool, cell.part);
-    let mut ctrl = Controller::new(interp, law, Supervisor::new(cfg.safety_config()), &q0, MAX_CTRL_PER_JOINT);
+    let mut ctrl = controller_for(&cfg, &cell, &q0, caps);
 
     let inbox = Arc::new(ArrayQueue::<Inbound>::new(16));
     let events = Arc::new(ArrayQueue::<Event>::new(256));

@@ -1,9 +1,10 @@
 //! Process trials on the simulated cell: a fresh patch of the part for every trial, and its
 //! measurement afterwards (chapter 7's experiments, physics in [`crate::driver::process`]).
 //!
-//! While a trial's parameters are in force (impedance mode with a non-zero `trial_id`), the
-//! simulator sands or scrubs a patch of the part; when the parameters go back to free motion
-//! (the retreat), the trial is over. Creating a patch allocates and measuring one filters
+//! A trial starts with impedance parameters of a new, non-zero `trial_id`: from then on the
+//! simulator sands or scrubs a patch of the part wherever the tool touches it. Free-motion
+//! parameters of the same trial lift the tool between strokes (the patch stays, and cools);
+//! parameters of another trial or of none (`trial_id` 0, as `ProcessParams::free()`) end it. Creating a patch allocates and measuring one filters
 //! profiles, so neither runs in the loop: a worker thread keeps [`PatchLink::fresh`] stocked
 //! a few patches ahead, takes finished ones from [`PatchLink::used`], measures them like the
 //! cell's sensor would (profilometer, camera) and hands a [`Feedback`] with
@@ -85,6 +86,21 @@ impl Patch {
                 let c = p.config();
                 let h = 0.5 * c.stain_size_m + c.pad_radius_m;
                 [[-h, h], [-h, h]]
+            }
+        }
+    }
+
+    /// Pass `k` (from 0) of the trial begins, after a lift: sanding fits a new sheet when the
+    /// model's grit schedule changes grit there (`grit_by_pass_um`; P800 for passes 1–3,
+    /// P1200 for 4–6, PROCESS_MODEL.md §5.3). Real-time safe.
+    pub fn begin_pass(&mut self, k: usize) {
+        if let Patch::Sanding(p) = self
+            && k > 0
+        {
+            let g = p.config().grit_by_pass_um;
+            let (now, before) = (g[k.min(g.len() - 1)], g[(k - 1).min(g.len() - 1)]);
+            if now != before {
+                p.new_sheet(now);
             }
         }
     }
@@ -191,4 +207,31 @@ pub fn worker(kind: ProcessKind, seed: u64, link: PatchLink, stop: Arc<AtomicBoo
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_grit_schedule_fits_a_finer_sheet_at_pass_four() {
+        let Patch::Sanding(p) = Patch::new(ProcessKind::Sanding, 1).unwrap() else { panic!() };
+        let c = *p.config();
+        let k0 = p.preston_per_pa();
+        let mut patch = Patch::Sanding(p);
+        for k in 1..3 {
+            patch.begin_pass(k);
+        }
+        let Patch::Sanding(p) = &patch else { panic!() };
+        assert_eq!(p.preston_per_pa(), k0, "passes 2 and 3 keep the P800 sheet");
+        patch.begin_pass(3);
+        let Patch::Sanding(p) = &patch else { panic!() };
+        // K_p ∝ grit × the new sheet's own lognormal factor.
+        let ratio = p.preston_per_pa() / k0 / (c.grit_by_pass_um[3] / c.grit_by_pass_um[0]);
+        assert!(ratio != 1.0 && (0.5..2.0).contains(&ratio), "P1200 from pass 4: {ratio}");
+        // Scrubbing has no schedule; past the last pass nothing changes.
+        let mut s = Patch::new(ProcessKind::Scrubbing, 1).unwrap();
+        s.begin_pass(3);
+        patch.begin_pass(9);
+    }
 }

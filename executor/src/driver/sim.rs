@@ -28,8 +28,11 @@
 //! non-zero `trial_id`) put a fresh patch of the part ([`crate::patches`]) at its place in
 //! the *nominal* part frame; while the tool is over it, the patch's physics (Winkler pad,
 //! removal, heat — or stain and scrubbing) gives the contact force instead of the plane, and
-//! the patch's own registration error replaces the plane's. Free-motion parameters end the
-//! trial and hand the patch back for measurement.
+//! the patch's own registration error replaces the plane's. Parameters of another trial (or
+//! of none, `trial_id` 0) end the trial and hand the patch back for measurement; free-motion
+//! parameters of the same trial only lift the tool between passes (the patch cools), and the
+//! trial's next contact parameters begin the next pass ([`Patch::begin_pass`]: sanding fits
+//! the schedule's new sheet).
 //!
 //! Deterministic: the same seed and the same calls give the same numbers.
 
@@ -151,12 +154,17 @@ pub struct SimProcess {
     rpm: f64,
     /// Trials that found no fresh patch ready (their contact was the plane's).
     pub missed: u64,
+    /// Pass of the running trial (0 for the first; a lift and new contact parameters of the
+    /// same trial start the next).
+    pass: usize,
+    /// The running trial is lifted between passes.
+    lifted: bool,
 }
 
 impl SimProcess {
     /// A process fed by `link`, its patches at `origin_xy_m` of the part frame.
     pub fn new(link: PatchLink, origin_xy_m: [f64; 2]) -> SimProcess {
-        SimProcess { link, origin_xy_m, current: None, rpm: 0.0, missed: 0 }
+        SimProcess { link, origin_xy_m, current: None, rpm: 0.0, missed: 0, pass: 0, lifted: false }
     }
 
     /// The running trial's id, if any.
@@ -467,14 +475,28 @@ impl RobotDriver for SimDriver {
     fn process_params(&mut self, _t: f64, params: &ProcessParams) {
         let Some(pr) = self.process.as_mut() else { return };
         let trial = params.header.trial_id;
-        let in_trial = params.mode == params_mode::IMPEDANCE && trial != 0;
+        let starts = params.mode == params_mode::IMPEDANCE && trial != 0;
         match pr.current.as_ref().map(|c| c.0) {
-            Some(id) if in_trial && id == trial => pr.rpm = params.tool_rpm,
+            // The same trial, in contact or lifted between strokes: the patch stays. Contact
+            // again after a lift is the next pass (the sanding schedule may fit a new sheet).
+            Some(id) if trial != 0 && id == trial => {
+                pr.rpm = params.tool_rpm;
+                if starts && pr.lifted {
+                    pr.pass += 1;
+                    if let Some((_, _, patch)) = pr.current.as_mut() {
+                        patch.begin_pass(pr.pass);
+                    }
+                }
+                pr.lifted = !starts;
+            }
             _ => {
                 pr.finish();
-                if in_trial {
+                if starts {
                     match pr.link.fresh.pop() {
-                        Some((seed, patch)) => pr.current = Some((trial, seed, patch)),
+                        Some((seed, patch)) => {
+                            pr.current = Some((trial, seed, patch));
+                            (pr.pass, pr.lifted) = (0, false);
+                        }
                         None => pr.missed += 1,
                     }
                     pr.rpm = params.tool_rpm;

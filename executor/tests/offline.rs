@@ -1,0 +1,115 @@
+//! The offline cell: the daemon's controller and simulator stepped in line. A trial is
+//! deterministic in its patch seed, measures what the physics did (harder is hotter and
+//! smoother), and bad input is an error naming what is wrong.
+
+mod common;
+
+use common::*;
+use executor::config::ExecutorConfig;
+use executor::offline::{Move, OfflineCell, OfflineError};
+use shared::msg::{ProcessParams, StartPolicy, flags, params_mode};
+
+fn sanding_cfg() -> ExecutorConfig {
+    let mut cfg = ExecutorConfig::default();
+    cfg.sim.process = "sanding".into();
+    cfg
+}
+
+fn contact(force: f64) -> ProcessParams {
+    let mut p = ProcessParams { mode: params_mode::IMPEDANCE, normal_force_n: force, ..ProcessParams::default() };
+    p.stiffness = [800.0, 800.0, 400.0, 100.0, 100.0, 100.0];
+    for i in 0..3 {
+        p.damping[i] = 2.0 * 1.5 * (p.stiffness[i] * 2.0).sqrt();
+    }
+    p.tool_rpm = 6000.0;
+    p.header.trial_id = 3;
+    p
+}
+
+/// One 60 mm stroke over the patch at `force` on patch `seed`, from the stroke's start.
+fn trial(force: f64, seed: u64) -> Result<executor::offline::TrialRun, OfflineError> {
+    let c = cell();
+    let (s, ys) = stroke(&c, -0.03, 0.03, 0.0, &c.home);
+    let q0 = ys[..c.ensemble.dof()].to_vec();
+    let msg = message(&c, &s, &ys, 4.0, 11, StartPolicy::Now);
+    let mut cell = OfflineCell::at(&c, &sanding_cfg(), &q0)?;
+    cell.run_trial(&[Move { name: "stroke", trajectory: &msg, params_at_start: Some(contact(force)) }], seed)
+}
+
+#[test]
+fn a_trial_repeats_exactly_on_the_same_patch_and_follows_the_physics() {
+    let a = trial(10.0, 5).unwrap();
+    let b = trial(10.0, 5).unwrap();
+    let m = a.measurement;
+    assert!(m.flags & flags::MEASUREMENT != 0);
+    assert_eq!(m.header.trajectory_id, 11, "the contact move's trajectory");
+    assert_eq!(m.header.trial_id, 3);
+    m.validate().unwrap();
+    assert_eq!(m.ra_after_m.to_bits(), b.measurement.ra_after_m.to_bits(), "same patch, same moves: same Ra");
+    assert_eq!(m.peak_temperature_c.to_bits(), b.measurement.peak_temperature_c.to_bits());
+    // 4 s stroke: the contact move ran that long in loop time, with the set force on average.
+    assert!((a.contact_move_s - 4.0).abs() < 0.01, "{}", a.contact_move_s);
+    assert!((a.force_mean_n - 10.0).abs() < 1.5, "mean contact force {} N", a.force_mean_n);
+    // 10 N at 15 mm/s burns (as across the daemons, tests/daemons.rs); 1 N does not, and
+    // leaves the patch rougher and cooler.
+    assert!(m.flags & flags::BURN != 0 && m.peak_temperature_c > 110.0, "{m:?}");
+    assert!(m.ra_after_m < 0.95 * m.ra_before_m);
+    let soft = trial(1.0, 5).unwrap().measurement;
+    assert!(soft.flags & flags::BURN == 0, "{soft:?}");
+    assert!(soft.peak_temperature_c < m.peak_temperature_c && soft.ra_after_m > m.ra_after_m, "{soft:?} vs {m:?}");
+    // Another patch: another surface.
+    let other = trial(10.0, 6).unwrap().measurement;
+    assert_ne!(other.ra_after_m.to_bits(), m.ra_after_m.to_bits());
+}
+
+#[test]
+fn bad_setups_and_moves_are_errors() {
+    let c = cell();
+    // No process to simulate.
+    let e = OfflineCell::new(&c, &ExecutorConfig::default()).unwrap_err();
+    assert!(e.to_string().contains("sim.process = 'none'"), "{e}");
+    // A start configuration of the wrong size.
+    let e = OfflineCell::at(&c, &sanding_cfg(), &[0.0; 3]).unwrap_err();
+    assert!(e.to_string().contains("joint positions"), "{e}");
+    // A stroke that does not start where the robot is: rejected, named.
+    let (s, ys) = stroke(&c, -0.03, 0.03, 0.0, &c.home);
+    let msg = message(&c, &s, &ys, 4.0, 12, StartPolicy::Now);
+    let mut cell = OfflineCell::new(&c, &sanding_cfg()).unwrap();
+    let e = cell.run_trial(&[Move { name: "stroke", trajectory: &msg, params_at_start: Some(contact(1.0)) }], 1).unwrap_err();
+    assert!(matches!(&e, OfflineError::Rejected(m, r) if m == "stroke" && r.contains("StartMismatch")), "{e}");
+}
+
+#[test]
+fn a_trial_lasts_through_lifts_and_ends_with_another_trials_parameters() {
+    use executor::driver::RobotDriver;
+    use executor::driver::sim::{SimConfig, SimDriver, SimProcess};
+    use executor::patches::{Patch, PatchLink, ProcessKind};
+    let c = cell();
+    let link = PatchLink::new();
+    for k in 0..2 {
+        link.fresh.push((k, Patch::new(ProcessKind::Sanding, k).unwrap())).unwrap();
+    }
+    let mut sim = SimDriver::new(c.ensemble.clone(), c.tool, c.part, &c.home, SimConfig::default())
+        .unwrap()
+        .with_process(SimProcess::new(link.clone(), [-0.012, 0.0]));
+    let mut lifted = ProcessParams::free();
+    lifted.header.trial_id = 3;
+    // Contact, lift, contact again: one trial, one patch.
+    for p in [contact(1.0), lifted, contact(1.0), lifted, contact(1.0)] {
+        sim.process_params(0.0, &p);
+        assert_eq!(sim.process().unwrap().trial(), Some(3));
+    }
+    assert_eq!((link.fresh.len(), link.used.len()), (1, 0), "the lifts kept the patch");
+    // Trial 0's parameters end it; the patch goes to be measured.
+    sim.process_params(0.0, &ProcessParams::free());
+    assert_eq!(sim.process().unwrap().trial(), None);
+    assert_eq!(link.used.pop().map(|d| d.trial_id), Some(3));
+    // Another trial's contact parameters end a running one and start their own.
+    sim.process_params(0.0, &contact(1.0));
+    link.fresh.push((2, Patch::new(ProcessKind::Sanding, 2).unwrap())).unwrap();
+    let mut next = contact(1.0);
+    next.header.trial_id = 4;
+    sim.process_params(0.0, &next);
+    assert_eq!(sim.process().unwrap().trial(), Some(4));
+    assert_eq!(link.used.pop().map(|d| d.trial_id), Some(3));
+}
