@@ -147,6 +147,36 @@ fn trajectory_file_round_trip_and_field_errors() {
 }
 
 #[test]
+fn a_reversed_trajectory_file_runs_the_path_backwards() {
+    // Non-uniform interior knots: the mirror must map each span, not just the ends.
+    let knots = vec![0.0, 0.0, 0.0, 0.0, 0.1, 0.35, 0.5, 0.9, 1.0, 1.0, 1.0, 1.0];
+    let ctrl: Vec<f64> = (0..8 * 2).map(|k| ((k * 7919) % 1000) as f64 / 1000.0).collect();
+    let sp = BSpline::new(3, 2, knots, ctrl).unwrap();
+    let file = TrajectoryFile::from_spline(
+        &sp,
+        &names(2),
+        TimeScaling::new(TimeProfile::Trapezoid { blend_fraction: 0.2 }, 3.0).unwrap(),
+        StartPolicy::Queued,
+    );
+    let rev = file.reversed();
+    let (back, _, timing, start) = rev.to_parts().unwrap();
+    assert_eq!((timing.duration_s, start), (3.0, StartPolicy::Queued));
+    let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+    for k in 0..=50 {
+        let s = k as f64 / 50.0;
+        sp.position(1.0 - s, &mut a);
+        back.position(s, &mut b);
+        assert!((a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12, "s = {s}: {a:?} vs {b:?}");
+    }
+    // Twice is the original (knots up to rounding of 1 − (1 − k)).
+    let twice = rev.reversed();
+    for (a, b) in twice.joints.iter().zip(&file.joints) {
+        assert_eq!(a.control_points, b.control_points);
+        assert!(a.knots.iter().zip(&b.knots).all(|(x, y)| (x - y).abs() < 1e-15));
+    }
+}
+
+#[test]
 fn params_feedback_and_state_validate() {
     let mut p = ProcessParams::default();
     p.validate().unwrap();

@@ -597,6 +597,18 @@ impl core::fmt::Display for TrajectoryFileError {
 impl core::error::Error for TrajectoryFileError {}
 
 impl TrajectoryFile {
+    /// The same path run backwards: q'(s) = q(1 − s) (knots mirrored, control points
+    /// reversed), with the same duration, timing and start. A symmetric time profile
+    /// (linear, quintic, trapezoid) makes the reversed motion the original played backwards.
+    pub fn reversed(&self) -> TrajectoryFile {
+        let mut r = self.clone();
+        for j in &mut r.joints {
+            j.knots = j.knots.iter().rev().map(|k| 1.0 - k).collect();
+            j.control_points.reverse();
+        }
+        r
+    }
+
     /// The file form of a spline with names and timing.
     pub fn from_spline(spline: &BSpline, names: &[String], timing: TimeScaling, start: StartPolicy) -> TrajectoryFile {
         let profile = match timing.profile {
