@@ -157,39 +157,27 @@ fn q_at(file: &TrajectoryFile, s: f64) -> Vec<f64> {
     q
 }
 
-/// Runs `planned` on the executor reachable through `link`. `interrupted()` is polled.
-pub fn execute(
-    job: &Job,
-    raster: &TrajectoryFile,
-    link: &mut Link,
-    opts: ExecOptions,
-    interrupted: &dyn Fn() -> bool,
-) -> Result<ExecReport, ExecError> {
+/// The moves around a raster: a descent from 30 mm above its first point along the part
+/// normal, and a retreat to 30 mm above its last.
+#[derive(Debug, Clone)]
+pub struct Connecting {
+    /// The configuration 30 mm above the raster's first point (where the approach ends).
+    pub q_above_start: Vec<f64>,
+    /// The configuration 30 mm above its last point (where the retreat ends).
+    pub q_above_end: Vec<f64>,
+    /// From there onto the raster's first point.
+    pub descend: TrajectoryFile,
+    /// From the raster's last point 30 mm up.
+    pub retreat: TrajectoryFile,
+}
+
+/// The descent onto `raster` and the retreat from it (IK of the lifted end poses, joint moves
+/// under half the speed limits).
+pub fn connecting_moves(job: &Job, raster: &TrajectoryFile) -> Result<Connecting, ExecError> {
     let cell = &job.cell;
     let e = &cell.ensemble;
     let names: Vec<String> = e.joint_names().to_vec();
     let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
-    let mut report = ExecReport {
-        approach_s: 0.0,
-        raster_s: 0.0,
-        force_mean_n: 0.0,
-        force_max_n: 0.0,
-        force_rms_error_n: 0.0,
-        force_setpoint_n: job.config.process.normal_force_n,
-        path_error_max_m: 0.0,
-        path_error_rms_m: 0.0,
-        deadline_misses: 0,
-        reconnects: 0,
-        invalid_messages: 0,
-        measurement: None,
-    };
-    let say = |s: &str| {
-        if opts.progress {
-            eprintln!("  {s}");
-        }
-    };
-    // Connecting moves, all 30 mm off the surface along the part normal: a descent onto
-    // the raster's first point and a retreat from its last.
     let lift = |q: &[f64]| -> Result<Vec<f64>, ExecError> {
         let mut scratch = e.scratch();
         e.update(q, &mut scratch).map_err(|err| ExecError::Plan(err.to_string()))?;
@@ -216,9 +204,88 @@ pub fn execute(
     let q_above_end = lift(&q_end)?;
     let descend = joint_move(&q_above_start, &q_start, &vmax, &names)?;
     let retreat = joint_move(&q_end, &q_above_end, &vmax, &names)?;
-    let contact = job.config.process.params();
+    Ok(Connecting { q_above_start, q_above_end, descend, retreat })
+}
 
-    let mut raster_feedback: Option<Feedback>;
+/// One move after the approach, with the parameters to send when it starts.
+#[derive(Debug, Clone)]
+pub struct Step {
+    /// What it is ("descent", "raster", "pass 3", ...).
+    pub name: String,
+    /// The move.
+    pub trajectory: TrajectoryFile,
+    /// Parameters sent when it starts (`None`: keep the ones in force).
+    pub params: Option<ProcessParams>,
+}
+
+/// A move holding `q` for `duration_s` (a dwell).
+pub fn hold(q: &[f64], duration_s: f64, names: &[String]) -> Result<TrajectoryFile, ExecError> {
+    let n = q.len();
+    let ctrl: Vec<f64> = (0..4).flat_map(|_| q.iter().copied()).collect();
+    let sp = BSpline::new(3, n, BSpline::uniform_knots(3, 4), ctrl).map_err(|e| ExecError::Plan(e.to_string()))?;
+    let timing = TimeScaling::new(TimeProfile::Linear, duration_s).map_err(|e| ExecError::Plan(e.to_string()))?;
+    Ok(TrajectoryFile::from_spline(&sp, names, timing, StartPolicy::Queued))
+}
+
+/// Runs `planned` on the executor reachable through `link`: approach, descent, the raster with
+/// the job's contact parameters, retreat. `interrupted()` is polled.
+pub fn execute(
+    job: &Job,
+    raster: &TrajectoryFile,
+    link: &mut Link,
+    opts: ExecOptions,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<ExecReport, ExecError> {
+    let Connecting { q_above_start, descend, retreat, .. } = connecting_moves(job, raster)?;
+    let steps = [
+        Step { name: "descent".into(), trajectory: descend, params: None },
+        Step { name: "raster".into(), trajectory: raster.clone(), params: Some(job.config.process.params()) },
+        Step { name: "retreat".into(), trajectory: retreat, params: Some(ProcessParams::free()) },
+    ];
+    execute_steps(job, &q_above_start, &steps, link, opts, interrupted)
+}
+
+/// Runs `steps` on the executor behind `link`, after a joint-space approach from wherever the
+/// robot is to `q_start` (the first step's start). The report's contact figures aggregate the
+/// steps that start impedance parameters (duration-weighted means, maxima, sums); the
+/// measurement is the one that arrives after the last step started. `interrupted()` is polled.
+pub fn execute_steps(
+    job: &Job,
+    q_start: &[f64],
+    steps: &[Step],
+    link: &mut Link,
+    opts: ExecOptions,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<ExecReport, ExecError> {
+    let cell = &job.cell;
+    let e = &cell.ensemble;
+    let names: Vec<String> = e.joint_names().to_vec();
+    let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
+    let mut report = ExecReport {
+        approach_s: 0.0,
+        raster_s: 0.0,
+        force_mean_n: 0.0,
+        force_max_n: 0.0,
+        force_rms_error_n: 0.0,
+        force_setpoint_n: steps
+            .iter()
+            .filter_map(|s| s.params)
+            .find(|p| p.mode == params_mode::IMPEDANCE)
+            .map_or(0.0, |p| p.normal_force_n),
+        path_error_max_m: 0.0,
+        path_error_rms_m: 0.0,
+        deadline_misses: 0,
+        reconnects: 0,
+        invalid_messages: 0,
+        measurement: None,
+    };
+    let say = |s: &str| {
+        if opts.progress {
+            eprintln!("  {s}");
+        }
+    };
+    let is_contact: Vec<bool> = steps.iter().map(|s| s.params.is_some_and(|p| p.mode == params_mode::IMPEDANCE)).collect();
+    let mut contact_feedback: Vec<Option<Feedback>>;
     // Trajectories of an abandoned attempt: their late events are ignored.
     let mut stale: Vec<u64> = Vec::new();
     let mut start_retries = 0;
@@ -267,31 +334,31 @@ pub fn execute(
             say("the executor holds after a fault; a new trajectory clears it");
         }
         let q_now: Vec<f64> = st.q[..e.dof()].to_vec();
-        let approach = joint_move(&q_now, &q_above_start, &vmax, &names)?;
-        report.approach_s = approach.duration_s + descend.duration_s;
+        let approach = joint_move(&q_now, q_start, &vmax, &names)?;
+        report.approach_s = approach.duration_s + steps.first().map_or(0.0, |s| s.trajectory.duration_s);
         // The sequence; each waits in the executor's queue until the one before it ends. The
         // queue holds one, so move k + 1 is sent when move k starts (leaves the queue); a
         // move's parameters are sent when it starts.
         let free = ProcessParams::free();
-        let moves: [(&str, &TrajectoryFile, StartPolicy, Option<ProcessParams>); 4] = [
-            ("approach", &approach, StartPolicy::Now, None),
-            ("descent", &descend, StartPolicy::Queued, None),
-            ("raster", raster, StartPolicy::Queued, Some(contact)),
-            ("retreat", &retreat, StartPolicy::Queued, Some(free)),
-        ];
+        let mut moves: Vec<(&str, &TrajectoryFile, StartPolicy, Option<ProcessParams>)> =
+            vec![("approach", &approach, StartPolicy::Now, None)];
+        moves.extend(steps.iter().map(|s| (s.name.as_str(), &s.trajectory, StartPolicy::Queued, s.params)));
         link.send_params(free).map_err(ExecError::Rejected)?;
-        let mut ids = [0u64; 4];
-        ids[0] = link.send_trajectory(moves[0].1, moves[0].2).map_err(ExecError::Rejected)?;
-        ids[1] = link.send_trajectory(moves[1].1, moves[1].2).map_err(ExecError::Rejected)?;
+        let mut ids = vec![0u64; moves.len()];
+        for k in 0..moves.len().min(2) {
+            ids[k] = link.send_trajectory(moves[k].1, moves[k].2).map_err(ExecError::Rejected)?;
+        }
         say(&format!(
-            "approach {:.1} s, descent {:.1} s, raster {:.1} s, retreat {:.1} s",
-            approach.duration_s, descend.duration_s, raster.duration_s, retreat.duration_s
+            "approach {:.1} s, then {} moves, {:.1} s",
+            approach.duration_s,
+            steps.len(),
+            steps.iter().map(|s| s.trajectory.duration_s).sum::<f64>()
         ));
         let mut last_state = Instant::now();
         let mut last_progress = Instant::now();
-        raster_feedback = None;
+        contact_feedback = vec![None; steps.len()];
         let mut done_at: Option<Instant> = None;
-        let mut retreat_started = false;
+        let mut last_started = false;
         loop {
             if interrupted() {
                 return Err(ExecError::Interrupted);
@@ -344,7 +411,7 @@ pub fn execute(
                             ids[k + 1] = link.send_trajectory(moves[k + 1].1, moves[k + 1].2).map_err(ExecError::Rejected)?;
                         }
                         say(&format!("{} started", moves[k].0));
-                        retreat_started |= k == moves.len() - 1;
+                        last_started |= k == moves.len() - 1;
                     }
                     event_kind::FINISHED if k == moves.len() - 1 => done_at = Some(Instant::now()),
                     _ => {}
@@ -352,17 +419,21 @@ pub fn execute(
             }
             for fb in r.feedback {
                 if fb.flags & shared::msg::flags::MEASUREMENT != 0 {
-                    // The patch is measured once the retreat has switched to free motion; an
-                    // earlier one is another run's.
-                    if retreat_started {
+                    // The patch is measured once the last move has ended the trial; an earlier
+                    // one is another run's.
+                    if last_started {
                         report.measurement = Some(TrialMeasurement::from_feedback(&fb));
                     }
-                } else if fb.header.trajectory_id == ids[2] {
-                    raster_feedback = Some(fb);
+                } else if let Some(k) = ids.iter().position(|&i| i != 0 && i == fb.header.trajectory_id)
+                    && k >= 1
+                    && is_contact[k - 1]
+                {
+                    contact_feedback[k - 1] = Some(fb);
                 }
             }
             if let Some(d) = done_at
-                && (raster_feedback.is_some() || d.elapsed() > Duration::from_secs(1))
+                && (contact_feedback.iter().zip(&is_contact).all(|(f, c)| f.is_some() || !c)
+                    || d.elapsed() > Duration::from_secs(1))
                 && (report.measurement.is_some() || d.elapsed().as_secs_f64() >= opts.await_measurement_s)
             {
                 break 'session;
@@ -375,14 +446,18 @@ pub fn execute(
             std::thread::sleep(Duration::from_millis(2));
         }
     }
-    if let Some(fb) = raster_feedback {
-        report.raster_s = fb.duration_s;
-        report.force_mean_n = fb.force_mean_n;
-        report.force_max_n = fb.force_max_n;
-        report.force_rms_error_n = fb.force_rms_error_n;
-        report.path_error_max_m = fb.path_error_max_m;
-        report.path_error_rms_m = fb.path_error_rms_m;
-        report.deadline_misses = fb.deadline_misses;
+    // Contact figures over the contact moves, weighted by their durations.
+    let got: Vec<&Feedback> = contact_feedback.iter().flatten().collect();
+    let total_s: f64 = got.iter().map(|f| f.duration_s).sum();
+    if total_s > 0.0 {
+        let mean = |v: &dyn Fn(&Feedback) -> f64| got.iter().map(|f| v(f) * f.duration_s).sum::<f64>() / total_s;
+        report.raster_s = total_s;
+        report.force_mean_n = mean(&|f| f.force_mean_n);
+        report.force_rms_error_n = mean(&|f| f.force_rms_error_n.powi(2)).sqrt();
+        report.path_error_rms_m = mean(&|f| f.path_error_rms_m.powi(2)).sqrt();
+        report.force_max_n = got.iter().map(|f| f.force_max_n).fold(0.0, f64::max);
+        report.path_error_max_m = got.iter().map(|f| f.path_error_max_m).fold(0.0, f64::max);
+        report.deadline_misses = got.iter().map(|f| f.deadline_misses).sum();
     }
     Ok(report)
 }

@@ -100,6 +100,9 @@ pub struct JobConfig {
     /// Contact parameters for the raster (defaults: 10 N, k_z = 400 N/m).
     #[serde(default)]
     pub process: crate::execute::ProcessConfig,
+    /// What the learner learns and how it scores trials (objective weights, thresholds, box).
+    #[serde(default)]
+    pub learn: crate::learn::process::LearnConfig,
 }
 
 /// Why a job could not run.
@@ -171,6 +174,7 @@ impl Job {
         if config.fit.check_density == 0 {
             return Err(JobError::Config("fit.check_density must be at least 1".into()));
         }
+        config.learn.check().map_err(|e| JobError::Config(format!("{}: {e}", file.display())))?;
         Ok(Job { file, config, cell })
     }
 

@@ -1,9 +1,10 @@
 //! `planner`: plans jobs into joint trajectories, learns process parameters and debugs
 //! robot models.
 //!
-//! With no arguments it runs the main job: learning the sanding parameters on the
-//! simulated bi-manual cell (`learn --closed-loop sanding`), with an executor started as a
-//! separate process. `planner run` plans and executes the embedded default raster job.
+//! With no arguments it runs the main job: learning the process parameters the default job's
+//! `[learn]` names (sanding) on the simulated bi-manual cell (`learn --closed-loop sanding`),
+//! with an executor started as a separate process. `planner run` plans and executes the
+//! embedded default raster job.
 
 use std::io::Read;
 use std::process::ExitCode;
@@ -180,13 +181,15 @@ enum Command {
         /// Learn on the simulated process (sanding or scrubbing), scored against a dense grid.
         #[arg(long, conflicts_with_all = ["bench", "ask_tell"])]
         sim_process: Option<String>,
-        /// Learn with trials on the executor: the closed loop across processes (sanding).
+        /// Learn with trials on the executor: the closed loop across processes (sanding or
+        /// scrubbing).
         /// Starts a simulating executor unless one runs (or --no-spawn).
         #[arg(long, conflicts_with_all = ["bench", "ask_tell", "sim_process"])]
         closed_loop: Option<String>,
-        /// Simulated time per wall time of the executor started for --closed-loop.
-        #[arg(long, default_value_t = 20.0)]
-        speedup: f64,
+        /// Simulated time per wall time of the executor started for --closed-loop (default:
+        /// the job's learn.speedup).
+        #[arg(long)]
+        speedup: Option<f64>,
         /// Seed of the learner's random choices (--closed-loop, --ask-tell uses the spec's).
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -195,9 +198,18 @@ enum Command {
         no_spawn: bool,
         #[command(flatten)]
         link: LinkArgs,
-        /// Trials per seed (--sim-process).
-        #[arg(long, default_value_t = 100)]
-        budget: usize,
+        /// Trials (--closed-loop: default the job's learn.budget; --sim-process: per seed,
+        /// default 100).
+        #[arg(long)]
+        budget: Option<usize>,
+        /// Run single trials of --sim-process at this point (comma-separated, the process's
+        /// parameter order) on --seeds patches, print each measurement, and stop.
+        #[arg(long, value_delimiter = ',', requires = "sim_process")]
+        try_point: Vec<f64>,
+        /// What runs the trials of --sim-process: "cell" (the executor's controller and
+        /// simulator, in this process) or "reference" (the process model's own trials).
+        #[arg(long, default_value = "cell")]
+        trials: String,
         /// Grid levels per axis (--sim-process).
         #[arg(long, default_value_t = 6)]
         grid_levels: usize,
@@ -276,21 +288,19 @@ fn stdin() -> Result<String, CliError> {
     Ok(s)
 }
 
-/// Trials of the main job (the target: within 1 % of the best in ≤ 40).
-const MAIN_JOB_TRIALS: usize = 50;
-/// Simulated time per wall time of the main job's executor.
-const MAIN_JOB_SPEEDUP: f64 = 30.0;
-
 fn run(args: Args) -> Result<(), CliError> {
     let Some(command) = args.command else {
         // The main job: learn the sanding parameters on the simulated cell, both daemons as
         // separate processes, and report.
         let link = LinkArgs { namespace: None, ipc_config: None, executor_timeout: 15.0, await_measurement: 0.0 };
+        let job = Job::load(FileRef::default_job()).map_err(|e| CliError(e.to_string()))?;
+        let learn = job.config.learn.clone();
         return closed_loop(
-            "sanding",
-            MAIN_JOB_TRIALS,
+            job,
+            &learn.process,
+            learn.budget,
             0,
-            MAIN_JOB_SPEEDUP,
+            learn.speedup,
             None,
             false,
             "out/learn",
@@ -376,6 +386,8 @@ fn run(args: Args) -> Result<(), CliError> {
             no_spawn,
             link,
             budget,
+            try_point,
+            trials,
             grid_levels,
             problems,
             seeds,
@@ -401,15 +413,21 @@ fn run(args: Args) -> Result<(), CliError> {
                     cli::learn::run_bench(&problems, seeds.unwrap_or(10), threads, std::path::Path::new(&out), &settings)?
                 );
             } else if let Some(p) = closed {
-                closed_loop(&p, budget, seed, speedup, store, fresh, &out, no_spawn, &link, settings)?;
+                let job = Job::load(FileRef::default_job()).map_err(|e| CliError(e.to_string()))?;
+                let (b, k) = (budget.unwrap_or(job.config.learn.budget), speedup.unwrap_or(job.config.learn.speedup));
+                closed_loop(job, &p, b, seed, k, store, fresh, &out, no_spawn, &link, settings)?;
+            } else if let Some(p) = sim_process.as_ref().filter(|_| !try_point.is_empty()) {
+                cli::learn::try_point(p, &trials, &try_point, seeds.unwrap_or(3))?;
             } else if let Some(p) = sim_process {
                 let md = cli::learn::sim_process(
                     &p,
+                    &trials,
                     seeds.unwrap_or(5),
-                    budget,
+                    budget.unwrap_or(100),
                     grid_levels,
                     threads,
                     std::path::Path::new(&out),
+                    fresh,
                     &settings,
                 )?;
                 println!("{md}");
@@ -504,6 +522,7 @@ fn stop_child(mut c: std::process::Child) {
 /// executor (planner::learn::cell), persisted and resumable.
 #[allow(clippy::too_many_arguments)]
 fn closed_loop(
+    job: Job,
     process: &str,
     budget: usize,
     seed: u64,
@@ -521,10 +540,12 @@ fn closed_loop(
     use planner::learn::store::Store;
     let started = std::time::Instant::now();
     let interrupted = interrupt_flag()?;
-    let kind =
-        Process::from_name(process).ok_or_else(|| CliError(format!("--closed-loop: unknown process `{process}` (sanding)")))?;
-    let problem = ProcessProblem::of(kind);
-    let job = Job::load(FileRef::default_job()).map_err(|e| CliError(e.to_string()))?;
+    let kind = Process::from_name(process)
+        .ok_or_else(|| CliError(format!("--closed-loop: unknown process `{process}` (sanding, scrubbing)")))?;
+    let problem = ProcessProblem::from_config(kind, &job.config.learn).map_err(CliError)?;
+    if !(1.0..=100.0).contains(&speedup) {
+        return Err(CliError(format!("--speedup {speedup} must lie in [1, 100]")));
+    }
     let out_dir = std::path::PathBuf::from(out);
     let store_path =
         store.map(std::path::PathBuf::from).unwrap_or_else(|| out_dir.join(format!("closed-loop-{process}.experiments.jsonl")));
@@ -549,21 +570,7 @@ fn closed_loop(
     let opts = ExecOptions { executor_timeout_s: link_args.executor_timeout, progress: false, await_measurement_s: 10.0 };
     let flag = Arc::clone(&interrupted);
     let is_interrupted = move || flag.load(Ordering::Relaxed);
-    let mut on_trial = |r: &TrialRecord| {
-        let m = &r.measurement;
-        eprintln!(
-            "learn: trial {} v {:.4} f_n {:.2} N k_z {:.0} k_xy {:.0} → Ra {:.2} µm, peak {:.0} °C{}, force {:.2} N",
-            r.trial_id,
-            r.point[0],
-            r.point[1],
-            r.point[2],
-            r.point[3],
-            m.ra_after_m * 1e6,
-            m.peak_temperature_c,
-            if m.burnt { ", burnt" } else { "" },
-            r.force_mean_n
-        );
-    };
+    let mut on_trial = |r: &TrialRecord| eprintln!("learn: {}", planner::learn::report::trial_line(&problem, r));
     let mut learner = planner::learn::Learner::new(spec, settings).map_err(|e| CliError(e.to_string()))?;
     let result = {
         let mut oracle =
@@ -609,21 +616,13 @@ fn closed_loop(
     let md_path = out_dir.join(format!("closed-loop-{process}.md"));
     cli::write_atomic(
         &md_path,
-        &planner::learn::report::sanding_markdown(
-            &problem,
-            learner.experiments(),
-            &reason.label(),
-            started.elapsed().as_secs_f64(),
-        ),
+        &planner::learn::report::run_markdown(&problem, learner.experiments(), &reason.label(), started.elapsed().as_secs_f64()),
     )?;
     match &best {
         Some(b) => println!(
-            "learned {process}: best f = {:.4} at v {:.4}, f_n {:.2} N, k_z {:.0} N/m, k_xy {:.0} N/m (trial {} of {}); {}",
+            "learned {process}: best f = {:.4} at {} (trial {} of {}); {}",
             b.f,
-            b.point[0],
-            b.point[1],
-            b.point[2],
-            b.point[3],
+            planner::learn::report::point_text(&problem, &b.point),
             b.index + 1,
             learner.experiments().len(),
             reason.label()

@@ -1,7 +1,10 @@
 //! The learner's closed loop across processes: `planner learn --closed-loop sanding` starts
 //! a simulating executor (its own process), runs every experiment as a trial over iceoryx2
 //! (trajectory + ProcessParams out, the patch's measurement back as Feedback), and uses
-//! each measurement as the constraint values of that experiment.
+//! each measurement as the constraint values of that experiment. The same trials run in
+//! this process on the offline cell (the executor's controller and simulator stepped in line,
+//! `planner::learn::cell::CellTrials`) measure alike: the figures scored offline are the
+//! closed loop's.
 
 use std::process::Command;
 
@@ -73,4 +76,68 @@ fn ten_trials_cross_processes_and_every_measurement_is_used() {
     } else {
         panic!("the design's first corners are missing: {trials:?}");
     }
+    // The same ten on the offline cell, on the same patches (the spawned executor's k-th
+    // patch has seed 1 + k): the physics agrees; only message timing differs (the contact
+    // parameters arrive a few ms of wall time after the raster starts across processes).
+    let cells = planner::learn::cell::CellTrials::new(planner::job::Job::load(shared::embedded::FileRef::default_job()).unwrap());
+    let problem = planner::learn::process::ProcessProblem::sanding();
+    let mut agree = 0;
+    for (k, t) in trials.iter().enumerate() {
+        let p: Vec<f64> = t["point"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let off = cells.run(&problem, &p, 1 + k as u64).unwrap();
+        let ra = t["measurement"]["ra_after_m"].as_f64().unwrap();
+        let close = (off.measurement.ra_after_m - ra).abs() <= 0.05 * ra + 0.2e-6;
+        let same_burn = off.measurement.burnt == t["measurement"]["burnt"].as_bool().unwrap();
+        eprintln!("trial {k}: Ra {:.2} µm across processes, {:.2} µm offline", ra * 1e6, off.measurement.ra_after_m * 1e6);
+        agree += usize::from(close && same_burn);
+    }
+    assert!(agree >= 9, "only {agree} of 10 trials measure alike offline and across processes");
+}
+
+#[test]
+fn scrubbing_trials_cross_processes_with_their_oscillation() {
+    let _l = daemon_lock();
+    let dir = temp_dir("learn-scrub");
+    let ns = unique_namespace("scrub");
+    let out = Command::new(bin("planner"))
+        .args(["learn", "--closed-loop", "scrubbing", "--budget", "4", "--speedup", "30", "--namespace", &ns, "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("closed-loop-scrubbing.json")).unwrap()).unwrap();
+    let trials = report["trials_this_run"].as_array().unwrap();
+    assert_eq!(trials.len(), 4, "{report}");
+    let cells = planner::learn::cell::CellTrials::new(planner::job::Job::load(shared::embedded::FileRef::default_job()).unwrap());
+    let problem = planner::learn::process::ProcessProblem::scrubbing();
+    for (k, t) in trials.iter().enumerate() {
+        let m = &t["measurement"];
+        let y = m["cleaned_fraction"].as_f64().unwrap();
+        let d = m["damaged_fraction"].as_f64().unwrap();
+        assert!(y > 0.0 && y <= 1.0 && (0.0..=1.0).contains(&d), "trial {k}: {t}");
+        // g₁ = Y − 0.96, g₂ = 0.1 − damaged fraction.
+        let g: Vec<f64> = t["g"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert!((g[0] - (y - 0.96)).abs() < 1e-12, "trial {k}: {t}");
+        assert!(if m["damaged"].as_bool().unwrap() { g[1] < 0.0 } else { (g[1] - (0.1 - d)).abs() < 1e-12 });
+        // The point's five parameters went out: the feed is v·0.25 m/s.
+        let p: Vec<f64> = t["point"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        assert_eq!(p.len(), 5);
+        assert!((t["feed_mps"].as_f64().unwrap() - 0.25 * p[0]).abs() < 1e-12);
+        // And the offline cell cleans the same patch alike.
+        let off = cells.run(&problem, &p, 1 + k as u64).unwrap();
+        assert!(
+            (off.measurement.cleaned_fraction - y).abs() < 0.05,
+            "trial {k}: {y} across processes, {} offline",
+            off.measurement.cleaned_fraction
+        );
+    }
+    // The oscillation reaches the controller: the same trial with a 20 N, 3 Hz sideways
+    // force cleans differently from one without.
+    let with = cells.run(&problem, &[0.3, 11.25, 3500.0, 3.0, 20.0], 1).unwrap().measurement;
+    let without = cells.run(&problem, &[0.3, 11.25, 3500.0, 3.0, 0.0], 1).unwrap().measurement;
+    assert!(
+        (with.cleaned_fraction - without.cleaned_fraction).abs() > 1e-3,
+        "the oscillation changed nothing: {with:?} vs {without:?}"
+    );
 }

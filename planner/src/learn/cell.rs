@@ -1,35 +1,51 @@
-//! The closed loop across processes: every experiment is a trial run by the executor
-//! (`planner learn --closed-loop sanding`).
+//! The closed loop: every experiment is a trial run by the executor's controller on its
+//! simulated cell — across processes (`planner learn --closed-loop sanding|scrubbing`, and the
+//! main job) or in this process on the same controller and simulator ([`CellTrials`], for
+//! dense grids and scored learner runs: `planner learn --sim-process NAME`).
 //!
-//! For each point x = (v, f_n, k_z, k_xy) the learner proposes, the planner plans the trial's
-//! trajectory — a raster of six 18 mm strokes 2 mm apart over the patch at the feed v·V_ref
-//! (PROCESS_MODEL.md §5.3 strokes six times along one line, with dwells; a joint-space
-//! trajectory cannot reverse on the spot without stopping) — sends it over iceoryx2 with the
-//! trial's ProcessParams (f_n, k_xy, k_xy, k_z, the spindle speed, a new `trial_id`), the
-//! executor runs it at its loop rate on its driver, and the measurement of the patch comes
-//! back as Feedback (Ra, peak temperature, burn); the learner turns it into the constraint
-//! values of [`super::process`] and proposes the next point. On the simulator the executor
-//! gives each trial a fresh patch (`--sim-process sanding`) and can run faster than real
-//! time (`--sim-speedup`).
+//! For each point x the learner proposes, the planner plans the trial ([`plan_trial`]):
+//! - sanding, x = (v, f_n, k_z, k_xy): PROCESS_MODEL.md §5.3's schedule on the arm — six
+//!   18 mm passes along one line over the patch, alternately forward and back, at the feed
+//!   v·V_ref, with f_n, stiffness (k_xy, k_xy, k_z) and the spindle at 6000 rpm; between
+//!   passes the tool lifts 30 mm and waits 2 s (free parameters of the same trial: the patch
+//!   stays and cools; the executor fits the P1200 sheet for passes 4–6). Back-to-back passes
+//!   without the pause heat the surface far beyond the schedule the model is calibrated on
+//!   (at 1 N, 2.5 mm/s: 155–165 °C against 90–97 °C), which leaves ~1 % of the box feasible;
+//! - scrubbing, x = (v, f_n, k_x, f_x, A_x): the reference trial's four 49.5 mm strokes twice
+//!   over the stain, as one zig-zag of eight lines across the same 22.5 mm, at v·V_ref, with
+//!   f_n, stiffness (k_x, k_x, 2000 N/m) and the force oscillation A_x·sin(2π f_x t) along
+//!   the tool's x;
+//!
+//! and runs it with the trial's ProcessParams (a new `trial_id`) after an approach. The
+//! executor gives each trial a fresh patch (`--sim-process`), measures it when the trial ends
+//! and sends the measurement back as Feedback (Ra, peak temperature, burn; or cleaned and
+//! damaged fractions), which becomes the constraint values of [`super::process`]
+//! ([`constraints`]).
 //!
 //! Owns: turning a point into a trial and a measurement into constraint values. Planning,
 //! execution and the method are [`crate::job`]'s, [`crate::execute`]'s and
-//! [`super::learner`]'s.
+//! [`super::learner`]'s; the physics is the executor's.
 
 use serde::Serialize;
 
-use super::process::{Process, ProcessProblem};
+use executor::config::ExecutorConfig;
+use executor::driver::process::scrubbing::ScrubbingConfig;
+use executor::offline::{Move, OfflineCell};
+use shared::msg::{ProcessParams, StartPolicy, Trajectory, TrajectoryFile};
+
+use super::process::{Process, ProcessProblem, Trials};
 use super::{LearnError, Oracle, Outcome};
-use crate::execute::{ExecOptions, TrialMeasurement, execute};
+use crate::execute::{ExecOptions, Step, TrialMeasurement, connecting_moves, execute_steps, hold, joint_move};
 use crate::job::{Job, plan_raster};
 use crate::link::Link;
 
-/// Stroke length over the patch (m): x from 3 to 21 mm of the 24 mm patch.
+/// Stroke length over the patch (m): x from 3 to 21 mm of the 24 mm sanding patch, the
+/// reference schedule's pass (PROCESS_MODEL.md §5.3).
 pub const STROKE_M: f64 = 0.018;
-/// Strokes per trial (three with each grit in the model's schedule).
-pub const STROKES: usize = 6;
-/// Distance between the first and the last stroke across the patch (m).
-pub const STROKE_SPREAD_M: f64 = 0.01;
+/// Sanding passes per trial, alternately forward and back along one line (§5.3).
+pub const PASSES: usize = 6;
+/// Time 30 mm above the part between sanding passes (s; §5.3's 2 s: the patch cools).
+pub const ABOVE_S: f64 = 2.0;
 /// First trial id (the ids of a run are consecutive from here).
 pub const FIRST_TRIAL: u64 = 1000;
 
@@ -38,7 +54,7 @@ pub const FIRST_TRIAL: u64 = 1000;
 pub struct TrialRecord {
     /// Trial id sent with the parameters.
     pub trial_id: u64,
-    /// The point (v, f_n, k_z, k_xy).
+    /// The point.
     pub point: Vec<f64>,
     /// Feed along the strokes (m/s).
     pub feed_mps: f64,
@@ -52,9 +68,109 @@ pub struct TrialRecord {
     pub g: Vec<f64>,
 }
 
-/// Sanding constraints from a cell measurement ([`super::process::sanding_constraints`]).
-pub fn sanding_constraints(threshold_m: f64, m: &TrialMeasurement) -> Vec<f64> {
-    super::process::sanding_constraints(threshold_m, m.ra_after_m, m.peak_temperature_c, m.burnt)
+/// The constraint values of `problem` from a cell measurement
+/// ([`super::process::sanding_constraints`], [`super::process::scrubbing_constraints`]).
+pub fn constraints(problem: &ProcessProblem, m: &TrialMeasurement) -> Vec<f64> {
+    match problem.process {
+        Process::Sanding => super::process::sanding_constraints(problem.threshold, m.ra_after_m, m.peak_temperature_c, m.burnt),
+        Process::Scrubbing => {
+            super::process::scrubbing_constraints(problem.threshold, m.cleaned_fraction, m.damaged_fraction, m.damaged)
+        }
+    }
+}
+
+/// The job of one trial of `problem` at `x` (module docs), from `base`'s cell and timing:
+/// its raster (for sanding one pass) and contact parameters.
+pub fn trial_job(base: &Job, problem: &ProcessProblem, x: &[f64], trial_id: u64) -> Job {
+    let mut job = base.clone();
+    let c = &mut job.config;
+    c.raster.standoff_m = 0.0;
+    match problem.process {
+        Process::Sanding => {
+            c.raster.width_m = STROKE_M;
+            c.raster.height_m = 0.0;
+            c.raster.passes = 1;
+            c.raster.step_m = 0.001;
+            c.timing.tool_speed_mps = x[0] * super::process::v_ref_mps();
+            c.process.normal_force_n = x[1];
+            c.process.stiffness_n_per_m = [x[3], x[3], x[2]];
+            c.process.osc_amp_n = [0.0; 2];
+            c.process.osc_freq_hz = [0.0; 2];
+            c.process.tool_rpm = 6000.0;
+        }
+        Process::Scrubbing => {
+            let s = ScrubbingConfig::default();
+            c.raster.width_m = 2.0 * s.stroke_half_length_m;
+            c.raster.height_m = s.pitch_m * (s.strokes - 1) as f64;
+            c.raster.passes = s.strokes * s.coverages;
+            c.raster.step_m = 0.001;
+            c.timing.tool_speed_mps = x[0] * s.robot.v_ref_mps;
+            c.process.normal_force_n = x[1];
+            c.process.stiffness_n_per_m = [x[2], x[2], s.k_z_n_per_m];
+            c.process.osc_amp_n = [x[4], 0.0];
+            c.process.osc_freq_hz = [x[3], 0.0];
+            c.process.tool_rpm = 0.0;
+        }
+    }
+    c.process.trial_id = Some(trial_id);
+    job
+}
+
+/// A trial ready to run: its job, where the approach must end, and the moves after it.
+#[derive(Debug, Clone)]
+pub struct TrialPlan {
+    /// The trial's job (cell, raster, contact parameters).
+    pub job: Job,
+    /// The configuration the approach goes to (30 mm above the first contact).
+    pub q_start: Vec<f64>,
+    /// The moves after the approach, with their parameters.
+    pub steps: Vec<Step>,
+}
+
+/// Plans one trial of `problem` at `x` (module docs): for sanding, [`PASSES`] passes along
+/// one line, each a descent, the pass in contact, a lift and [`ABOVE_S`] above the part (free
+/// parameters of the same trial: the patch stays and cools), the last lift ending the trial;
+/// for scrubbing, a descent, the raster in contact and the retreat.
+pub fn plan_trial(base: &Job, problem: &ProcessProblem, x: &[f64], trial_id: u64) -> Result<TrialPlan, String> {
+    let job = trial_job(base, problem, x, trial_id);
+    let raster = plan_raster(&job, |_| {}).map_err(|e| format!("planning: {e}"))?.trajectory;
+    let conn = connecting_moves(&job, &raster).map_err(|e| e.to_string())?;
+    let contact = job.config.process.params();
+    let end = ProcessParams::free();
+    let mut lifted = ProcessParams::free();
+    lifted.header.trial_id = trial_id;
+    let step = |name: String, trajectory: &TrajectoryFile, params| Step { name, trajectory: trajectory.clone(), params };
+    let steps = match problem.process {
+        Process::Scrubbing => vec![
+            step("descent".into(), &conn.descend, None),
+            step("raster".into(), &raster, Some(contact)),
+            step("retreat".into(), &conn.retreat, Some(end)),
+        ],
+        Process::Sanding => {
+            let names = job.cell.ensemble.joint_names();
+            let back = raster.reversed();
+            let (descend_back, lift_back) = (conn.retreat.reversed(), conn.descend.reversed());
+            let above_end = hold(&conn.q_above_end, ABOVE_S, names).map_err(|e| e.to_string())?;
+            let above_start = hold(&conn.q_above_start, ABOVE_S, names).map_err(|e| e.to_string())?;
+            let mut steps = Vec::with_capacity(4 * PASSES);
+            for k in 0..PASSES {
+                let (n, forward, last) = (k + 1, k % 2 == 0, k + 1 == PASSES);
+                let (down, pass, up, above) = if forward {
+                    (&conn.descend, &raster, &conn.retreat, &above_end)
+                } else {
+                    (&descend_back, &back, &lift_back, &above_start)
+                };
+                steps.push(step(format!("descent {n}"), down, None));
+                steps.push(step(format!("pass {n}"), pass, Some(contact)));
+                steps.push(step(format!("lift {n}"), up, Some(if last { end } else { lifted })));
+                if !last {
+                    steps.push(step(format!("above {n}"), above, None));
+                }
+            }
+            steps
+        }
+    };
+    Ok(TrialPlan { job, q_start: conn.q_above_start, steps })
 }
 
 /// Trials on the cell behind `link`.
@@ -82,33 +198,7 @@ impl<'a> CellOracle<'a> {
         first_trial: u64,
         on_trial: &'a mut dyn FnMut(&TrialRecord),
     ) -> Result<Self, LearnError> {
-        if problem.process != Process::Sanding {
-            return Err(LearnError::Spec {
-                field: "--closed-loop".into(),
-                message: "only sanding runs on the cell so far".into(),
-            });
-        }
         Ok(CellOracle { problem, job, link, opts, interrupted, next_trial: first_trial, trials: Vec::new(), on_trial })
-    }
-
-    /// The job of one trial at x = (v, f_n, k_z, k_xy).
-    pub fn trial_job(&self, x: &[f64], trial_id: u64) -> Job {
-        let mut job = self.job.clone();
-        let c = &mut job.config;
-        c.raster.width_m = STROKE_M;
-        // Six strokes 2 mm apart across the 12 mm patch: the 12 mm drum covers the
-        // profilometer's traces (y = 0, ±1.5 mm) on most of them. The joint splines must follow
-        // the 2 mm turns, hence the fine waypoint spacing.
-        c.raster.height_m = STROKE_SPREAD_M;
-        c.raster.passes = STROKES;
-        c.raster.step_m = 0.0005;
-        c.raster.standoff_m = 0.0;
-        c.timing.tool_speed_mps = x[0] * super::process::v_ref_mps();
-        c.process.normal_force_n = x[1];
-        c.process.stiffness_n_per_m = [x[3], x[3], x[2]];
-        c.process.tool_rpm = 6000.0;
-        c.process.trial_id = Some(trial_id);
-        job
     }
 }
 
@@ -120,17 +210,19 @@ impl Oracle for CellOracle<'_> {
     fn experiment(&mut self, x: &[f64]) -> Result<Outcome, LearnError> {
         let trial_id = self.next_trial;
         self.next_trial += 1;
-        let job = self.trial_job(x, trial_id);
-        let planned = plan_raster(&job, |_| {}).map_err(|e| LearnError::Oracle(format!("trial {trial_id}: planning: {e}")))?;
-        let report = execute(&job, &planned.trajectory, self.link, self.opts, self.interrupted)
+        let plan =
+            plan_trial(&self.job, self.problem, x, trial_id).map_err(|e| LearnError::Oracle(format!("trial {trial_id}: {e}")))?;
+        let report = execute_steps(&plan.job, &plan.q_start, &plan.steps, self.link, self.opts, self.interrupted)
             .map_err(|e| LearnError::Oracle(format!("trial {trial_id}: {e}")))?;
+        let job = plan.job;
         let m = report.measurement.filter(|m| m.trial_id == trial_id).ok_or_else(|| {
             LearnError::Oracle(format!(
-                "trial {trial_id}: no measurement arrived within {} s after the retreat (does the executor simulate the process? `executor --sim-process sanding`)",
-                self.opts.await_measurement_s
+                "trial {trial_id}: no measurement arrived within {} s after the retreat (does the executor simulate the process? `executor --sim-process {}`)",
+                self.opts.await_measurement_s,
+                self.problem.process.name()
             ))
         })?;
-        let g = sanding_constraints(self.problem.threshold, &m);
+        let g = constraints(self.problem, &m);
         let rec = TrialRecord {
             trial_id,
             point: x.to_vec(),
@@ -144,6 +236,77 @@ impl Oracle for CellOracle<'_> {
         self.trials.push(rec);
         Ok(Outcome { f: self.problem.objective(x), g })
     }
+}
+
+/// Trials in this process on the executor's controller and simulator ([`OfflineCell`]), from
+/// the home position each, on the patch of the trial's seed: the closed loop's physics without
+/// its pacing, deterministic, and safe to run on several threads at once.
+#[derive(Debug, Clone)]
+pub struct CellTrials {
+    /// The job whose cell and timing the trials use.
+    pub job: Job,
+    /// The executor's settings (the simulator's; its `[sim] process` is set per problem).
+    pub executor: ExecutorConfig,
+}
+
+impl CellTrials {
+    /// Trials on `job`'s cell with the default executor settings.
+    pub fn new(job: Job) -> CellTrials {
+        CellTrials { job, executor: ExecutorConfig::default() }
+    }
+
+    /// Runs one trial of `problem` at `x` on patch `seed`.
+    pub fn run(&self, problem: &ProcessProblem, x: &[f64], seed: u64) -> Result<TrialRecord, LearnError> {
+        let oracle = |e: String| LearnError::Oracle(format!("trial at {x:?} (patch {seed}): {e}"));
+        let trial_id = seed.max(1);
+        let plan = plan_trial(&self.job, problem, x, trial_id).map_err(oracle)?;
+        let mut cfg = self.executor.clone();
+        cfg.sim.process = problem.process.name().to_string();
+        let mut cell = OfflineCell::new(&plan.job.cell, &cfg).map_err(|e| oracle(e.to_string()))?;
+        let e = &plan.job.cell.ensemble;
+        let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
+        let approach = joint_move(cell.q(), &plan.q_start, &vmax, e.joint_names()).map_err(|e| oracle(e.to_string()))?;
+        let mut msgs = vec![message(&approach, StartPolicy::Now, 1).map_err(oracle)?];
+        for (k, s) in plan.steps.iter().enumerate() {
+            msgs.push(message(&s.trajectory, StartPolicy::Queued, 2 + k as u64).map_err(oracle)?);
+        }
+        let mut moves = vec![Move { name: "approach", trajectory: &msgs[0], params_at_start: Some(ProcessParams::free()) }];
+        for (s, m) in plan.steps.iter().zip(&msgs[1..]) {
+            moves.push(Move { name: &s.name, trajectory: m, params_at_start: s.params });
+        }
+        let job = plan.job;
+        let run = cell.run_trial(&moves, seed).map_err(|e| oracle(e.to_string()))?;
+        let measurement = TrialMeasurement::from_feedback(&run.measurement);
+        Ok(TrialRecord {
+            trial_id,
+            point: x.to_vec(),
+            feed_mps: job.config.timing.tool_speed_mps,
+            g: constraints(problem, &measurement),
+            measurement,
+            force_mean_n: run.force_mean_n,
+            raster_s: run.contact_move_s,
+        })
+    }
+}
+
+impl Trials for CellTrials {
+    fn trial(&self, problem: &ProcessProblem, x: &[f64], seed: u64) -> Result<Vec<f64>, LearnError> {
+        self.run(problem, x, seed).map(|r| r.g)
+    }
+
+    fn name(&self) -> &'static str {
+        "cell"
+    }
+}
+
+/// A planned trajectory as the message the executor receives, with id `id`.
+fn message(file: &TrajectoryFile, start: StartPolicy, id: u64) -> Result<Box<Trajectory>, String> {
+    let (spline, names, timing, _) = file.to_parts().map_err(|e| e.to_string())?;
+    let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+    let mut msg = Trajectory::boxed();
+    msg.fill(&spline, &refs, timing, start).map_err(|e| e.to_string())?;
+    msg.header.trajectory_id = id;
+    Ok(msg)
 }
 
 #[cfg(test)]
@@ -162,10 +325,11 @@ mod tests {
             burnt: false,
             damaged: false,
         };
-        let g = sanding_constraints(10e-6, &m);
+        let p = ProcessProblem::sanding();
+        let g = constraints(&p, &m);
         assert!((g[0] - 0.2).abs() < 1e-12 && (g[1] - 0.1).abs() < 1e-12, "{g:?}");
         // A reported burn is infeasible even if the peak reading is below the limit.
-        let g = sanding_constraints(10e-6, &TrialMeasurement { burnt: true, ..m });
+        let g = constraints(&p, &TrialMeasurement { burnt: true, ..m });
         assert!(g[1] < 0.0);
     }
 }

@@ -16,8 +16,9 @@
 //! restart; [`asktell`] drives any experiment over a line protocol on stdin/stdout;
 //! [`problems`] holds the chapter's test problems TP1–TP16 and [`bench`](mod@bench) scores the learner
 //! on them against random search and a plain grid; [`process`] poses the sanding and
-//! scrubbing cases on the simulated process, and [`cell`] runs them as trials on the
-//! executor (the closed loop across processes).
+//! scrubbing cases (weights, thresholds and boxes from a job's `[learn]`), and [`cell`] runs
+//! them as trials on the executor — across processes (the closed loop) or on the same
+//! controller and simulator in this process (`executor::offline`, for dense grids).
 //!
 //! Conventions: the learner's constraints are feasible when g ≥ 0 (the chapter's form); the
 //! test problems are written g ≤ 0 (the appendix's form) and are negated by their oracle.

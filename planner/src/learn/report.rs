@@ -4,8 +4,10 @@
 //!
 //! Owns: presentation only. Plain SVG text, no plotting dependency.
 
+use super::cell::TrialRecord;
 use super::learner::{Experiment, Phase};
-use super::process::ProcessProblem;
+use super::process::{Process, ProcessProblem};
+use executor::driver::process::scrubbing::ScrubbingConfig;
 
 /// Escapes text for SVG.
 fn esc(s: &str) -> String {
@@ -150,56 +152,136 @@ pub fn convergence_svg(experiments: &[Experiment], title: &str) -> String {
     s
 }
 
-/// The sanding run as Markdown: the parameters found, then every trial with its
-/// parameters and outcome (Ra and peak temperature recovered from the constraint values:
-/// Ra = Ra_th (1 − g₁), T = T_burn (1 − g₂)).
-pub fn sanding_markdown(problem: &ProcessProblem, experiments: &[Experiment], stop: &str, wall_s: f64) -> String {
+/// A point in words, with units: "v 0.0100 (2.50 mm/s), f_n 0.50 N, k_z 400 N/m, ...".
+pub fn point_text(problem: &ProcessProblem, x: &[f64]) -> String {
+    match problem.process {
+        Process::Sanding => format!(
+            "v {:.4} ({:.2} mm/s), f_n {:.2} N, k_z {:.0} N/m, k_xy {:.0} N/m",
+            x[0],
+            x[0] * super::process::v_ref_mps() * 1e3,
+            x[1],
+            x[2],
+            x[3]
+        ),
+        Process::Scrubbing => format!(
+            "v {:.3} ({:.0} mm/s), f_n {:.2} N, k_x {:.0} N/m, f_x {:.2} Hz, A_x {:.2} N",
+            x[0],
+            x[0] * ScrubbingConfig::default().robot.v_ref_mps * 1e3,
+            x[1],
+            x[2],
+            x[3],
+            x[4]
+        ),
+    }
+}
+
+/// One trial's progress line: its parameters and what the cell measured.
+pub fn trial_line(problem: &ProcessProblem, r: &TrialRecord) -> String {
+    let m = &r.measurement;
+    let outcome = match problem.process {
+        Process::Sanding => format!(
+            "Ra {:.2} µm, peak {:.0} °C{}",
+            m.ra_after_m * 1e6,
+            m.peak_temperature_c,
+            if m.burnt { ", burnt" } else { "" }
+        ),
+        Process::Scrubbing => format!(
+            "cleaned {:.3}, damaged {:.3}{}",
+            m.cleaned_fraction,
+            m.damaged_fraction,
+            if m.damaged { ", damaged board" } else { "" }
+        ),
+    };
+    format!("trial {} {} → {outcome}, force {:.2} N", r.trial_id, point_text(problem, &r.point), r.force_mean_n)
+}
+
+/// A learning run on the cell as Markdown: the problem, the parameters found, then every
+/// trial with its parameters and outcome, recovered from the constraint values — sanding
+/// Ra = Ra_th (1 − g₁), T = T_burn (1 − g₂); scrubbing Y = Y_th + g₁, damaged = 0.1 − g₂.
+pub fn run_markdown(problem: &ProcessProblem, experiments: &[Experiment], stop: &str, wall_s: f64) -> String {
     let burn_c = super::process::burn_temp_c();
+    let name = problem.process.name();
     let best = experiments.iter().filter(|e| e.feasible).min_by(|a, b| a.f.total_cmp(&b.f));
-    let mut s = String::from("# Learning sanding parameters on the cell\n\n");
-    s.push_str(&format!(
-        "Objective f = −{}·v/{} + {}·f_n/{} N + {}·k_z/{} N/m; constraints Ra ≤ {:.0} µm and no burn (peak below {burn_c:.0} °C).\n\n",
-        problem.weights[0],
-        problem.upper[0],
-        problem.weights[1],
-        problem.upper[1],
-        problem.weights[2],
-        problem.upper[2],
-        problem.threshold * 1e6
-    ));
+    let w = &problem.weights;
+    let u = &problem.upper;
+    let mut s = format!("# Learning {name} parameters on the cell\n\n");
+    s.push_str(&match problem.process {
+        Process::Sanding => format!(
+            "Objective f = −{}·v/{} + {}·f_n/{} N + {}·k_z/{} N/m; constraints Ra ≤ {:.0} µm and no burn (peak below {burn_c:.0} °C).\n\n",
+            w[0],
+            u[0],
+            w[1],
+            u[1],
+            w[2],
+            u[2],
+            problem.threshold * 1e6
+        ),
+        Process::Scrubbing => format!(
+            "Objective f = −({}·v/{} + {}·(1 − f_n/{} N)); constraints cleaned fraction ≥ {} and at most 10 % of the stain's pixels scratched.\n\n",
+            w[0], u[0], w[1], u[1], problem.threshold
+        ),
+    });
+    let outcome = |e: &Experiment| -> [String; 2] {
+        match problem.process {
+            Process::Sanding => {
+                let peak = burn_c * (1.0 - e.g[1]);
+                [
+                    format!("{:.2}", problem.threshold * (1.0 - e.g[0]) * 1e6),
+                    if e.g[1] < 0.0 && peak < burn_c { "burnt".to_string() } else { format!("{peak:.0}") },
+                ]
+            }
+            Process::Scrubbing => [format!("{:.3}", problem.threshold + e.g[0]), format!("{:.3}", 0.1 - e.g[1])],
+        }
+    };
+    let heads = match problem.process {
+        Process::Sanding => ["Ra (µm)", "peak (°C)"],
+        Process::Scrubbing => ["cleaned", "damaged"],
+    };
     match best {
         Some(b) => s.push_str(&format!(
-            "**Found** (trial {} of {}): v = {:.4} (feed {:.2} mm/s), f_n = {:.2} N, k_z = {:.0} N/m, k_x = k_y = {:.0} N/m; f = {:.4}, Ra {:.2} µm.\n\n",
+            "**Found** (trial {} of {}): {}; f = {:.4}, {}.\n\n",
             b.index + 1,
             experiments.len(),
-            b.point[0],
-            b.point[0] * super::process::v_ref_mps() * 1e3,
-            b.point[1],
-            b.point[2],
-            b.point[3],
+            point_text(problem, &b.point),
             b.f,
-            problem.threshold * (1.0 - b.g[0]) * 1e6
+            match problem.process {
+                Process::Sanding => format!("Ra {} µm", outcome(b)[0]),
+                Process::Scrubbing => format!("cleaned fraction {}", outcome(b)[0]),
+            }
         )),
         None => s.push_str(&format!("**No feasible trial** in {}.\n\n", experiments.len())),
     }
-    s.push_str(&format!("{} trials ({stop}); this run took {wall_s:.0} s (resumed trials are not run again). Convergence plot: closed-loop-sanding.svg.\n\n", experiments.len()));
-    s.push_str("| trial | phase | v | f_n (N) | k_z (N/m) | k_xy (N/m) | Ra (µm) | peak (°C) | feasible | f | best so far |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str(&format!(
+        "{} trials ({stop}); this run took {wall_s:.0} s (resumed trials are not run again). Convergence plot: closed-loop-{name}.svg.\n\n",
+        experiments.len()
+    ));
+    s.push_str("| trial | phase |");
+    for n in &problem.names {
+        s.push_str(&format!(" {n} |"));
+    }
+    s.push_str(&format!(" {} | {} | feasible | f | best so far |\n|---|---|", heads[0], heads[1]));
+    s.push_str(&"---|".repeat(problem.names.len() + 5));
+    s.push('\n');
     let mut so_far = f64::INFINITY;
     for e in experiments {
         if e.feasible {
             so_far = so_far.min(e.f);
         }
-        let ra = problem.threshold * (1.0 - e.g[0]) * 1e6;
-        let peak = burn_c * (1.0 - e.g[1]);
+        s.push_str(&format!("| {} | {} |", e.index + 1, if e.phase == Phase::Design { "design" } else { "refine" }));
+        for (j, v) in e.point.iter().enumerate() {
+            // Speeds with four decimals, forces and frequencies with two, stiffnesses whole.
+            let text = if j == 0 {
+                format!("{v:.4}")
+            } else if problem.names[j].contains("per_m") {
+                format!("{v:.0}")
+            } else {
+                format!("{v:.2}")
+            };
+            s.push_str(&format!(" {text} |"));
+        }
+        let [a, b] = outcome(e);
         s.push_str(&format!(
-            "| {} | {} | {:.4} | {:.2} | {:.0} | {:.0} | {ra:.2} | {} | {} | {:.4} | {} |\n",
-            e.index + 1,
-            if e.phase == Phase::Design { "design" } else { "refine" },
-            e.point[0],
-            e.point[1],
-            e.point[2],
-            e.point[3],
-            if e.g[1] < 0.0 && peak < burn_c { "burnt".to_string() } else { format!("{peak:.0}") },
+            " {a} | {b} | {} | {:.4} | {} |\n",
             if e.feasible { "yes" } else { "no" },
             e.f,
             if so_far.is_finite() { format!("{so_far:.4}") } else { "–".into() }
@@ -244,9 +326,25 @@ mod tests {
         let mut e = exp(0, -0.05, true, Phase::Design);
         e.point = vec![0.01, 0.5, 400.0, 800.0];
         e.g = vec![0.2, 0.3];
-        let md = sanding_markdown(&p, &[e], "budget spent", 12.0);
+        let md = run_markdown(&p, &[e], "budget spent", 12.0);
         assert!(md.contains("| 1 | design | 0.0100 | 0.50 | 400 | 800 | 8.00 | 77 | yes | -0.0500 | -0.0500 |"), "{md}");
         assert!(md.contains("**Found** (trial 1 of 1)"), "{md}");
+    }
+
+    #[test]
+    fn the_scrubbing_table_recovers_the_cleaned_and_damaged_fractions() {
+        let p = ProcessProblem::scrubbing();
+        let mut e = exp(0, -0.9, true, Phase::Refine);
+        e.point = vec![0.3, 11.25, 3500.0, 3.0, 5.0];
+        e.g = vec![0.02, 0.07];
+        let md = run_markdown(&p, &[e], "converged", 1.0);
+        assert!(
+            md.contains("| 1 | refine | 0.3000 | 11.25 | 3500 | 3.00 | 5.00 | 0.980 | 0.030 | yes | -0.9000 | -0.9000 |"),
+            "{md}"
+        );
+        assert!(md.contains("f_x 3.00 Hz, A_x 5.00 N"), "{md}");
+        assert_eq!(md.lines().filter(|l| l.starts_with("|---")).count(), 1);
+        assert_eq!(md.lines().find(|l| l.starts_with("|---")).unwrap().matches('|').count(), 13);
     }
 
     #[test]
