@@ -33,6 +33,8 @@ struct Args {
     command: Option<Command>,
 }
 
+// Parsed once per process: the size of the largest variant does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// Plan a job (default: the embedded bi-manual sanding job) and write the trajectory.
@@ -193,6 +195,10 @@ enum Command {
         /// Seed of the learner's random choices (--closed-loop, --ask-tell uses the spec's).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// After --closed-loop, run the parameters found again on this many fresh patches and
+        /// report how many meet the constraints (0: do not).
+        #[arg(long, default_value_t = CONFIRM_TRIALS)]
+        confirm: usize,
         /// Never start an executor; wait for one (--closed-loop).
         #[arg(long)]
         no_spawn: bool,
@@ -307,6 +313,7 @@ fn run(args: Args) -> Result<(), CliError> {
             false,
             &link,
             planner::learn::Settings::default(),
+            CONFIRM_TRIALS,
         );
     };
     match command {
@@ -383,6 +390,7 @@ fn run(args: Args) -> Result<(), CliError> {
             closed_loop: closed,
             speedup,
             seed,
+            confirm,
             no_spawn,
             link,
             budget,
@@ -415,7 +423,7 @@ fn run(args: Args) -> Result<(), CliError> {
             } else if let Some(p) = closed {
                 let job = Job::load(FileRef::default_job()).map_err(|e| CliError(e.to_string()))?;
                 let (b, k) = (budget.unwrap_or(job.config.learn.budget), speedup.unwrap_or(job.config.learn.speedup));
-                closed_loop(job, &p, b, seed, k, store, fresh, &out, no_spawn, &link, settings)?;
+                closed_loop(job, &p, b, seed, k, store, fresh, &out, no_spawn, &link, settings, confirm)?;
             } else if let Some(p) = sim_process.as_ref().filter(|_| !try_point.is_empty()) {
                 cli::learn::try_point(p, &trials, &try_point, seeds.unwrap_or(3))?;
             } else if let Some(p) = sim_process {
@@ -533,7 +541,9 @@ fn closed_loop(
     no_spawn: bool,
     link_args: &LinkArgs,
     settings: planner::learn::Settings,
+    confirm: usize,
 ) -> Result<(), CliError> {
+    use planner::learn::Oracle as _;
     use planner::learn::cell::{CellOracle, FIRST_TRIAL, TrialRecord};
     use planner::learn::learner::{self, Event};
     use planner::learn::process::{Process, ProcessProblem};
@@ -549,6 +559,7 @@ fn closed_loop(
     let out_dir = std::path::PathBuf::from(out);
     let store_path =
         store.map(std::path::PathBuf::from).unwrap_or_else(|| out_dir.join(format!("closed-loop-{process}.experiments.jsonl")));
+    let confirm_path = out_dir.join(format!("closed-loop-{process}.confirmation.json"));
     let spec = problem.spec(budget, seed);
     let opened = Store::open(&store_path, &spec, fresh).map_err(|e| CliError(e.to_string()))?;
     let mut store = opened.store;
@@ -589,14 +600,56 @@ fn closed_loop(
                 );
             }
         });
-        r.map(|reason| (reason, oracle.trials))
+        // Confirm the parameters found on fresh patches: one trial is one patch's luck.
+        let r = r.and_then(|reason| {
+            let Some(b) = learner.best().cloned().filter(|_| confirm > 0 && !is_interrupted()) else {
+                return Ok((reason, None));
+            };
+            if let Some(c) = read_confirmation(&confirm_path, &b.point, confirm) {
+                eprintln!("learn: confirmation of trial {} from {}", b.index + 1, confirm_path.display());
+                return Ok((reason, Some(c)));
+            }
+            eprintln!("learn: confirming trial {}'s parameters on {confirm} fresh patches", b.index + 1);
+            let first = oracle.trials.len();
+            for _ in 0..confirm {
+                oracle.experiment(&b.point)?;
+            }
+            let trials = oracle.trials[first..].to_vec();
+            let c = serde_json::json!({"point": b.point, "trials": trials});
+            write_json(&confirm_path, &c).map_err(|e| planner::learn::LearnError::Oracle(e.0))?;
+            Ok((reason, Some(c)))
+        });
+        r.map(|(reason, confirmation)| (reason, oracle.trials, confirmation))
     };
     drop(link);
     if let Some(c) = child {
         stop_child(c);
     }
-    let (reason, trials) =
+    let (reason, trials, confirmation) =
         result.map_err(|e| CliError(format!("learn: {e} (trials so far are kept in {})", store_path.display())))?;
+    let confirmed: Vec<(bool, String)> = confirmation
+        .as_ref()
+        .and_then(|c| c["trials"].as_array())
+        .map(|ts| {
+            ts.iter()
+                .map(|t| {
+                    let g: Vec<f64> =
+                        t["g"].as_array().map(|g| g.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
+                    let m = &t["measurement"];
+                    let num = |k: &str| m[k].as_f64().unwrap_or(f64::NAN);
+                    let what = match kind {
+                        Process::Sanding => {
+                            format!("Ra {:.2} µm, peak {:.0} °C", num("ra_after_m") * 1e6, num("peak_temperature_c"))
+                        }
+                        Process::Scrubbing => {
+                            format!("cleaned {:.3}, damaged {:.3}", num("cleaned_fraction"), num("damaged_fraction"))
+                        }
+                    };
+                    (!g.is_empty() && g.iter().all(|v| *v >= 0.0), what)
+                })
+                .collect()
+        })
+        .unwrap_or_default();
     let best = learner.best().cloned();
     let report = serde_json::json!({
         "process": process,
@@ -606,6 +659,7 @@ fn closed_loop(
         "resumed": resumed,
         "best": best.as_ref().map(|b| serde_json::json!({"point": b.point, "f": b.f, "trial": b.index + 1})),
         "trials_this_run": trials,
+        "confirmation": confirmation,
         "store": store_path.display().to_string(),
     });
     let report_path = out_dir.join(format!("closed-loop-{process}.json"));
@@ -616,7 +670,13 @@ fn closed_loop(
     let md_path = out_dir.join(format!("closed-loop-{process}.md"));
     cli::write_atomic(
         &md_path,
-        &planner::learn::report::run_markdown(&problem, learner.experiments(), &reason.label(), started.elapsed().as_secs_f64()),
+        &planner::learn::report::run_markdown(
+            &problem,
+            learner.experiments(),
+            &reason.label(),
+            started.elapsed().as_secs_f64(),
+            &confirmed,
+        ),
     )?;
     match &best {
         Some(b) => println!(
@@ -629,8 +689,23 @@ fn closed_loop(
         ),
         None => println!("learned {process}: no feasible trial in {} ({})", learner.experiments().len(), reason.label()),
     }
+    if !confirmed.is_empty() {
+        let ok = confirmed.iter().filter(|c| c.0).count();
+        let what: Vec<&str> = confirmed.iter().map(|c| c.1.as_str()).collect();
+        println!("confirmed on {ok} of {} fresh patches: {}", confirmed.len(), what.join("; "));
+    }
     println!("wrote {}, {}, {} and {}", md_path.display(), svg_path.display(), report_path.display(), store_path.display());
     Ok(())
+}
+
+/// Fresh-patch trials that confirm the main job's result.
+const CONFIRM_TRIALS: usize = 3;
+
+/// A confirmation written by an earlier run for the same point and count, if readable.
+fn read_confirmation(path: &std::path::Path, point: &[f64], n: usize) -> Option<serde_json::Value> {
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
+    let same = v["point"].as_array()?.iter().map(|x| x.as_f64()).collect::<Option<Vec<f64>>>()? == point;
+    (same && v["trials"].as_array()?.len() == n).then_some(v)
 }
 
 fn write_json(path: &std::path::Path, value: &impl serde::Serialize) -> Result<(), CliError> {

@@ -17,7 +17,8 @@ fn ten_trials_cross_processes_and_every_measurement_is_used() {
     let dir = temp_dir("learn-loop");
     let ns = unique_namespace("loop");
     let out = Command::new(bin("planner"))
-        .args(["learn", "--closed-loop", "sanding", "--budget", "10", "--speedup", "30", "--namespace", &ns, "--out"])
+        .args(["learn", "--closed-loop", "sanding", "--budget", "10", "--confirm", "0", "--speedup", "30", "--namespace", &ns])
+        .arg("--out")
         .arg(&dir)
         .output()
         .unwrap();
@@ -100,7 +101,8 @@ fn scrubbing_trials_cross_processes_with_their_oscillation() {
     let dir = temp_dir("learn-scrub");
     let ns = unique_namespace("scrub");
     let out = Command::new(bin("planner"))
-        .args(["learn", "--closed-loop", "scrubbing", "--budget", "4", "--speedup", "30", "--namespace", &ns, "--out"])
+        .args(["learn", "--closed-loop", "scrubbing", "--budget", "4", "--confirm", "0", "--speedup", "30", "--namespace", &ns])
+        .arg("--out")
         .arg(&dir)
         .output()
         .unwrap();

@@ -290,6 +290,18 @@ fn the_main_job_learns_sanding_on_the_cell_and_resumes() {
     let svg = std::fs::read_to_string(learn.join("closed-loop-sanding.svg")).unwrap();
     assert_eq!(svg.matches("<circle").count(), n + 2, "one dot per trial plus the legend's two");
     assert!(String::from_utf8_lossy(&out.stdout).contains("learned sanding: best f ="));
+    // The parameters found ran again on three fresh patches, after the learning trials.
+    let conf = report["confirmation"]["trials"].as_array().expect("a confirmation");
+    assert_eq!(conf.len(), 3, "{report}");
+    let runs = report["trials_this_run"].as_array().unwrap();
+    assert_eq!(runs.len(), n + 3);
+    for (k, t) in conf.iter().enumerate() {
+        assert_eq!(t["point"], report["best"]["point"]);
+        assert_eq!(t["trial_id"].as_u64().unwrap(), 1000 + (n + k) as u64, "fresh trials after the learning ones");
+        assert!(err.contains(&format!("trial {} measured", 1000 + n + k)), "{err}");
+    }
+    let meets = conf.iter().filter(|t| t["g"].as_array().unwrap().iter().all(|g| g.as_f64().unwrap() >= 0.0)).count();
+    assert!(md.contains(&format!("**Confirmed** on {meets} of 3 fresh patches")), "{md}");
     // Again: nothing is run twice.
     let again = std::process::Command::new(bin("planner")).current_dir(&dir).output().unwrap();
     let err2 = String::from_utf8_lossy(&again.stderr);
@@ -298,4 +310,5 @@ fn the_main_job_learns_sanding_on_the_cell_and_resumes() {
     assert!(!err2.contains(" measured: "), "a resumed run repeats no trial: {err2}");
     let report2: Value = serde_json::from_str(&std::fs::read_to_string(learn.join("closed-loop-sanding.json")).unwrap()).unwrap();
     assert_eq!(report2["best"], report["best"]);
+    assert_eq!(report2["confirmation"], report["confirmation"], "the confirmation is kept, not run again");
 }

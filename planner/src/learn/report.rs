@@ -198,7 +198,14 @@ pub fn trial_line(problem: &ProcessProblem, r: &TrialRecord) -> String {
 /// A learning run on the cell as Markdown: the problem, the parameters found, then every
 /// trial with its parameters and outcome, recovered from the constraint values — sanding
 /// Ra = Ra_th (1 − g₁), T = T_burn (1 − g₂); scrubbing Y = Y_th + g₁, damaged = 0.1 − g₂.
-pub fn run_markdown(problem: &ProcessProblem, experiments: &[Experiment], stop: &str, wall_s: f64) -> String {
+/// `confirmed`: the parameters found, run again on fresh patches — (feasible, outcome in words).
+pub fn run_markdown(
+    problem: &ProcessProblem,
+    experiments: &[Experiment],
+    stop: &str,
+    wall_s: f64,
+    confirmed: &[(bool, String)],
+) -> String {
     let burn_c = super::process::burn_temp_c();
     let name = problem.process.name();
     let best = experiments.iter().filter(|e| e.feasible).min_by(|a, b| a.f.total_cmp(&b.f));
@@ -250,6 +257,15 @@ pub fn run_markdown(problem: &ProcessProblem, experiments: &[Experiment], stop: 
             }
         )),
         None => s.push_str(&format!("**No feasible trial** in {}.\n\n", experiments.len())),
+    }
+    if !confirmed.is_empty() {
+        let ok = confirmed.iter().filter(|c| c.0).count();
+        let each: Vec<String> = confirmed.iter().map(|(f, w)| format!("{w} ({})", if *f { "meets" } else { "fails" })).collect();
+        s.push_str(&format!(
+            "**Confirmed** on {ok} of {} fresh patches (the same parameters again): {}.\n\n",
+            confirmed.len(),
+            each.join("; ")
+        ));
     }
     s.push_str(&format!(
         "{} trials ({stop}); this run took {wall_s:.0} s (resumed trials are not run again). Convergence plot: closed-loop-{name}.svg.\n\n",
@@ -326,9 +342,11 @@ mod tests {
         let mut e = exp(0, -0.05, true, Phase::Design);
         e.point = vec![0.01, 0.5, 400.0, 800.0];
         e.g = vec![0.2, 0.3];
-        let md = run_markdown(&p, &[e], "budget spent", 12.0);
+        let md = run_markdown(&p, &[e], "budget spent", 12.0, &[(true, "Ra 8.10 µm".into()), (false, "Ra 10.30 µm".into())]);
         assert!(md.contains("| 1 | design | 0.0100 | 0.50 | 400 | 800 | 8.00 | 77 | yes | -0.0500 | -0.0500 |"), "{md}");
         assert!(md.contains("**Found** (trial 1 of 1)"), "{md}");
+        assert!(md.contains("**Confirmed** on 1 of 2 fresh patches"), "{md}");
+        assert!(md.contains("Ra 10.30 µm (fails)"), "{md}");
     }
 
     #[test]
@@ -337,7 +355,8 @@ mod tests {
         let mut e = exp(0, -0.9, true, Phase::Refine);
         e.point = vec![0.3, 11.25, 3500.0, 3.0, 5.0];
         e.g = vec![0.02, 0.07];
-        let md = run_markdown(&p, &[e], "converged", 1.0);
+        let md = run_markdown(&p, &[e], "converged", 1.0, &[]);
+        assert!(!md.contains("Confirmed"));
         assert!(
             md.contains("| 1 | refine | 0.3000 | 11.25 | 3500 | 3.00 | 5.00 | 0.980 | 0.030 | yes | -0.9000 | -0.9000 |"),
             "{md}"
