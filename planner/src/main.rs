@@ -441,7 +441,7 @@ fn run(args: Args) -> Result<(), CliError> {
                 println!("{md}");
             } else {
                 return Err(CliError(
-                    "learn: choose a mode: --ask-tell --spec SPEC.json, --bench, or --sim-process sanding|scrubbing".into(),
+                    "learn: choose a mode: --ask-tell --spec SPEC.json, --bench, --sim-process sanding|scrubbing or --closed-loop sanding|scrubbing".into(),
                 ));
             }
         }

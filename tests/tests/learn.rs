@@ -198,3 +198,35 @@ fn bad_specs_name_the_field() {
         assert!(stderr.contains(msg), "spec {spec}: {stderr}");
     }
 }
+
+#[test]
+fn single_trials_and_bad_learn_commands_name_what_is_wrong() {
+    let dir = temp_dir("learn-bad-commands");
+    for (args, msg) in [
+        (vec!["--sim-process", "sanding", "--try-point", "0.01,1.0"], "2 values given, sanding has 4 parameters"),
+        (vec!["--sim-process", "sanding", "--try-point", "0.01,1.0,3,800"], "k_z_N_per_m = 3 is outside the box [200, 5000]"),
+        (vec!["--sim-process", "sanding", "--trials", "dream", "--try-point", "0.01,1,400,800"], "--trials: unknown `dream`"),
+        (vec!["--closed-loop", "polishing"], "unknown process `polishing` (sanding, scrubbing)"),
+        (vec!["--closed-loop", "sanding", "--speedup", "500", "--no-spawn"], "--speedup 500 must lie in [1, 100]"),
+        (vec![], "choose a mode"),
+    ] {
+        let out = Command::new(bin("planner")).current_dir(&dir).arg("learn").args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(msg), "{args:?}: {stderr}");
+    }
+    // A trial at a point: the cell's own trial on patch 1, the objective the job's weights give.
+    let out = Command::new(bin("planner"))
+        .args(["learn", "--sim-process", "sanding", "--try-point", "0.01,1.0,400,800", "--seeds", "1"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    // f = −0.01/0.05 + 1/3 + 0.5·400/5000.
+    let f = -0.01 / 0.05 + 1.0 / 3.0 + 0.5 * 400.0 / 5000.0;
+    assert!(text.contains(&format!("f = {f:.5}")), "{text}");
+    let line = text.lines().find(|l| l.starts_with("patch 1:")).expect("one trial");
+    // 1 N at 2.5 mm/s takes the raw 90 µm below 10 µm (PROCESS_MODEL.md §6's calibration).
+    let ra: f64 = line.split("Ra ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+    assert!(ra > 0.0 && ra < 10.0, "{line}");
+}

@@ -195,6 +195,17 @@ pub fn try_point(name: &str, trials: &str, x: &[f64], seeds: usize) -> Result<()
             problem.names.join(", ")
         )));
     }
+    for (j, name) in problem.names.iter().enumerate() {
+        if !(x[j] >= problem.lower[j] && x[j] <= problem.upper[j]) {
+            return Err(CliError(format!(
+                "--try-point: {name} = {} is outside the box [{}, {}] (learn.{}.lower/upper of the job)",
+                x[j],
+                problem.lower[j],
+                problem.upper[j],
+                p.name()
+            )));
+        }
+    }
     let cells = crate::learn::cell::CellTrials::new(job);
     println!("f = {:.5} at {}", problem.objective(x), crate::learn::report::point_text(&problem, x));
     for seed in 1..=seeds as u64 {
