@@ -224,10 +224,7 @@ impl OfflineCell {
         let _ = self.link.fresh.push((patch_seed, patch));
         let t_start = self.time_s();
         let budget_s: f64 = 30.0 + moves.iter().map(|m| 2.0 * m.trajectory.duration_s).sum::<f64>();
-        let is_contact = |m: &Move<'_>| {
-            m.params_at_start.is_some_and(|p| p.header.trial_id != 0 && p.mode == shared::msg::params_mode::IMPEDANCE)
-        };
-        let contact_ids: Vec<bool> = moves.iter().map(is_contact).collect();
+        let contact_ids: Vec<bool> = moves.iter().map(|m| m.params_at_start.is_some_and(|p| p.is_trial_contact())).collect();
         if !contact_ids.contains(&true) {
             return Err(OfflineError::NoMeasurement);
         }

@@ -83,7 +83,7 @@ pub struct ExecReport {
 }
 
 /// What the cell's sensors measured on the part after a trial.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct TrialMeasurement {
     /// The trial.
     pub trial_id: u64,
@@ -267,11 +267,7 @@ pub fn execute_steps(
         force_mean_n: 0.0,
         force_max_n: 0.0,
         force_rms_error_n: 0.0,
-        force_setpoint_n: steps
-            .iter()
-            .filter_map(|s| s.params)
-            .find(|p| p.mode == params_mode::IMPEDANCE)
-            .map_or(0.0, |p| p.normal_force_n),
+        force_setpoint_n: steps.iter().filter_map(|s| s.params).find(|p| p.is_trial_contact()).map_or(0.0, |p| p.normal_force_n),
         path_error_max_m: 0.0,
         path_error_rms_m: 0.0,
         deadline_misses: 0,
@@ -284,7 +280,7 @@ pub fn execute_steps(
             eprintln!("  {s}");
         }
     };
-    let is_contact: Vec<bool> = steps.iter().map(|s| s.params.is_some_and(|p| p.mode == params_mode::IMPEDANCE)).collect();
+    let is_contact: Vec<bool> = steps.iter().map(|s| s.params.is_some_and(|p| p.is_trial_contact())).collect();
     let mut contact_feedback: Vec<Option<Feedback>>;
     // Trajectories of an abandoned attempt: their late events are ignored.
     let mut stale: Vec<u64> = Vec::new();

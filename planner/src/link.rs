@@ -82,14 +82,12 @@ impl Link {
 
     /// Sends a trajectory file with a start policy; returns its id.
     pub fn send_trajectory(&mut self, file: &TrajectoryFile, start: StartPolicy) -> Result<u64, String> {
-        let (spline, names, timing, _) = file.to_parts().map_err(|e| e.to_string())?;
-        let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
         let id = self.next_id;
         self.next_id += 1;
         let header = self.header();
         let mut sample = self.traj.loan().map_err(|e| format!("loan a trajectory sample: {e:?}"))?;
         let msg = sample.payload_mut();
-        msg.fill(&spline, &refs, timing, start).map_err(|e| e.to_string())?;
+        file.to_wire_as(msg, start).map_err(|e| e.to_string())?;
         msg.header = Header { trajectory_id: id, ..header };
         msg.validate().map_err(|e| e.to_string())?;
         sample.send().map_err(|e| format!("send trajectory: {e:?}"))?;

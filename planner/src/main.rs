@@ -617,7 +617,7 @@ fn closed_loop(
             let trials = oracle.trials[first..].to_vec();
             let c = serde_json::json!({"point": b.point, "trials": trials});
             write_json(&confirm_path, &c).map_err(|e| planner::learn::LearnError::Oracle(e.0))?;
-            Ok((reason, Some(c)))
+            Ok((reason, Some(trials)))
         });
         r.map(|(reason, confirmation)| (reason, oracle.trials, confirmation))
     };
@@ -628,28 +628,10 @@ fn closed_loop(
     let (reason, trials, confirmation) =
         result.map_err(|e| CliError(format!("learn: {e} (trials so far are kept in {})", store_path.display())))?;
     let confirmed: Vec<(bool, String)> = confirmation
-        .as_ref()
-        .and_then(|c| c["trials"].as_array())
-        .map(|ts| {
-            ts.iter()
-                .map(|t| {
-                    let g: Vec<f64> =
-                        t["g"].as_array().map(|g| g.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
-                    let m = &t["measurement"];
-                    let num = |k: &str| m[k].as_f64().unwrap_or(f64::NAN);
-                    let what = match kind {
-                        Process::Sanding => {
-                            format!("Ra {:.2} µm, peak {:.0} °C", num("ra_after_m") * 1e6, num("peak_temperature_c"))
-                        }
-                        Process::Scrubbing => {
-                            format!("cleaned {:.3}, damaged {:.3}", num("cleaned_fraction"), num("damaged_fraction"))
-                        }
-                    };
-                    (!g.is_empty() && g.iter().all(|v| *v >= 0.0), what)
-                })
-                .collect()
-        })
-        .unwrap_or_default();
+        .iter()
+        .flatten()
+        .map(|t| (t.g.iter().all(|v| *v >= 0.0), planner::learn::report::outcome_text(&problem, &t.measurement)))
+        .collect();
     let best = learner.best().cloned();
     let report = serde_json::json!({
         "process": process,
@@ -659,7 +641,7 @@ fn closed_loop(
         "resumed": resumed,
         "best": best.as_ref().map(|b| serde_json::json!({"point": b.point, "f": b.f, "trial": b.index + 1})),
         "trials_this_run": trials,
-        "confirmation": confirmation,
+        "confirmation": confirmation.as_ref().zip(best.as_ref()).map(|(t, b)| serde_json::json!({"point": b.point, "trials": t})),
         "store": store_path.display().to_string(),
     });
     let report_path = out_dir.join(format!("closed-loop-{process}.json"));
@@ -702,10 +684,14 @@ fn closed_loop(
 const CONFIRM_TRIALS: usize = 3;
 
 /// A confirmation written by an earlier run for the same point and count, if readable.
-fn read_confirmation(path: &std::path::Path, point: &[f64], n: usize) -> Option<serde_json::Value> {
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
-    let same = v["point"].as_array()?.iter().map(|x| x.as_f64()).collect::<Option<Vec<f64>>>()? == point;
-    (same && v["trials"].as_array()?.len() == n).then_some(v)
+fn read_confirmation(path: &std::path::Path, point: &[f64], n: usize) -> Option<Vec<planner::learn::cell::TrialRecord>> {
+    #[derive(serde::Deserialize)]
+    struct Kept {
+        point: Vec<f64>,
+        trials: Vec<planner::learn::cell::TrialRecord>,
+    }
+    let k: Kept = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
+    (k.point == point && k.trials.len() == n).then_some(k.trials)
 }
 
 fn write_json(path: &std::path::Path, value: &impl serde::Serialize) -> Result<(), CliError> {

@@ -183,3 +183,13 @@ pub fn temp_dir(tag: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// The experiments of a learner's JSON-lines store, in order (its header lines left out).
+pub fn stored_experiments(store: &std::path::Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(store)
+        .unwrap_or_else(|e| panic!("{}: {e}", store.display()))
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v["kind"] == "experiment")
+        .collect()
+}

@@ -90,12 +90,7 @@ impl Learner {
 }
 
 fn experiment_lines(store: &std::path::Path) -> Vec<Value> {
-    std::fs::read_to_string(store)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str::<Value>(l).unwrap())
-        .filter(|v| v["kind"] == "experiment")
-        .collect()
+    cell_tests::stored_experiments(store)
 }
 
 #[test]

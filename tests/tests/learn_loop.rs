@@ -11,31 +11,34 @@ use std::process::Command;
 use cell_tests::{bin, daemon_lock, temp_dir, unique_namespace};
 use serde_json::Value;
 
-#[test]
-fn ten_trials_cross_processes_and_every_measurement_is_used() {
-    let _l = daemon_lock();
-    let dir = temp_dir("learn-loop");
-    let ns = unique_namespace("loop");
+/// `planner learn --closed-loop PROCESS --budget N` (no confirmation, 30×) in its own folder
+/// and namespace: the folder, the JSON report and the planner's stderr.
+fn closed_loop(process: &str, budget: usize) -> (std::path::PathBuf, Value, String) {
+    let dir = temp_dir(&format!("learn-{process}"));
+    let ns = unique_namespace(process);
+    let n = budget.to_string();
     let out = Command::new(bin("planner"))
-        .args(["learn", "--closed-loop", "sanding", "--budget", "10", "--confirm", "0", "--speedup", "30", "--namespace", &ns])
+        .args(["learn", "--closed-loop", process, "--budget", &n, "--confirm", "0", "--speedup", "30", "--namespace", &ns])
         .arg("--out")
         .arg(&dir)
         .output()
         .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "{err}");
-    let report: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("closed-loop-sanding.json")).unwrap()).unwrap();
+    let report = std::fs::read_to_string(dir.join(format!("closed-loop-{process}.json"))).unwrap();
+    (dir, serde_json::from_str(&report).unwrap(), err)
+}
+
+#[test]
+fn ten_trials_cross_processes_and_every_measurement_is_used() {
+    let _l = daemon_lock();
+    let (dir, report, err) = closed_loop("sanding", 10);
     let trials = report["trials_this_run"].as_array().unwrap();
     assert_eq!(trials.len(), 10, "{report}");
     assert_eq!(report["experiments"], 10);
     // The learner's file holds the same ten, with the constraint values made from each
     // trial's own measurement.
-    let stored: Vec<Value> = std::fs::read_to_string(dir.join("closed-loop-sanding.experiments.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str::<Value>(l).unwrap())
-        .filter(|v| v["kind"] == "experiment")
-        .collect();
+    let stored = cell_tests::stored_experiments(&dir.join("closed-loop-sanding.experiments.jsonl"));
     assert_eq!(stored.len(), 10);
     for (k, (t, e)) in trials.iter().zip(&stored).enumerate() {
         let id = t["trial_id"].as_u64().unwrap();
@@ -98,17 +101,7 @@ fn ten_trials_cross_processes_and_every_measurement_is_used() {
 #[test]
 fn scrubbing_trials_cross_processes_with_their_oscillation() {
     let _l = daemon_lock();
-    let dir = temp_dir("learn-scrub");
-    let ns = unique_namespace("scrub");
-    let out = Command::new(bin("planner"))
-        .args(["learn", "--closed-loop", "scrubbing", "--budget", "4", "--confirm", "0", "--speedup", "30", "--namespace", &ns])
-        .arg("--out")
-        .arg(&dir)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    let report: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("closed-loop-scrubbing.json")).unwrap()).unwrap();
+    let (_, report, _) = closed_loop("scrubbing", 4);
     let trials = report["trials_this_run"].as_array().unwrap();
     assert_eq!(trials.len(), 4, "{report}");
     let cells = planner::learn::cell::CellTrials::new(planner::job::Job::load(shared::embedded::FileRef::default_job()).unwrap());

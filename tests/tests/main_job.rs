@@ -272,12 +272,7 @@ fn the_main_job_learns_sanding_on_the_cell_and_resumes() {
     let n = report["experiments"].as_u64().unwrap() as usize;
     assert!((17..=50).contains(&n), "{report}");
     // The best is feasible by its own measurement, and is the best feasible trial.
-    let stored: Vec<Value> = std::fs::read_to_string(learn.join("closed-loop-sanding.experiments.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str::<Value>(l).unwrap())
-        .filter(|v| v["kind"] == "experiment")
-        .collect();
+    let stored = cell_tests::stored_experiments(&learn.join("closed-loop-sanding.experiments.jsonl"));
     assert_eq!(stored.len(), n);
     let feasible: Vec<&Value> =
         stored.iter().filter(|e| e["g"].as_array().unwrap().iter().all(|g| g.as_f64().unwrap() >= 0.0)).collect();

@@ -45,7 +45,7 @@ use shared::math::{MAX_DOF, Pose, pose_from_xyz_rpy};
 use super::process::ToolState;
 use super::{Capabilities, CommandMode, DriverError, DriverFault, DriverInfo, JointCommand, JointState, RobotDriver};
 use crate::patches::{Patch, PatchLink, TrialDone};
-use shared::msg::{ProcessParams, params_mode};
+use shared::msg::ProcessParams;
 
 /// Which interface the simulated robot offers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -475,7 +475,7 @@ impl RobotDriver for SimDriver {
     fn process_params(&mut self, _t: f64, params: &ProcessParams) {
         let Some(pr) = self.process.as_mut() else { return };
         let trial = params.header.trial_id;
-        let starts = params.mode == params_mode::IMPEDANCE && trial != 0;
+        let starts = params.is_trial_contact();
         match pr.current.as_ref().map(|c| c.0) {
             // The same trial, in contact or lifted between strokes: the patch stays. Contact
             // again after a lift is the next pass (the sanding schedule may fit a new sheet).

@@ -66,18 +66,14 @@ pub fn sim_process(
     fresh: bool,
     settings: &Settings,
 ) -> Result<String, CliError> {
-    let p = Process::from_name(name)
-        .ok_or_else(|| CliError(format!("--sim-process: unknown process `{name}` (sanding, scrubbing)")))?;
+    let (job, problem) = job_problem(name)?;
     if levels < 2 {
         return Err(CliError("--grid-levels must be at least 2".into()));
     }
-    let job = crate::job::Job::load(shared::embedded::FileRef::default_job()).map_err(|e| CliError(e.to_string()))?;
-    let problem = ProcessProblem::from_config(p, &job.config.learn).map_err(CliError)?;
     let cell_trials = crate::learn::cell::CellTrials::new(job);
-    let sim: &dyn process::Trials = match trials {
-        "cell" => &cell_trials,
-        "reference" => &process::ReferenceTrials,
-        o => return Err(CliError(format!("--trials: unknown `{o}` (cell, reference)"))),
+    let sim: &dyn process::Trials = match TrialKind::from_name(trials)? {
+        TrialKind::Cell => &cell_trials,
+        TrialKind::Reference => &process::ReferenceTrials,
     };
     let threads = threads.unwrap_or_else(crate::learn::cores);
     let t0 = std::time::Instant::now();
@@ -171,6 +167,34 @@ pub fn sim_process(
     Ok(md)
 }
 
+/// What runs the trials of `--sim-process` (`--trials`).
+#[derive(Debug, Clone, Copy)]
+enum TrialKind {
+    /// The executor's controller and simulator in this process.
+    Cell,
+    /// The process model's 1-DOF reference trials.
+    Reference,
+}
+
+impl TrialKind {
+    fn from_name(s: &str) -> Result<TrialKind, CliError> {
+        match s {
+            "cell" => Ok(TrialKind::Cell),
+            "reference" => Ok(TrialKind::Reference),
+            o => Err(CliError(format!("--trials: unknown `{o}` (cell, reference)"))),
+        }
+    }
+}
+
+/// The default job and its `[learn]` problem of the process `name`.
+fn job_problem(name: &str) -> Result<(crate::job::Job, ProcessProblem), CliError> {
+    let p = Process::from_name(name)
+        .ok_or_else(|| CliError(format!("--sim-process: unknown process `{name}` (sanding, scrubbing)")))?;
+    let job = crate::job::Job::load(shared::embedded::FileRef::default_job()).map_err(|e| CliError(e.to_string()))?;
+    let problem = ProcessProblem::from_config(p, &job.config.learn).map_err(CliError)?;
+    Ok((job, problem))
+}
+
 /// A grid written by an earlier run for the same problem, if readable.
 fn read_grid(path: &Path, problem: &ProcessProblem) -> Option<process::GridBest> {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
@@ -183,10 +207,8 @@ fn read_grid(path: &Path, problem: &ProcessProblem) -> Option<process::GridBest>
 /// `--sim-process NAME --try-point X`: one trial of `name` at `x` on each of `seeds` patches
 /// (seeds 1, 2, ...), printed with what was measured.
 pub fn try_point(name: &str, trials: &str, x: &[f64], seeds: usize) -> Result<(), CliError> {
-    let p = Process::from_name(name)
-        .ok_or_else(|| CliError(format!("--sim-process: unknown process `{name}` (sanding, scrubbing)")))?;
-    let job = crate::job::Job::load(shared::embedded::FileRef::default_job()).map_err(|e| CliError(e.to_string()))?;
-    let problem = ProcessProblem::from_config(p, &job.config.learn).map_err(CliError)?;
+    let (job, problem) = job_problem(name)?;
+    let kind = TrialKind::from_name(trials)?;
     if x.len() != problem.names.len() {
         return Err(CliError(format!(
             "--try-point: {} values given, {name} has {} parameters ({})",
@@ -202,15 +224,15 @@ pub fn try_point(name: &str, trials: &str, x: &[f64], seeds: usize) -> Result<()
                 x[j],
                 problem.lower[j],
                 problem.upper[j],
-                p.name()
+                problem.process.name()
             )));
         }
     }
     let cells = crate::learn::cell::CellTrials::new(job);
     println!("f = {:.5} at {}", problem.objective(x), crate::learn::report::point_text(&problem, x));
     for seed in 1..=seeds as u64 {
-        match trials {
-            "cell" => {
+        match kind {
+            TrialKind::Cell => {
                 let r = cells.run(&problem, x, seed).map_err(|e| CliError(e.to_string()))?;
                 println!(
                     "patch {seed}: {} | g = {:?} | raster {:.1} s",
@@ -219,11 +241,10 @@ pub fn try_point(name: &str, trials: &str, x: &[f64], seeds: usize) -> Result<()
                     r.raster_s
                 );
             }
-            "reference" => {
+            TrialKind::Reference => {
                 let g = problem.trial(x, seed).map_err(|e| CliError(e.to_string()))?;
                 println!("patch {seed}: g = {g:?}");
             }
-            o => return Err(CliError(format!("--trials: unknown `{o}` (cell, reference)"))),
         }
     }
     Ok(())

@@ -26,7 +26,7 @@
 //! execution and the method are [`crate::job`]'s, [`crate::execute`]'s and
 //! [`super::learner`]'s; the physics is the executor's.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use executor::config::ExecutorConfig;
 use executor::driver::process::scrubbing::ScrubbingConfig;
@@ -50,7 +50,7 @@ pub const ABOVE_S: f64 = 2.0;
 pub const FIRST_TRIAL: u64 = 1000;
 
 /// One trial as run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrialRecord {
     /// Trial id sent with the parameters.
     pub trial_id: u64,
@@ -301,10 +301,8 @@ impl Trials for CellTrials {
 
 /// A planned trajectory as the message the executor receives, with id `id`.
 fn message(file: &TrajectoryFile, start: StartPolicy, id: u64) -> Result<Box<Trajectory>, String> {
-    let (spline, names, timing, _) = file.to_parts().map_err(|e| e.to_string())?;
-    let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
     let mut msg = Trajectory::boxed();
-    msg.fill(&spline, &refs, timing, start).map_err(|e| e.to_string())?;
+    file.to_wire_as(&mut msg, start).map_err(|e| e.to_string())?;
     msg.header.trajectory_id = id;
     Ok(msg)
 }

@@ -7,6 +7,7 @@
 use super::cell::TrialRecord;
 use super::learner::{Experiment, Phase};
 use super::process::{Process, ProcessProblem};
+use crate::execute::TrialMeasurement;
 use executor::driver::process::scrubbing::ScrubbingConfig;
 
 /// Escapes text for SVG.
@@ -175,10 +176,9 @@ pub fn point_text(problem: &ProcessProblem, x: &[f64]) -> String {
     }
 }
 
-/// One trial's progress line: its parameters and what the cell measured.
-pub fn trial_line(problem: &ProcessProblem, r: &TrialRecord) -> String {
-    let m = &r.measurement;
-    let outcome = match problem.process {
+/// What the cell measured in a trial, in words: "Ra 8.10 µm, peak 93 °C" (", burnt").
+pub fn outcome_text(problem: &ProcessProblem, m: &TrialMeasurement) -> String {
+    match problem.process {
         Process::Sanding => format!(
             "Ra {:.2} µm, peak {:.0} °C{}",
             m.ra_after_m * 1e6,
@@ -191,7 +191,12 @@ pub fn trial_line(problem: &ProcessProblem, r: &TrialRecord) -> String {
             m.damaged_fraction,
             if m.damaged { ", damaged board" } else { "" }
         ),
-    };
+    }
+}
+
+/// One trial's progress line: its parameters and what the cell measured.
+pub fn trial_line(problem: &ProcessProblem, r: &TrialRecord) -> String {
+    let outcome = outcome_text(problem, &r.measurement);
     format!("trial {} {} → {outcome}, force {:.2} N", r.trial_id, point_text(problem, &r.point), r.force_mean_n)
 }
 

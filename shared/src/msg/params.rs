@@ -107,6 +107,12 @@ pub mod mode {
 }
 
 impl ProcessParams {
+    /// Contact parameters of a trial: impedance mode with a non-zero `trial_id` (the moves a
+    /// process trial works in; free parameters of the same trial lift between passes).
+    pub fn is_trial_contact(&self) -> bool {
+        self.mode == mode::IMPEDANCE && self.header.trial_id != 0
+    }
+
     /// Free-motion parameters (no contact work).
     pub fn free() -> ProcessParams {
         ProcessParams { mode: mode::FREE, normal_force_n: 0.0, ..ProcessParams::default() }

@@ -716,7 +716,13 @@ impl TrajectoryFile {
 
     /// Fills a message from the file (capacity-checked).
     pub fn to_wire(&self, out: &mut Trajectory) -> Result<(), TrajectoryFileError> {
-        let (spline, names, timing, start) = self.to_parts()?;
+        let start = self.to_parts()?.3;
+        self.to_wire_as(out, start)
+    }
+
+    /// [`to_wire`](Self::to_wire) with another start policy than the file's.
+    pub fn to_wire_as(&self, out: &mut Trajectory, start: StartPolicy) -> Result<(), TrajectoryFileError> {
+        let (spline, names, timing, _) = self.to_parts()?;
         let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
         out.fill(&spline, &refs, timing, start).map_err(TrajectoryFileError::Capacity)
     }
