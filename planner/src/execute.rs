@@ -218,12 +218,18 @@ pub struct Step {
     pub params: Option<ProcessParams>,
 }
 
-/// A move holding `q` for `duration_s` (a dwell).
-pub fn hold(q: &[f64], duration_s: f64, names: &[String]) -> Result<TrajectoryFile, ExecError> {
-    let n = q.len();
-    let ctrl: Vec<f64> = (0..4).flat_map(|_| q.iter().copied()).collect();
-    let sp = BSpline::new(3, n, BSpline::uniform_knots(3, 4), ctrl).map_err(|e| ExecError::Plan(e.to_string()))?;
-    let timing = TimeScaling::new(TimeProfile::Linear, duration_s).map_err(|e| ExecError::Plan(e.to_string()))?;
+/// A joint-space move on a cubic B-spline with control points `ctrl` (uniform clamped knots,
+/// linear in time) lasting `duration_s`, or longer where half the speed limits `vmax` need
+/// it. Repeating the first and last point twice starts and ends at rest; four equal points
+/// in a row hold that configuration for one span.
+pub fn spline_move(ctrl: &[&[f64]], duration_s: f64, vmax: &[f64], names: &[String]) -> Result<TrajectoryFile, ExecError> {
+    let n = vmax.len();
+    let flat: Vec<f64> = ctrl.iter().flat_map(|q| q.iter().copied()).collect();
+    let sp = BSpline::new(3, n, BSpline::uniform_knots(3, ctrl.len()), flat).map_err(|e| ExecError::Plan(e.to_string()))?;
+    let half: Vec<f64> = vmax.iter().map(|v| 0.5 * v).collect();
+    let t = min_duration(&sp, TimeProfile::Linear, &half, &vec![f64::INFINITY; n], 200)
+        .map_err(|e| ExecError::Plan(e.to_string()))?;
+    let timing = TimeScaling::new(TimeProfile::Linear, t.max(duration_s)).map_err(|e| ExecError::Plan(e.to_string()))?;
     Ok(TrajectoryFile::from_spline(&sp, names, timing, StartPolicy::Queued))
 }
 

@@ -35,7 +35,7 @@ use shared::msg::{ProcessParams, StartPolicy, Trajectory, TrajectoryFile};
 
 use super::process::{Process, ProcessProblem, Trials};
 use super::{LearnError, Oracle, Outcome};
-use crate::execute::{ExecOptions, Step, TrialMeasurement, connecting_moves, execute_steps, hold, joint_move};
+use crate::execute::{ExecOptions, Step, TrialMeasurement, connecting_moves, execute_steps, joint_move, spline_move};
 use crate::job::{Job, plan_raster};
 use crate::link::Link;
 
@@ -46,6 +46,8 @@ pub const STROKE_M: f64 = 0.018;
 pub const PASSES: usize = 6;
 /// Time 30 mm above the part between sanding passes (s; §5.3's 2 s: the patch cools).
 pub const ABOVE_S: f64 = 2.0;
+/// Duration of the first descent onto the line (s).
+pub const DESCENT_S: f64 = 1.5;
 /// First trial id (the ids of a run are consecutive from here).
 pub const FIRST_TRIAL: u64 = 1000;
 
@@ -127,10 +129,13 @@ pub struct TrialPlan {
     pub steps: Vec<Step>,
 }
 
-/// Plans one trial of `problem` at `x` (module docs): for sanding, [`PASSES`] passes along
-/// one line, each a descent, the pass in contact, a lift and [`ABOVE_S`] above the part (free
-/// parameters of the same trial: the patch stays and cools), the last lift ending the trial;
-/// for scrubbing, a descent, the raster in contact and the retreat.
+/// Plans one trial of `problem` at `x` (module docs): for sanding, a descent onto the line,
+/// then [`PASSES`] passes, each but the last followed by a lift of 30 mm, [`ABOVE_S`] there and
+/// the descent back (one move, free parameters of the same trial: the patch stays and cools),
+/// and a retreat ending the trial; for scrubbing, a descent, the raster in contact and the
+/// retreat. Moves are seconds long in loop time: the executor queues one move ahead, and the
+/// planner sends the next when one starts, so a short move at a high speed-up could end before
+/// its successor arrives.
 pub fn plan_trial(base: &Job, problem: &ProcessProblem, x: &[f64], trial_id: u64) -> Result<TrialPlan, String> {
     let job = trial_job(base, problem, x, trial_id);
     let raster = plan_raster(&job, |_| {}).map_err(|e| format!("planning: {e}"))?.trajectory;
@@ -147,24 +152,29 @@ pub fn plan_trial(base: &Job, problem: &ProcessProblem, x: &[f64], trial_id: u64
             step("retreat".into(), &conn.retreat, Some(end)),
         ],
         Process::Sanding => {
-            let names = job.cell.ensemble.joint_names();
+            let e = &job.cell.ensemble;
+            let (names, vmax): (&[String], Vec<f64>) = (e.joint_names(), e.limits().iter().map(|l| l.velocity).collect());
+            let plan = |ctrl: &[&[f64]], s: f64| spline_move(ctrl, s, &vmax, names).map_err(|e| e.to_string());
+            let (q0, q1) = (end_point(&conn.descend), end_point(&conn.retreat.reversed()));
+            let (q0, q1) = (&q0[..], &q1[..]);
+            let (a0, a1) = (&conn.q_above_start[..], &conn.q_above_end[..]);
             let back = raster.reversed();
-            let (descend_back, lift_back) = (conn.retreat.reversed(), conn.descend.reversed());
-            let above_end = hold(&conn.q_above_end, ABOVE_S, names).map_err(|e| e.to_string())?;
-            let above_start = hold(&conn.q_above_start, ABOVE_S, names).map_err(|e| e.to_string())?;
-            let mut steps = Vec::with_capacity(4 * PASSES);
+            // Each move is long in loop time, so the next is queued well before it ends, even
+            // at high speed-ups (the executor queues one move ahead).
+            let descent = plan(&[a0, a0, q0, q0], DESCENT_S)?;
+            // Up 30 mm, ABOVE_S there, down again onto the same end of the line: eight equal
+            // spans, two rising, four held, two falling.
+            let over_end = plan(&[q1, q1, a1, a1, a1, a1, a1, a1, a1, q1, q1], 2.0 * ABOVE_S)?;
+            let over_start = plan(&[q0, q0, a0, a0, a0, a0, a0, a0, a0, q0, q0], 2.0 * ABOVE_S)?;
+            let mut steps = vec![step("descent".into(), &descent, None)];
             for k in 0..PASSES {
-                let (n, forward, last) = (k + 1, k % 2 == 0, k + 1 == PASSES);
-                let (down, pass, up, above) = if forward {
-                    (&conn.descend, &raster, &conn.retreat, &above_end)
+                let (n, forward) = (k + 1, k % 2 == 0);
+                steps.push(step(format!("pass {n}"), if forward { &raster } else { &back }, Some(contact)));
+                if k + 1 < PASSES {
+                    steps.push(step(format!("above {n}"), if forward { &over_end } else { &over_start }, Some(lifted)));
                 } else {
-                    (&descend_back, &back, &lift_back, &above_start)
-                };
-                steps.push(step(format!("descent {n}"), down, None));
-                steps.push(step(format!("pass {n}"), pass, Some(contact)));
-                steps.push(step(format!("lift {n}"), up, Some(if last { end } else { lifted })));
-                if !last {
-                    steps.push(step(format!("above {n}"), above, None));
+                    let up = if forward { conn.retreat.clone() } else { conn.descend.reversed() };
+                    steps.push(step("retreat".into(), &up, Some(end)));
                 }
             }
             steps
@@ -297,6 +307,11 @@ impl Trials for CellTrials {
     fn name(&self) -> &'static str {
         "cell"
     }
+}
+
+/// Where a planned move ends (a clamped spline ends on its last control point).
+fn end_point(file: &TrajectoryFile) -> Vec<f64> {
+    file.joints.iter().map(|j| *j.control_points.last().expect("a planned move has control points")).collect()
 }
 
 /// A planned trajectory as the message the executor receives, with id `id`.
