@@ -1,7 +1,11 @@
-//! The daemon's command line, shared by the `executor` binary and by `planner`, which starts
-//! the same daemon as a child process when no executor is running.
+//! The executor's command line ([`main_from`]), shared by the `executor` binary and by the
+//! binaries that carry both daemons (`cell`, `lab`) and start the executor as a separate
+//! process of themselves.
 
-use clap::Args as ClapArgs;
+use std::process::ExitCode;
+
+use clap::{Args as ClapArgs, Parser, Subcommand};
+use shared::config::Cell;
 use shared::embedded::FileRef;
 
 use crate::config::ExecutorConfig;
@@ -14,7 +18,7 @@ pub struct RunArgs {
     #[arg(long, global = true)]
     pub cell: Option<String>,
     /// Executor settings (TOML); default: the embedded configs/executor.toml.
-    #[arg(long)]
+    #[arg(long, global = true)]
     pub config: Option<String>,
     /// iceoryx2 settings (TOML); default: the embedded configs/iceoryx2.toml.
     #[arg(long, global = true)]
@@ -23,25 +27,25 @@ pub struct RunArgs {
     #[arg(long, global = true)]
     pub namespace: Option<String>,
     /// Stop after this many seconds (default: run until SIGINT/SIGTERM).
-    #[arg(long)]
+    #[arg(long, global = true)]
     pub run_for: Option<f64>,
     /// Loop rate (Hz), overriding the settings file.
-    #[arg(long)]
+    #[arg(long, global = true)]
     pub rate: Option<f64>,
     /// Ingest poll period (µs); 0 busy-polls (latency measurements).
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, global = true, default_value_t = 200)]
     pub ingest_poll_us: u64,
     /// Run the simulated cell this many times faster than real time (sim.speedup).
-    #[arg(long)]
+    #[arg(long, global = true)]
     pub sim_speedup: Option<f64>,
     /// Simulate a process on patches of the part: none, sanding or scrubbing (sim.process).
-    #[arg(long)]
+    #[arg(long, global = true)]
     pub sim_process: Option<String>,
     /// No live status line.
-    #[arg(long)]
+    #[arg(long, global = true)]
     pub no_status: bool,
     /// Shut down (cleanly) when standard input closes: for a parent that starts the daemon.
-    #[arg(long, hide = true)]
+    #[arg(long, global = true, hide = true)]
     pub stdin_lifetime: bool,
 }
 
@@ -86,4 +90,106 @@ pub fn run_daemon(a: &RunArgs) -> Result<(), String> {
     })?;
     eprintln!("executor: stopped cleanly; {}", report.timing.summary());
     Ok(())
+}
+
+/// The executor's command line.
+#[derive(Parser)]
+#[command(name = "executor", version, about = "Executes joint trajectories at a fixed rate into a robot driver (the simulator by default).", long_about = None)]
+pub struct Args {
+    /// The command (none: run the daemon).
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    /// The daemon's settings (for every command).
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+/// A command.
+#[derive(Subcommand)]
+pub enum Command {
+    /// Run the daemon (the default).
+    Run,
+    /// Check a trajectory file against a cell and interpolate it at the loop rate, no robot.
+    DryRun {
+        /// Trajectory file (JSON, as written by `planner run`).
+        trajectory: String,
+        /// Loop rate (Hz).
+        #[arg(long, default_value_t = 1000.0)]
+        rate: f64,
+    },
+    /// Remove iceoryx2 files left by killed daemons (safe while others run: only dead
+    /// nodes' resources are removed).
+    Clean,
+}
+
+/// Runs the executor's command line as `name` on `args` (the program name first); returns the
+/// exit code: 0 done, 1 a trajectory rejected by `dry-run`, 2 bad input or a start-up failure.
+pub fn main_from(name: &'static str, args: impl IntoIterator<Item = std::ffi::OsString>) -> ExitCode {
+    use clap::{CommandFactory, FromArgMatches};
+    let _ = shared::logging::init(None);
+    let matches = Args::command().name(name).bin_name(name).get_matches_from(args);
+    let args = match Args::from_arg_matches(&matches) {
+        Ok(a) => a,
+        Err(e) => e.exit(),
+    };
+    let result = match args.command.unwrap_or(Command::Run) {
+        Command::Run => run_daemon(&args.run),
+        Command::Clean => {
+            let ipc = file(&args.run.ipc_config, FileRef::default_ipc());
+            shared::ipc::load_config(&ipc).map_err(|e| e.to_string()).map(|cfg| {
+                let (alive, cleaned) = shared::ipc::scan_nodes(&cfg, "");
+                println!("removed the resources of {cleaned} dead node(s); {} node(s) alive", alive.len());
+                for (name, pid) in alive {
+                    println!("  alive: {name} (pid {pid})");
+                }
+            })
+        }
+        Command::DryRun { trajectory, rate } => {
+            let cell = match Cell::load(&file(&args.run.cell, FileRef::default_cell())) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("{name}: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let text = match std::fs::read_to_string(&trajectory) {
+                Ok(t) => t,
+                Err(e) => {
+                    eprintln!("executor: cannot read '{trajectory}': {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            return match crate::dry_run::dry_run(&text, &cell, rate) {
+                Ok(r) => {
+                    println!(
+                        "trajectory accepted: {} joints, {:.3} s, {} cycles at {rate} Hz; evaluation {:.0} ns median, {:.0} ns p99 per cycle",
+                        r.joints.len(),
+                        r.duration_s,
+                        r.cycles,
+                        r.eval_median_ns,
+                        r.eval_p99_ns
+                    );
+                    println!("{:<24} {:>10} {:>10} {:>11} {:>11} {:>11}", "joint", "min", "max", "|q̇| peak", "limit", "|q̈| peak");
+                    for j in &r.joints {
+                        println!(
+                            "{:<24} {:>10.4} {:>10.4} {:>11.4} {:>11.4} {:>11.4}",
+                            j.name, j.min, j.max, j.speed, j.speed_limit, j.acceleration
+                        );
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("{name}: {e}");
+                    ExitCode::from(1)
+                }
+            };
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            ExitCode::from(2)
+        }
+    }
 }

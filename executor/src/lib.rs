@@ -8,7 +8,6 @@
 //! - [`daemon`]: the threads (loop, ingest, telemetry) and their shutdown;
 //! - [`driver`]: the [`driver::RobotDriver`] trait, the simulator and the conformance suite;
 //! - [`ingest`]: iceoryx2 subscribers, validation and preparation off the loop;
-//! - [`latency`]: the latency suite (link, loop timing, compute per cycle, memory);
 //! - [`offline`]: the simulated cell stepped in this process on a virtual clock, as fast as
 //!   the CPU goes (dense grids of process trials);
 //! - [`patches`]: simulated process trials: a fresh patch of the part per trial, measured
@@ -31,7 +30,6 @@ pub mod driver;
 pub mod dry_run;
 pub mod ingest;
 pub mod interpolator;
-pub mod latency;
 pub mod offline;
 pub mod patches;
 pub mod rt;

@@ -19,8 +19,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use crossbeam_queue::ArrayQueue;
 use shared::msg::{Feedback, Header, flags};
 
-use crate::driver::process::scrubbing::{ScrubbingConfig, StainPatch};
-use crate::driver::process::{ContactForce, ToolState, sanding};
+use process_sim::scrubbing::{ScrubbingConfig, StainPatch};
+use process_sim::{ContactForce, ToolState, sanding};
 
 /// Which process the simulated part undergoes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,29 +1,34 @@
-//! The planner: turns jobs into joint trajectories for the executor, and the tools to debug
-//! robots (`planner kin`, `planner ik`).
+//! The planner: turns jobs into joint trajectories for the executor, learns process
+//! parameters on the cell, and the tools to debug robots.
 //!
-//! Data flow (`planner run`): a job ([`job`]) names a cell and a task → workspace path
-//! ([`path`]) → IK at waypoints over the cell's ensemble → joint B-splines → time scaling →
-//! the wire `Trajectory` (validated as the executor will) → files in `out/`.
+//! ```text
+//!  job file ─► job ─► pathcon (ch 4), the raster planner, free moves ─► link ─► executor
+//!               ▲                                                        │
+//!               └──── learn (ch 7) ◄── trial measurements ◄── feedback ◄─┘
+//! ```
 //!
-//! Modules:
-//! - [`job`]: job configuration and the raster pipeline;
-//! - [`execute`]: running a planned job on the executor (approach, raster in contact, retreat);
-//! - [`link`]: the planner's end of the iceoryx2 link;
+//! Rooms (each a front door with a few entry points):
+//! - [`job`]: finishing jobs — the job file, the raster run, learning sessions on the cell,
+//!   trials, reports; the only room that knows the whole pipeline;
+//! - [`pathcon`]: path-constrained trajectories for the whole cell (chapter 4);
+//! - [`collision`]: the collision world (URDF geometry, obstacles, sphere sets);
+//! - [`learn`]: learning from few experiments (chapter 7: GP surrogates, probability of
+//!   optimality, ask/tell protocol, TP1–TP16 benchmark) — the method only;
+//! - [`link`]: the iceoryx2 side — publishing moves and parameters, the move-sequence runner,
+//!   reaching or starting an executor;
 //! - [`path`]: workspace paths c(s) ⊂ SE(3) (eq 4.1);
-//! - [`pathcon`]: path-constrained trajectories for the whole cell (chapter 4: scenario files,
-//!   IK seed, successive refinement, dense validation, baselines);
-//! - [`collision`]: per-link sphere sets for fast collision checks (chapter 4, Fig 4.19);
-//! - [`learn`]: learning process parameters from few experiments (chapter 7: GP surrogates,
-//!   probability of optimality, ask/tell protocol, TP1–TP16 benchmark);
-//! - [`cli`]: the `kin` and `ik` JSON tools;
+//! - [`cli`]: the command line (parsing, dispatch, exit codes) and the JSON tools.
+//!
+//! The planner never links the executor: the two daemons meet only through iceoryx2.
 
 #![forbid(unsafe_code)]
 
 pub mod cli;
 pub mod collision;
-pub mod execute;
+pub mod files;
 pub mod job;
 pub mod learn;
 pub mod link;
+mod logging;
 pub mod path;
 pub mod pathcon;

@@ -18,18 +18,26 @@
 //! - [`config`]: the cell (robots, attachments, mounts, home) from TOML.
 //! - [`ipc`]: the iceoryx2 services between the daemons, their QoS and settings.
 //! - [`msg`]: `#[repr(C)]` zero-copy payloads with versioned type names and validation.
+//! - [`clock`]: CLOCK_MONOTONIC in ns, the time base of message headers and timed starts.
+//! - [`host`]: the machine and peak memory, for benchmark reports.
+//! - [`process`]: the finishing processes by name ([`process::ProcessKind`]).
 //!
 //! This crate does no I/O beyond reading robot files and never spawns threads.
 
 #![deny(unsafe_code)]
 
+pub mod clock;
 pub mod config;
 pub mod embedded;
+pub mod host;
 pub mod ik;
 pub mod ipc;
 pub mod kinematics;
+#[cfg(feature = "logging")]
+pub mod logging;
 pub mod math;
 // The only `unsafe` in this crate is what `#[derive(ZeroCopySend)]` expands to.
 #[allow(unsafe_code)]
 pub mod msg;
+pub mod process;
 pub mod spline;

@@ -1,5 +1,6 @@
-//! Helpers for the end-to-end tests: locate (and first build) the `planner` and `executor`
-//! binaries of the same profile, run them with stdin, and find repository files.
+//! Helpers for the end-to-end tests: locate (and first build) the `cell`, `planner`,
+//! `executor` and `lab` binaries of the same profile, run them with stdin, and find
+//! repository files.
 //!
 //! The tests live in `tests/tests/`; they start the binaries as separate processes, as a
 //! user would, and check what comes out against references that do not use our code
@@ -58,7 +59,7 @@ pub fn bin(name: &str) -> PathBuf {
     let profile_dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>/deps").to_path_buf();
     BUILD.call_once(|| {
         let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "-p", "planner", "-p", "executor"]).current_dir(repo());
+        cmd.args(["build", "-p", "finishing-cell", "-p", "planner", "-p", "executor", "-p", "cell-lab"]).current_dir(repo());
         if profile_dir.ends_with("release") {
             cmd.arg("--release");
         }

@@ -197,24 +197,25 @@ fn bad_specs_name_the_field() {
 #[test]
 fn single_trials_and_bad_learn_commands_name_what_is_wrong() {
     let dir = temp_dir("learn-bad-commands");
-    for (args, msg) in [
-        (vec!["--sim-process", "sanding", "--try-point", "0.01,1.0"], "2 values given, sanding has 4 parameters"),
-        (vec!["--sim-process", "sanding", "--try-point", "0.01,1.0,3,800"], "k_z_N_per_m = 3 is outside the box [200, 5000]"),
-        (vec!["--sim-process", "sanding", "--trials", "dream", "--try-point", "0.01,1,400,800"], "--trials: unknown `dream`"),
-        (vec!["--closed-loop", "polishing"], "unknown process `polishing` (sanding, scrubbing)"),
-        (vec!["--closed-loop", "sanding", "--speedup", "500", "--no-spawn"], "--speedup 500 must lie in [1, 100]"),
-        (vec![], "choose a mode"),
+    for (bin_name, args, msg) in [
+        ("lab", vec!["try-point", "sanding", "0.01,1.0"], "2 values given, sanding has 4 parameters"),
+        ("lab", vec!["try-point", "sanding", "0.01,1.0,3,800"], "k_z_N_per_m = 3 is outside the box [200, 5000]"),
+        ("lab", vec!["try-point", "sanding", "--trials", "dream", "0.01,1,400,800"], "invalid value 'dream' for '--trials"),
+        ("planner", vec!["learn", "--closed-loop", "polishing"], "invalid value 'polishing' for '--closed-loop <PROCESS>'"),
+        (
+            "planner",
+            vec!["learn", "--closed-loop", "sanding", "--speedup", "500", "--no-spawn"],
+            "--speedup 500 must lie in [1, 100]",
+        ),
+        ("planner", vec!["learn"], "choose a mode"),
     ] {
-        let out = Command::new(bin("planner")).current_dir(&dir).arg("learn").args(&args).output().unwrap();
+        let out = Command::new(bin(bin_name)).current_dir(&dir).args(&args).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{args:?}");
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(stderr.contains(msg), "{args:?}: {stderr}");
     }
     // A trial at a point: the cell's own trial on patch 1, the objective the job's weights give.
-    let out = Command::new(bin("planner"))
-        .args(["learn", "--sim-process", "sanding", "--try-point", "0.01,1.0,400,800", "--seeds", "1"])
-        .output()
-        .unwrap();
+    let out = Command::new(bin("lab")).args(["try-point", "sanding", "0.01,1.0,400,800", "--seeds", "1"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
     // f = −0.01/0.05 + 1/3 + 0.5·400/5000.

@@ -3,7 +3,7 @@
 //! (trajectory + ProcessParams out, the patch's measurement back as Feedback), and uses
 //! each measurement as the constraint values of that experiment. The same trials run in
 //! this process on the offline cell (the executor's controller and simulator stepped in line,
-//! `planner::learn::cell::CellTrials`) measure alike: the figures scored offline are the
+//! `lab::cell_trials::CellTrials`) measure alike: the figures scored offline are the
 //! closed loop's.
 
 use std::process::Command;
@@ -83,8 +83,8 @@ fn ten_trials_cross_processes_and_every_measurement_is_used() {
     // The same ten on the offline cell, on the same patches (the spawned executor's k-th
     // patch has seed 1 + k): the physics agrees; only message timing differs (the contact
     // parameters arrive a few ms of wall time after the raster starts across processes).
-    let cells = planner::learn::cell::CellTrials::new(planner::job::Job::load(shared::embedded::FileRef::default_job()).unwrap());
-    let problem = planner::learn::process::ProcessProblem::sanding();
+    let cells = lab::cell_trials::CellTrials::new(planner::job::Job::load(shared::embedded::FileRef::default_job()).unwrap());
+    let problem = planner::job::ProcessProblem::sanding();
     let mut agree = 0;
     for (k, t) in trials.iter().enumerate() {
         let p: Vec<f64> = t["point"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
@@ -104,8 +104,8 @@ fn scrubbing_trials_cross_processes_with_their_oscillation() {
     let (_, report, _) = closed_loop("scrubbing", 4);
     let trials = report["trials_this_run"].as_array().unwrap();
     assert_eq!(trials.len(), 4, "{report}");
-    let cells = planner::learn::cell::CellTrials::new(planner::job::Job::load(shared::embedded::FileRef::default_job()).unwrap());
-    let problem = planner::learn::process::ProcessProblem::scrubbing();
+    let cells = lab::cell_trials::CellTrials::new(planner::job::Job::load(shared::embedded::FileRef::default_job()).unwrap());
+    let problem = planner::job::ProcessProblem::scrubbing();
     for (k, t) in trials.iter().enumerate() {
         let m = &t["measurement"];
         let y = m["cleaned_fraction"].as_f64().unwrap();

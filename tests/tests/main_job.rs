@@ -167,7 +167,10 @@ fn planner_run_executes_the_default_raster_job_from_any_directory() {
     assert!(out.status.success(), "{err}");
     assert!(dir.join("out/trajectory.json").exists());
     assert!(err.contains("IK") && err.contains("raster started"), "progress is shown: {err}");
-    assert!(err.contains("starting an executor") && err.contains("executor: stopped cleanly"), "{err}");
+    // The executor it started logs to a file, not to the planner's terminal.
+    assert!(err.contains("starting an executor") && err.contains("its log: out/executor.log"), "{err}");
+    let log = std::fs::read_to_string(dir.join("out/executor.log")).unwrap();
+    assert!(log.contains("executor: stopped cleanly") && !err.contains("executor: stopped cleanly"), "{log}");
     let exec: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("out/execution.json")).unwrap()).unwrap();
     let force = exec["force_mean_n"].as_f64().unwrap();
     assert!((force - 10.0).abs() < 2.0, "mean force {force} N for a 10 N set point");
@@ -224,7 +227,7 @@ fn bad_job_files_name_the_field() {
 fn ctrl_c_during_the_main_job_stops_the_robot_and_ends_both_processes() {
     let _l = cell_tests::daemon_lock();
     let dir = temp_dir("ctrl-c");
-    let child = std::process::Command::new(bin("planner"))
+    let child = std::process::Command::new(bin("cell"))
         .current_dir(&dir)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -238,10 +241,12 @@ fn ctrl_c_during_the_main_job_stops_the_robot_and_ends_both_processes() {
     let out = planner.wait();
     assert!(t.elapsed() < std::time::Duration::from_secs(8), "took {:?} to end", t.elapsed());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "an interrupted job is not a success: {err}");
+    assert_eq!(out.status.code(), Some(130), "an interrupted job exits 130: {err}");
     assert!(err.contains("trial 1000 measured"), "interrupted too early to test anything: {err}");
-    let stop = err.find("stopping: a stop was requested").unwrap_or_else(|| panic!("no controlled stop: {err}"));
-    assert!(err[stop..].contains("executor: stopped cleanly") && err.contains("interrupted"), "{err}");
+    assert!(err.contains("interrupted"), "{err}");
+    let log = std::fs::read_to_string(dir.join("out/learn/executor.log")).unwrap();
+    let stop = log.find("stopping: a stop was requested").unwrap_or_else(|| panic!("no controlled stop: {log}"));
+    assert!(log[stop..].contains("executor: stopped cleanly"), "{log}");
     // Every measured trial is kept.
     let store = std::fs::read_to_string(dir.join("out/learn/closed-loop-sanding.experiments.jsonl")).unwrap();
     let kept = store.lines().filter(|l| l.contains("\"kind\":\"experiment\"")).count();
@@ -253,20 +258,21 @@ fn ctrl_c_during_the_main_job_stops_the_robot_and_ends_both_processes() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-/// The main job with no arguments: the learner's trials run on the simulated cell (the
-/// executor a separate process, the process physics on a fresh patch per trial), and the
-/// report, plot and trial file come out; run again, it resumes from the file.
+/// The main job as the README runs it (`cargo run --release`: the `cell` binary, no
+/// arguments): the learner's trials run on the simulated cell (the executor a separate
+/// process, the process physics on a fresh patch per trial), one line per trial on the
+/// terminal and the executor's log in a file, and the report, plot and trial file come out;
+/// run again, it resumes from the file.
 #[test]
 fn the_main_job_learns_sanding_on_the_cell_and_resumes() {
     let _l = cell_tests::daemon_lock();
     let dir = temp_dir("main-learn");
-    let out = std::process::Command::new(bin("planner")).current_dir(&dir).output().unwrap();
+    let out = std::process::Command::new(bin("cell")).current_dir(&dir).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
-    assert!(
-        err.contains("starting an executor") && err.contains("trial 1000 measured") && err.contains("executor: stopped cleanly"),
-        "{err}"
-    );
+    assert!(err.contains("starting an executor") && err.contains("trial 1000 measured"), "{err}");
+    let log = std::fs::read_to_string(dir.join("out/learn/executor.log")).unwrap();
+    assert!(log.contains("executor: stopped cleanly"), "{log}");
     let learn = dir.join("out/learn");
     let report: Value = serde_json::from_str(&std::fs::read_to_string(learn.join("closed-loop-sanding.json")).unwrap()).unwrap();
     let n = report["experiments"].as_u64().unwrap() as usize;
@@ -284,6 +290,9 @@ fn the_main_job_learns_sanding_on_the_cell_and_resumes() {
     assert!(md.contains("**Found**") && md.matches("\n| ").count() >= n, "{md}");
     let svg = std::fs::read_to_string(learn.join("closed-loop-sanding.svg")).unwrap();
     assert_eq!(svg.matches("<circle").count(), n + 2, "one dot per trial plus the legend's two");
+    // Quiet: one line per trial (and a handful about the session), nothing from the executor.
+    let lines = err.lines().count();
+    assert!(lines <= n + 3 + 8, "{lines} stderr lines for {n} + 3 trials: {err}");
     assert!(String::from_utf8_lossy(&out.stdout).contains("learned sanding: best f ="));
     // The parameters found ran again on three fresh patches, after the learning trials.
     let conf = report["confirmation"]["trials"].as_array().expect("a confirmation");
@@ -298,7 +307,7 @@ fn the_main_job_learns_sanding_on_the_cell_and_resumes() {
     let meets = conf.iter().filter(|t| t["g"].as_array().unwrap().iter().all(|g| g.as_f64().unwrap() >= 0.0)).count();
     assert!(md.contains(&format!("**Confirmed** on {meets} of 3 fresh patches")), "{md}");
     // Again: nothing is run twice.
-    let again = std::process::Command::new(bin("planner")).current_dir(&dir).output().unwrap();
+    let again = std::process::Command::new(bin("cell")).current_dir(&dir).output().unwrap();
     let err2 = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success(), "{err2}");
     assert!(err2.contains(&format!("resuming from {n} trials")), "{err2}");

@@ -10,7 +10,6 @@
 //! [`conformance`] checks one.
 
 pub mod conformance;
-pub mod process;
 pub mod sim;
 
 use shared::math::{MAX_DOF, Pose};

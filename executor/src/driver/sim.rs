@@ -42,9 +42,9 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use shared::kinematics::{Ensemble, EnsembleScratch, FrameId, JointLimits};
 use shared::math::{MAX_DOF, Pose, pose_from_xyz_rpy};
 
-use super::process::ToolState;
 use super::{Capabilities, CommandMode, DriverError, DriverFault, DriverInfo, JointCommand, JointState, RobotDriver};
 use crate::patches::{Patch, PatchLink, TrialDone};
+use process_sim::ToolState;
 use shared::msg::ProcessParams;
 
 /// Which interface the simulated robot offers.

@@ -27,12 +27,12 @@ struct IkOut {
 }
 
 fn matrix(v: &Value, what: &str) -> Result<[[f64; 4]; 4], CliError> {
-    let rows = v.as_array().filter(|r| r.len() == 4).ok_or_else(|| CliError(format!("{what}: expected 4 rows")))?;
+    let rows = v.as_array().filter(|r| r.len() == 4).ok_or_else(|| CliError::bad(format!("{what}: expected 4 rows")))?;
     let mut m = [[0.0; 4]; 4];
     for (r, row) in rows.iter().enumerate() {
         let vals = numbers(row, &format!("{what}[{r}]"))?;
         if vals.len() != 4 {
-            return Err(CliError(format!("{what}[{r}]: expected 4 numbers, got {}", vals.len())));
+            return Err(CliError::bad(format!("{what}[{r}]: expected 4 numbers, got {}", vals.len())));
         }
         m[r].copy_from_slice(&vals);
     }
@@ -41,7 +41,7 @@ fn matrix(v: &Value, what: &str) -> Result<[[f64; 4]; 4], CliError> {
 
 fn axis3(v: &Value, what: &str) -> Result<[f64; 3], CliError> {
     let a = numbers(v, what)?;
-    a.try_into().map_err(|a: Vec<f64>| CliError(format!("{what}: expected 3 numbers, got {}", a.len())))
+    a.try_into().map_err(|a: Vec<f64>| CliError::bad(format!("{what}: expected 3 numbers, got {}", a.len())))
 }
 
 fn position(v: Option<&Value>, what: &str) -> Result<PositionMatch, CliError> {
@@ -50,10 +50,10 @@ fn position(v: Option<&Value>, what: &str) -> Result<PositionMatch, CliError> {
         Some(Value::String(s)) if s == "exact" => Ok(PositionMatch::Exact),
         Some(Value::String(s)) if s == "free" => Ok(PositionMatch::Free),
         Some(Value::Object(o)) if o.contains_key("ball_m") => {
-            let r = o["ball_m"].as_f64().ok_or_else(|| CliError(format!("{what}.ball_m: expected a number")))?;
+            let r = o["ball_m"].as_f64().ok_or_else(|| CliError::bad(format!("{what}.ball_m: expected a number")))?;
             Ok(PositionMatch::Ball { radius_m: r })
         }
-        Some(other) => Err(CliError(format!("{what}: {other} is not \"exact\", \"free\" or {{\"ball_m\": r}}"))),
+        Some(other) => Err(CliError::bad(format!("{what}: {other} is not \"exact\", \"free\" or {{\"ball_m\": r}}"))),
     }
 }
 
@@ -68,11 +68,12 @@ fn orientation(v: Option<&Value>, what: &str) -> Result<OrientationMatch, CliErr
         Some(Value::Object(o)) if o.contains_key("cone") => {
             let c = &o["cone"];
             let axis = axis3(&c["axis"], &format!("{what}.cone.axis"))?;
-            let half_angle_rad =
-                c["half_angle_rad"].as_f64().ok_or_else(|| CliError(format!("{what}.cone.half_angle_rad: expected a number")))?;
+            let half_angle_rad = c["half_angle_rad"]
+                .as_f64()
+                .ok_or_else(|| CliError::bad(format!("{what}.cone.half_angle_rad: expected a number")))?;
             Ok(OrientationMatch::Cone { axis, half_angle_rad })
         }
-        Some(other) => Err(CliError(format!(
+        Some(other) => Err(CliError::bad(format!(
             "{what}: {other} is not \"full\", \"free\", {{\"axis\": [x,y,z]}} or {{\"cone\": {{\"axis\": [x,y,z], \"half_angle_rad\": a}}}}"
         ))),
     }
@@ -82,25 +83,30 @@ fn orientation(v: Option<&Value>, what: &str) -> Result<OrientationMatch, CliErr
 pub fn run(chain: &Chain, settings: IkSettings, input: &str) -> Result<String, CliError> {
     let reqs = parse_requests(input)?;
     let n = chain.dof();
-    let mut solver = ChainIk::new(chain, settings).map_err(|e| CliError(e.to_string()))?;
+    let mut solver = ChainIk::new(chain, settings).map_err(|e| CliError::bad(e.to_string()))?;
     let mut out = Vec::with_capacity(reqs.len());
     for (i, r) in reqs.iter().enumerate() {
         let what = format!("request {i}");
-        let obj = r.as_object().ok_or_else(|| CliError(format!("{what}: expected an object with \"target\" and \"seed\"")))?;
+        let obj =
+            r.as_object().ok_or_else(|| CliError::bad(format!("{what}: expected an object with \"target\" and \"seed\"")))?;
         for key in obj.keys() {
             if !["target", "seed", "position", "orientation"].contains(&key.as_str()) {
-                return Err(CliError(format!("{what}: unknown field \"{key}\" (expected target, seed, position, orientation)")));
+                return Err(CliError::bad(format!(
+                    "{what}: unknown field \"{key}\" (expected target, seed, position, orientation)"
+                )));
             }
         }
-        let rows =
-            matrix(obj.get("target").ok_or_else(|| CliError(format!("{what}: missing \"target\"")))?, &format!("{what}.target"))?;
-        let pose = pose_from_rows(&rows).map_err(|e| CliError(format!("{what}.target: {e}")))?;
+        let rows = matrix(
+            obj.get("target").ok_or_else(|| CliError::bad(format!("{what}: missing \"target\"")))?,
+            &format!("{what}.target"),
+        )?;
+        let pose = pose_from_rows(&rows).map_err(|e| CliError::bad(format!("{what}.target: {e}")))?;
         let seed = match obj.get("seed") {
             Some(s) => numbers(s, &format!("{what}.seed"))?,
             None => chain.limits().map(|l| l.clamp(0.0)).collect(),
         };
         if seed.len() != n {
-            return Err(CliError(format!("{what}.seed: expected {n} joint values, got {}", seed.len())));
+            return Err(CliError::bad(format!("{what}.seed: expected {n} joint values, got {}", seed.len())));
         }
         let target = PoseTarget {
             pose,
@@ -125,9 +131,9 @@ pub fn run(chain: &Chain, settings: IkSettings, input: &str) -> Result<String, C
                 iterations: rep.iterations,
                 restarts: rep.restarts,
             },
-            Err(e) => return Err(CliError(format!("{what}: {e}"))),
+            Err(e) => return Err(CliError::bad(format!("{what}: {e}"))),
         };
         out.push(answer);
     }
-    serde_json::to_string(&out).map_err(|e| CliError(e.to_string()))
+    serde_json::to_string(&out).map_err(|e| CliError::bad(e.to_string()))
 }

@@ -29,11 +29,11 @@ pub fn run(chain: &Chain, input: &str) -> Result<String, CliError> {
     let mut out = Vec::with_capacity(reqs.len());
     for (i, r) in reqs.iter().enumerate() {
         let q = numbers(r, &format!("configuration {i}"))?;
-        let pose = chain.tip_pose_and_jacobian(&q, &mut jac).map_err(|e| CliError(format!("configuration {i}: {e}")))?;
+        let pose = chain.tip_pose_and_jacobian(&q, &mut jac).map_err(|e| CliError::bad(format!("configuration {i}: {e}")))?;
         let j = (0..6).map(|row| (0..n).map(|c| jac[c][row]).collect()).collect();
         out.push(KinOut { t: pose_to_rows(&pose), j });
     }
-    serde_json::to_string(&out).map_err(|e| CliError(e.to_string()))
+    serde_json::to_string(&out).map_err(|e| CliError::bad(e.to_string()))
 }
 
 #[derive(Serialize)]

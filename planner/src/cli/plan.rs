@@ -28,12 +28,12 @@ pub fn load_scenario(path: Option<&str>, embedded: Option<&str>) -> Result<Scena
         (None, Some(e)) => FileRef { source: Source::Embedded, path: PathBuf::from(e) },
         (None, None) => FileRef { source: Source::Embedded, path: PathBuf::from(DEFAULT_SCENARIO) },
     };
-    Scenario::load(file).map_err(|e| CliError(format!("scenario: {e}")))
+    Scenario::load(file).map_err(|e| CliError::bad(format!("scenario: {e}")))
 }
 
 /// Peak resident memory of this process (MiB), from /proc.
 pub fn peak_rss_mib() -> Option<f64> {
-    executor::latency::vm_hwm_kib(std::process::id()).map(|kib| kib as f64 / 1024.0)
+    shared::host::own_peak_rss_mib()
 }
 
 /// The report file written next to a trajectory.
@@ -103,7 +103,7 @@ pub fn run_plan(a: &PlanArgs<'_>) -> Result<(Plan, PathBuf), CliError> {
     let mut sc = load_scenario(a.scenario, a.embedded)?;
     if let Some(t) = a.time_limit_s {
         if !(t.is_finite() && t > 0.0) {
-            return Err(CliError(format!("--time-limit {t} must be positive")));
+            return Err(CliError::bad(format!("--time-limit {t} must be positive")));
         }
         sc.config.solver.time_limit_s = t;
     }
@@ -111,7 +111,7 @@ pub fn run_plan(a: &PlanArgs<'_>) -> Result<(Plan, PathBuf), CliError> {
         model.use_spheres = match m {
             "exact" => false,
             "spheres" => true,
-            other => return Err(CliError(format!("--collision-model '{other}' is not one of exact, spheres"))),
+            other => return Err(CliError::bad(format!("--collision-model '{other}' is not one of exact, spheres"))),
         };
     }
     let mut progress = |m: &str| {
@@ -119,19 +119,25 @@ pub fn run_plan(a: &PlanArgs<'_>) -> Result<(Plan, PathBuf), CliError> {
             eprintln!("[plan] {m}");
         }
     };
-    let p = plan(&sc, &mut progress).map_err(|e| CliError(format!("{}: {e}", sc.config.name)))?;
+    let p = plan(&sc, &mut progress).map_err(|e| {
+        let text = format!("{}: {e}", sc.config.name);
+        match e {
+            crate::pathcon::PlanError::Scenario(_) => CliError::bad(text),
+            _ => CliError::failed(text),
+        }
+    })?;
     let out = a.out.map(PathBuf::from).unwrap_or_else(|| PathBuf::from(format!("out/{}.traj.json", sc.config.name)));
     let report_path = a.report.map(PathBuf::from).unwrap_or_else(|| {
         let stem =
             out.file_name().and_then(|s| s.to_str()).unwrap_or("trajectory").trim_end_matches(".json").trim_end_matches(".traj");
         out.with_file_name(format!("{stem}.report.json"))
     });
-    let traj = serde_json::to_string_pretty(&p.trajectory).map_err(|e| CliError(e.to_string()))?;
+    let traj = serde_json::to_string_pretty(&p.trajectory).map_err(|e| CliError::bad(e.to_string()))?;
     write_atomic(&out, &traj)?;
     let baselines = a.baselines.then(|| baseline::run(&sc, &p, Duration::from_secs_f64(sc.config.solver.time_limit_s)));
     let rf =
         ReportFile { report: &p.report, trajectory_file: out.display().to_string(), peak_rss_mib: peak_rss_mib(), baselines };
-    write_atomic(&report_path, &serde_json::to_string_pretty(&rf).map_err(|e| CliError(e.to_string()))?)?;
+    write_atomic(&report_path, &serde_json::to_string_pretty(&rf).map_err(|e| CliError::bad(e.to_string()))?)?;
     Ok((p, report_path))
 }
 
@@ -200,10 +206,10 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path, spheres: bool) -
     } else {
         scenarios.iter().map(|p| (p.clone(), FileRef::disk(p))).collect()
     };
-    let exe = std::env::current_exe().map_err(|e| CliError(e.to_string()))?;
+    let exe = std::env::current_exe().map_err(|e| CliError::bad(e.to_string()))?;
     let mut rows = Vec::new();
     for (label, file) in list {
-        let mut sc = Scenario::load(file.clone()).map_err(|e| CliError(format!("{label}: {e}")))?;
+        let mut sc = Scenario::load(file.clone()).map_err(|e| CliError::bad(format!("{label}: {e}")))?;
         if let Some(m) = sc.collision.as_mut() {
             m.use_spheres = spheres;
         }
@@ -291,8 +297,8 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path, spheres: bool) -
         eprintln!("[bench]   median {:.0} ms, max error {:.3} mm", row.median_ms, row.max_position_error_m * 1e3);
         rows.push(row);
     }
-    std::fs::create_dir_all(out).map_err(|e| CliError(format!("{}: {e}", out.display())))?;
-    write_atomic(&out.join("bench.json"), &serde_json::to_string_pretty(&rows).map_err(|e| CliError(e.to_string()))?)?;
+    std::fs::create_dir_all(out).map_err(|e| CliError::bad(format!("{}: {e}", out.display())))?;
+    write_atomic(&out.join("bench.json"), &serde_json::to_string_pretty(&rows).map_err(|e| CliError::bad(e.to_string()))?)?;
     write_atomic(&out.join("bench.md"), &bench_markdown(&rows, runs))?;
     Ok(rows)
 }

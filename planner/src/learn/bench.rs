@@ -428,13 +428,7 @@ pub fn run_bench(
             ratio_is_lower_bound: lower,
         });
     }
-    Ok(BenchReport {
-        seeds,
-        threads,
-        wall_s: t0.elapsed().as_secs_f64(),
-        machine: executor::latency::machine(),
-        problems: reports,
-    })
+    Ok(BenchReport { seeds, threads, wall_s: t0.elapsed().as_secs_f64(), machine: shared::host::machine(), problems: reports })
 }
 
 fn num(v: f64) -> String {

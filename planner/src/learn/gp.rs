@@ -25,11 +25,14 @@
 use core::fmt;
 
 /// Covariance function.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Kernel {
     /// Matérn ν = 5/2: twice differentiable sample paths (the default).
+    #[default]
     Matern52,
     /// Squared exponential: infinitely smooth sample paths.
+    #[value(name = "squared_exp", alias = "se", alias = "rbf")]
     SquaredExp,
 }
 

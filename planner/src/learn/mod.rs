@@ -15,23 +15,21 @@
 //! Around it: [`store`] appends every experiment to a file as it completes and replays it on
 //! restart; [`asktell`] drives any experiment over a line protocol on stdin/stdout;
 //! [`problems`] holds the chapter's test problems TP1–TP16 and [`bench`](mod@bench) scores the learner
-//! on them against random search and a plain grid; [`process`] poses the sanding and
-//! scrubbing cases (weights, thresholds and boxes from a job's `[learn]`), and [`cell`] runs
-//! them as trials on the executor — across processes (the closed loop) or on the same
-//! controller and simulator in this process (`executor::offline`, for dense grids).
+//! on them against random search and a plain grid; [`plot`] draws a run's convergence.
+//!
+//! The method only: the process cases (sanding, scrubbing) are posed by the job layer
+//! (`crate::job::ProcessProblem`), which runs their trials on the cell.
 //!
 //! Conventions: the learner's constraints are feasible when g ≥ 0 (the chapter's form); the
 //! test problems are written g ≤ 0 (the appendix's form) and are negated by their oracle.
 
 pub mod asktell;
 pub mod bench;
-pub mod cell;
 pub mod design;
 pub mod gp;
 pub mod learner;
+pub mod plot;
 pub mod problems;
-pub mod process;
-pub mod report;
 pub mod select;
 pub mod store;
 

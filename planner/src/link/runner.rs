@@ -1,27 +1,23 @@
-//! Running a planned job on the executor over iceoryx2: approach, raster in contact,
-//! retreat, with heartbeats, progress, validation of everything received, and recovery when
-//! the executor goes away and comes back.
+//! The move-sequence runner: a sequence of moves with process parameters, run on the
+//! executor behind a [`Link`] after a joint-space approach from wherever the robot is, with
+//! heartbeats, progress, validation of everything received, and recovery when the executor
+//! goes away and comes back.
 //!
 //! The sequence: read the robot's state; send free-motion parameters and a joint-space
-//! approach (start policy *now*) from where the robot is to the raster's first point; queue the
-//! raster; when the raster starts, switch to the job's contact parameters and queue a retreat
-//! (30 mm back along the part normal); when the retreat starts, switch back to free motion.
-//! The executor's feedback for the raster becomes the report. If the executor stops
-//! answering (killed), the planner says so, waits for one to come back, and starts over from
-//! where that one's robot is.
+//! approach (start policy *now*) to the first move's start; queue the moves; switch each
+//! move's parameters when it starts. The executor's feedback for the contact moves becomes
+//! the report. If the executor stops answering (killed), the runner says so, waits for one to
+//! come back, and starts over from where that one's robot is.
 
 use std::time::{Duration, Instant};
 
-use nalgebra::Vector3;
 use serde::Serialize;
-use shared::ik::{EnsembleIk, IkSettings, OrientationMatch, PoseTarget, PositionMatch, RelativeTarget};
 use shared::msg::{
-    ExecutorEvent, Feedback, Mode, ProcessParams, RobotState, StartPolicy, TrajectoryFile, event_code, event_kind, params_mode,
+    ExecutorEvent, Feedback, Mode, ProcessParams, RobotState, StartPolicy, TrajectoryFile, event_code, event_kind,
 };
-use shared::spline::{BSpline, TimeProfile, TimeScaling, min_duration};
 
-use crate::job::Job;
-use crate::link::{Link, describe};
+use super::{Link, describe};
+use crate::job::{MoveError, TrialMeasurement, joint_move};
 
 /// Why a run on the executor failed.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,7 +29,7 @@ pub enum ExecError {
     /// A fault stopped the robot.
     Fault(String),
     /// Planning a connecting move failed.
-    Plan(String),
+    Plan(MoveError),
     /// Interrupted by a signal.
     Interrupted,
 }
@@ -44,7 +40,7 @@ impl core::fmt::Display for ExecError {
             Self::NoExecutor(e) => write!(f, "no executor: {e}"),
             Self::Rejected(e) => write!(f, "executor rejected: {e}"),
             Self::Fault(e) => write!(f, "executor fault: {e}"),
-            Self::Plan(e) => write!(f, "planning a connecting move: {e}"),
+            Self::Plan(e) => write!(f, "{e}"),
             Self::Interrupted => write!(f, "interrupted"),
         }
     }
@@ -82,44 +78,6 @@ pub struct ExecReport {
     pub measurement: Option<TrialMeasurement>,
 }
 
-/// What the cell's sensors measured on the part after a trial.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
-pub struct TrialMeasurement {
-    /// The trial.
-    pub trial_id: u64,
-    /// Roughness Ra before (m).
-    pub ra_before_m: f64,
-    /// Roughness Ra after (m).
-    pub ra_after_m: f64,
-    /// Highest surface temperature (°C).
-    pub peak_temperature_c: f64,
-    /// Fraction of the stain removed.
-    pub cleaned_fraction: f64,
-    /// Fraction of the patch damaged.
-    pub damaged_fraction: f64,
-    /// The surface burnt.
-    pub burnt: bool,
-    /// The part was damaged.
-    pub damaged: bool,
-}
-
-impl TrialMeasurement {
-    /// From a measurement feedback message.
-    pub fn from_feedback(fb: &Feedback) -> TrialMeasurement {
-        use shared::msg::flags;
-        TrialMeasurement {
-            trial_id: fb.header.trial_id,
-            ra_before_m: fb.ra_before_m,
-            ra_after_m: fb.ra_after_m,
-            peak_temperature_c: fb.peak_temperature_c,
-            cleaned_fraction: fb.cleaned_fraction,
-            damaged_fraction: fb.damaged_fraction,
-            burnt: fb.flags & flags::BURN != 0,
-            damaged: fb.flags & flags::DAMAGE != 0,
-        }
-    }
-}
-
 /// How long to wait for things.
 #[derive(Debug, Clone, Copy)]
 pub struct ExecOptions {
@@ -130,81 +88,6 @@ pub struct ExecOptions {
     /// After the retreat, wait this long (s) for the measurement of the trial (0: do not
     /// wait; a simulated process measures within a fraction of a second).
     pub await_measurement_s: f64,
-}
-
-/// A straight joint-space move from `a` to `b`, quintic in time, under half the speed limits.
-pub fn joint_move(a: &[f64], b: &[f64], vmax: &[f64], names: &[String]) -> Result<TrajectoryFile, ExecError> {
-    joint_move_at(a, b, vmax, 0.5, names)
-}
-
-/// [`joint_move`] under `fraction` of the speed limits.
-pub fn joint_move_at(a: &[f64], b: &[f64], vmax: &[f64], fraction: f64, names: &[String]) -> Result<TrajectoryFile, ExecError> {
-    let n = a.len();
-    let m = 6;
-    let ctrl: Vec<f64> = (0..m).flat_map(|i| (0..n).map(move |j| a[j] + (b[j] - a[j]) * i as f64 / (m - 1) as f64)).collect();
-    let sp = BSpline::new(3, n, BSpline::uniform_knots(3, m), ctrl).map_err(|e| ExecError::Plan(e.to_string()))?;
-    let half: Vec<f64> = vmax.iter().map(|v| fraction * v).collect();
-    let t = min_duration(&sp, TimeProfile::Quintic, &half, &vec![f64::INFINITY; n], 200)
-        .map_err(|e| ExecError::Plan(e.to_string()))?;
-    let timing = TimeScaling::new(TimeProfile::Quintic, t.max(0.5)).map_err(|e| ExecError::Plan(e.to_string()))?;
-    Ok(TrajectoryFile::from_spline(&sp, names, timing, StartPolicy::Now))
-}
-
-fn q_at(file: &TrajectoryFile, s: f64) -> Vec<f64> {
-    let (sp, _, _, _) = file.to_parts().expect("a planned trajectory converts");
-    let mut q = vec![0.0; sp.dim()];
-    sp.position(s, &mut q);
-    q
-}
-
-/// The moves around a raster: a descent from 30 mm above its first point along the part
-/// normal, and a retreat to 30 mm above its last.
-#[derive(Debug, Clone)]
-pub struct Connecting {
-    /// The configuration 30 mm above the raster's first point (where the approach ends).
-    pub q_above_start: Vec<f64>,
-    /// The configuration 30 mm above its last point (where the retreat ends).
-    pub q_above_end: Vec<f64>,
-    /// From there onto the raster's first point.
-    pub descend: TrajectoryFile,
-    /// From the raster's last point 30 mm up.
-    pub retreat: TrajectoryFile,
-}
-
-/// The descent onto `raster` and the retreat from it (IK of the lifted end poses, joint moves
-/// under half the speed limits).
-pub fn connecting_moves(job: &Job, raster: &TrajectoryFile) -> Result<Connecting, ExecError> {
-    let cell = &job.cell;
-    let e = &cell.ensemble;
-    let names: Vec<String> = e.joint_names().to_vec();
-    let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
-    let lift = |q: &[f64]| -> Result<Vec<f64>, ExecError> {
-        let mut scratch = e.scratch();
-        e.update(q, &mut scratch).map_err(|err| ExecError::Plan(err.to_string()))?;
-        let lifted = nalgebra::Translation3::new(0.0, 0.0, 0.03) * e.relative_pose(&scratch, cell.tool, cell.part);
-        let mut ik = EnsembleIk::new(e, IkSettings { max_restarts: 0, max_iterations: 200, ..IkSettings::default() })
-            .map_err(|err| ExecError::Plan(err.to_string()))?;
-        let target = RelativeTarget {
-            frame: cell.tool,
-            reference: cell.part,
-            point: Vector3::zeros(),
-            target: PoseTarget {
-                pose: lifted,
-                position: PositionMatch::Exact,
-                orientation: OrientationMatch::Axis { axis: [0.0, 0.0, 1.0] },
-            },
-        };
-        let mut out = vec![0.0; e.dof()];
-        ik.solve(&[target], q, &mut out).map_err(|err| ExecError::Plan(format!("lifting off the surface: {err}")))?;
-        Ok(out)
-    };
-    let q_start = q_at(raster, 0.0);
-    let q_end = q_at(raster, 1.0);
-    let q_above_start = lift(&q_start)?;
-    let q_above_end = lift(&q_end)?;
-    let descend = joint_move(&q_above_start, &q_start, &vmax, &names)?;
-    let retreat = joint_move(&q_end, &q_above_end, &vmax, &names)?;
-    Ok(Connecting { q_above_start, q_above_end, descend, retreat })
 }
 
 /// One move after the approach, with the parameters to send when it starts.
@@ -218,52 +101,18 @@ pub struct Step {
     pub params: Option<ProcessParams>,
 }
 
-/// A joint-space move on a cubic B-spline with control points `ctrl` (uniform clamped knots,
-/// linear in time) lasting `duration_s`, or longer where half the speed limits `vmax` need
-/// it. Repeating the first and last point twice starts and ends at rest; four equal points
-/// in a row hold that configuration for one span.
-pub fn spline_move(ctrl: &[&[f64]], duration_s: f64, vmax: &[f64], names: &[String]) -> Result<TrajectoryFile, ExecError> {
-    let n = vmax.len();
-    let flat: Vec<f64> = ctrl.iter().flat_map(|q| q.iter().copied()).collect();
-    let sp = BSpline::new(3, n, BSpline::uniform_knots(3, ctrl.len()), flat).map_err(|e| ExecError::Plan(e.to_string()))?;
-    let half: Vec<f64> = vmax.iter().map(|v| 0.5 * v).collect();
-    let t = min_duration(&sp, TimeProfile::Linear, &half, &vec![f64::INFINITY; n], 200)
-        .map_err(|e| ExecError::Plan(e.to_string()))?;
-    let timing = TimeScaling::new(TimeProfile::Linear, t.max(duration_s)).map_err(|e| ExecError::Plan(e.to_string()))?;
-    Ok(TrajectoryFile::from_spline(&sp, names, timing, StartPolicy::Queued))
-}
-
-/// Runs `planned` on the executor reachable through `link`: approach, descent, the raster with
-/// the job's contact parameters, retreat. `interrupted()` is polled.
-pub fn execute(
-    job: &Job,
-    raster: &TrajectoryFile,
-    link: &mut Link,
-    opts: ExecOptions,
-    interrupted: &dyn Fn() -> bool,
-) -> Result<ExecReport, ExecError> {
-    let Connecting { q_above_start, descend, retreat, .. } = connecting_moves(job, raster)?;
-    let steps = [
-        Step { name: "descent".into(), trajectory: descend, params: None },
-        Step { name: "raster".into(), trajectory: raster.clone(), params: Some(job.config.process.params()) },
-        Step { name: "retreat".into(), trajectory: retreat, params: Some(ProcessParams::free()) },
-    ];
-    execute_steps(job, &q_above_start, &steps, link, opts, interrupted)
-}
-
-/// Runs `steps` on the executor behind `link`, after a joint-space approach from wherever the
-/// robot is to `q_start` (the first step's start). The report's contact figures aggregate the
+/// Runs `steps` on `cell`'s executor behind `link`, after a joint-space approach from wherever
+/// the robot is to `q_start` (the first step's start). The report's contact figures aggregate the
 /// steps that start impedance parameters (duration-weighted means, maxima, sums); the
 /// measurement is the one that arrives after the last step started. `interrupted()` is polled.
-pub fn execute_steps(
-    job: &Job,
+pub fn run_moves(
+    cell: &shared::config::Cell,
     q_start: &[f64],
     steps: &[Step],
     link: &mut Link,
     opts: ExecOptions,
     interrupted: &dyn Fn() -> bool,
 ) -> Result<ExecReport, ExecError> {
-    let cell = &job.cell;
     let e = &cell.ensemble;
     let names: Vec<String> = e.joint_names().to_vec();
     let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
@@ -336,7 +185,7 @@ pub fn execute_steps(
             say("the executor holds after a fault; a new trajectory clears it");
         }
         let q_now: Vec<f64> = st.q[..e.dof()].to_vec();
-        let approach = joint_move(&q_now, q_start, &vmax, &names)?;
+        let approach = joint_move(&q_now, q_start, &vmax, &names).map_err(ExecError::Plan)?;
         report.approach_s = approach.duration_s + steps.first().map_or(0.0, |s| s.trajectory.duration_s);
         // The sequence; each waits in the executor's queue until the one before it ends. The
         // queue holds one, so move k + 1 is sent when move k starts (leaves the queue); a
@@ -471,57 +320,5 @@ fn handle_event(ev: &ExecutorEvent, names: &[String]) -> Result<(), ExecError> {
         }
         event_kind::FAULT => Err(ExecError::Fault(describe(ev, names))),
         _ => Ok(()),
-    }
-}
-
-/// The job's contact parameters, from the `[process]` table.
-#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ProcessConfig {
-    /// Normal force set point (N).
-    pub normal_force_n: f64,
-    /// Cartesian stiffness x, y, z (N/m).
-    pub stiffness_n_per_m: [f64; 3],
-    /// Damping ratio for the 2 kg virtual mass of the admittance.
-    pub damping_ratio: f64,
-    /// Force oscillation amplitude x, y (N).
-    pub osc_amp_n: [f64; 2],
-    /// Force oscillation frequency x, y (Hz).
-    pub osc_freq_hz: [f64; 2],
-    /// Spindle speed (rpm).
-    pub tool_rpm: f64,
-    /// The trial these parameters belong to (set by the learner; 1 for a job).
-    #[serde(skip)]
-    pub trial_id: Option<u64>,
-}
-
-impl Default for ProcessConfig {
-    fn default() -> Self {
-        ProcessConfig {
-            normal_force_n: 10.0,
-            stiffness_n_per_m: [1500.0, 1500.0, 400.0],
-            damping_ratio: 1.5,
-            osc_amp_n: [0.0; 2],
-            osc_freq_hz: [0.0; 2],
-            tool_rpm: 6000.0,
-            trial_id: None,
-        }
-    }
-}
-
-impl ProcessConfig {
-    /// As wire parameters (trial `trial_id`, default 1).
-    pub fn params(&self) -> ProcessParams {
-        let mut p =
-            ProcessParams { mode: params_mode::IMPEDANCE, normal_force_n: self.normal_force_n, ..ProcessParams::default() };
-        for i in 0..3 {
-            p.stiffness[i] = self.stiffness_n_per_m[i];
-            p.damping[i] = 2.0 * self.damping_ratio * (self.stiffness_n_per_m[i] * 2.0).sqrt();
-        }
-        p.osc_amp_n = self.osc_amp_n;
-        p.osc_freq_hz = self.osc_freq_hz;
-        p.tool_rpm = self.tool_rpm;
-        p.header.trial_id = self.trial_id.unwrap_or(1);
-        p
     }
 }

@@ -1,188 +1,22 @@
-//! Jobs: what the cell should do, read from TOML, and the pipeline that turns a job into an
-//! executable joint trajectory.
-//!
-//! The raster job (the default) follows the first half of the dissertation's chapter 4
-//! pipeline (Algorithm 3, `GetSplineSeed`): sample the workspace path, solve IK for all arms
-//! at every waypoint seeded from its neighbour so the branch stays continuous, fit joint
-//! B-splines through the IK solutions (eq 4.24) with as many control points as it takes to
-//! keep the tool on the path, then time the splines under the joint speed limits and the
-//! requested feed speed. The optimisation stages that follow in the dissertation (successive
-//! refinement, collision) are the `pathcon` planner's job.
+//! The raster job's planner: the first half of the dissertation's chapter 4 pipeline
+//! (Algorithm 3, `GetSplineSeed`): sample the workspace path, solve IK for all arms at every
+//! waypoint seeded from its neighbour so the branch stays continuous, fit joint B-splines
+//! through the IK solutions (eq 4.24) with as many control points as it takes to keep the tool
+//! on the path, then time the splines under the joint speed limits and the requested feed.
+//! The optimisation stages that follow in the dissertation (successive refinement, collision)
+//! are the `pathcon` planner's.
 
 use std::time::Instant;
 
 use nalgebra::Vector3;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use shared::config::Cell;
 use shared::ik::{EnsembleIk, IkError, IkSettings, OrientationMatch, PoseTarget, PositionMatch, RelativeTarget};
 use shared::msg::{StartPolicy, Trajectory, TrajectoryFile};
-use shared::spline::{BSpline, FitOptions, TimeProfile, TimeScaling, fit, min_duration};
+use shared::spline::{BSpline, FitOptions, TimeScaling, fit, min_duration};
 
+use super::{Job, JobError};
 use crate::path::Path;
-use shared::embedded::FileRef;
-
-/// The raster to sand (see `configs/default_job.toml`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RasterConfig {
-    /// Extent along the part surface frame's x (m).
-    pub width_m: f64,
-    /// Extent along y (m).
-    pub height_m: f64,
-    /// Raster lines.
-    pub passes: usize,
-    /// Waypoint spacing (m).
-    pub step_m: f64,
-    /// Tool tip height above the surface (m).
-    #[serde(default)]
-    pub standoff_m: f64,
-}
-
-/// Timing of the job's trajectory.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TimingConfig {
-    /// Feed speed along the path at cruise (m/s).
-    pub tool_speed_mps: f64,
-    /// "linear", "quintic" or "trapezoid".
-    #[serde(default = "trapezoid")]
-    pub profile: String,
-    /// For "trapezoid": fraction of the time spent accelerating.
-    #[serde(default = "blend")]
-    pub blend_fraction: f64,
-}
-
-fn trapezoid() -> String {
-    "trapezoid".into()
-}
-
-fn blend() -> f64 {
-    0.1
-}
-
-/// How closely the fitted splines must follow the path.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FitConfig {
-    /// Largest tool position error along the path (m).
-    pub max_position_error_m: f64,
-    /// Validation density relative to the waypoints.
-    #[serde(default = "ten")]
-    pub check_density: usize,
-}
-
-fn ten() -> usize {
-    10
-}
-
-/// Where results go.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OutputConfig {
-    /// Output folder (relative to the working directory).
-    pub dir: String,
-}
-
-/// A job file.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct JobConfig {
-    /// The cell file, relative to the job file.
-    pub cell: String,
-    /// The raster.
-    pub raster: RasterConfig,
-    /// Timing.
-    pub timing: TimingConfig,
-    /// Fit tolerance.
-    pub fit: FitConfig,
-    /// Output.
-    pub output: OutputConfig,
-    /// Contact parameters for the raster (defaults: 10 N, k_z = 400 N/m).
-    #[serde(default)]
-    pub process: crate::execute::ProcessConfig,
-    /// What the learner learns and how it scores trials (objective weights, thresholds, box).
-    #[serde(default)]
-    pub learn: crate::learn::process::LearnConfig,
-}
-
-/// Why a job could not run.
-#[derive(Debug, Clone, PartialEq)]
-pub enum JobError {
-    /// A file is missing or malformed, or a field is out of range (names the field).
-    Config(String),
-    /// A waypoint has no IK solution close to its neighbour's.
-    Unreachable {
-        /// Waypoint index.
-        waypoint: usize,
-        /// Its path parameter.
-        s: f64,
-        /// Best position error found (m).
-        position_error_m: f64,
-        /// Best axis error found (rad).
-        orientation_error_rad: f64,
-    },
-    /// The spline fit could not meet the tolerance with as many control points as waypoints.
-    Fit(String),
-    /// Writing results failed.
-    Io(String),
-}
-
-impl core::fmt::Display for JobError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::Config(e) => write!(f, "configuration: {e}"),
-            Self::Unreachable { waypoint, s, position_error_m, orientation_error_rad } => write!(
-                f,
-                "waypoint {waypoint} (s = {s:.4}) is unreachable from its neighbour's configuration: best position error {position_error_m:.3e} m, axis error {orientation_error_rad:.3e} rad"
-            ),
-            Self::Fit(e) => write!(f, "spline fit: {e}"),
-            Self::Io(e) => write!(f, "output: {e}"),
-        }
-    }
-}
-
-impl core::error::Error for JobError {}
-
-/// A loaded job: its configuration and built cell.
-#[derive(Debug, Clone)]
-pub struct Job {
-    /// Where the job came from.
-    pub file: FileRef,
-    /// Its configuration.
-    pub config: JobConfig,
-    /// The cell it runs on.
-    pub cell: Cell,
-}
-
-impl Job {
-    /// Reads and checks a job and its cell.
-    pub fn load(file: FileRef) -> Result<Job, JobError> {
-        let text = file.read().map_err(JobError::Config)?;
-        let config: JobConfig =
-            toml::from_str(&text).map_err(|e| JobError::Config(format!("{}: {}", file.display(), e.to_string().trim_end())))?;
-        let cell = Cell::load(&file.relative(&config.cell)).map_err(|e| JobError::Config(e.to_string()))?;
-        let t = &config.timing;
-        if !(t.tool_speed_mps.is_finite() && t.tool_speed_mps > 0.0) {
-            return Err(JobError::Config(format!("timing.tool_speed_mps = {} must be positive", t.tool_speed_mps)));
-        }
-        if !(config.fit.max_position_error_m > 0.0) {
-            return Err(JobError::Config(format!(
-                "fit.max_position_error_m = {} must be positive",
-                config.fit.max_position_error_m
-            )));
-        }
-        if config.fit.check_density == 0 {
-            return Err(JobError::Config("fit.check_density must be at least 1".into()));
-        }
-        config.learn.check().map_err(|e| JobError::Config(format!("{}: {e}", file.display())))?;
-        Ok(Job { file, config, cell })
-    }
-
-    fn profile(&self) -> Result<TimeProfile, JobError> {
-        TimeProfile::from_name(&self.config.timing.profile, self.config.timing.blend_fraction)
-            .map_err(|r| JobError::Config(format!("timing.profile = {r}")))
-    }
-}
 
 /// IK figures of a run.
 #[derive(Debug, Clone, Serialize)]

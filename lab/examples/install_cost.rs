@@ -2,9 +2,9 @@
 //! latency suite's `validate / limits / install` columns): the suite's limit-timed
 //! trajectories, validated, installed and limit-checked many times.
 //!
-//! `cargo run --release -p executor --example install_cost`
+//! `cargo run --release -p cell-lab --example install_cost`
 use executor::interpolator::Prepared;
-use executor::latency::{bench_limits, sample_trajectory};
+use lab::latency::{bench_limits, sample_trajectory};
 use shared::msg::{StartPolicy, Trajectory};
 
 fn main() {

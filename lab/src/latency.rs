@@ -30,8 +30,8 @@ use shared::kinematics::JointLimits;
 use shared::msg::{Header, Heartbeat, StartPolicy, Trajectory};
 use shared::spline::{BSpline, TimeProfile, TimeScaling, min_duration};
 
-use crate::interpolator::Prepared;
-use crate::rt::{self, RtRequest};
+use executor::interpolator::Prepared;
+use executor::rt::{self, RtRequest};
 
 /// Words of the raw blob: the same size as a `Trajectory` message.
 const BIG_WORDS: usize = (core::mem::size_of::<Trajectory>() - 16) / 8;
@@ -564,7 +564,7 @@ pub struct LoopRow {
 fn bare_loop(rate_hz: f64, secs: f64, req: &RtRequest) -> (Histogram<u64>, Histogram<u64>, String) {
     let granted = rt::prepare_thread(req).to_string();
     let period = (1e9 / rate_hz) as u64;
-    let mut tl = crate::timing::Timeline::new(period, rt::now_ns() + period);
+    let mut tl = executor::timing::Timeline::new(period, rt::now_ns() + period);
     let (mut late, mut perr) = (hist(), hist());
     let end = Instant::now() + Duration::from_secs_f64(secs);
     while Instant::now() < end {
@@ -576,7 +576,7 @@ fn bare_loop(rate_hz: f64, secs: f64, req: &RtRequest) -> (Histogram<u64>, Histo
     (late, perr, granted)
 }
 
-fn loop_row(rate_hz: f64, hog: bool, secs: f64, cfg: &crate::config::ExecutorConfig) -> Result<LoopRow, String> {
+fn loop_row(rate_hz: f64, hog: bool, secs: f64, cfg: &executor::config::ExecutorConfig) -> Result<LoopRow, String> {
     let hog_child = if hog { Some(peer(&["hog", &(2.0 * secs + 10.0).to_string()])?) } else { None };
     std::thread::sleep(Duration::from_millis(100));
     // The bare loop and the executor take turns in short chunks, so that both see the same
@@ -597,7 +597,7 @@ fn loop_row(rate_hz: f64, hog: bool, secs: f64, cfg: &crate::config::ExecutorCon
         c.loop_.rate_hz = rate_hz;
         c.telemetry.status_line = false;
         let ns = format!("benchloop{}x{k}", std::process::id());
-        let report = crate::daemon::run(crate::daemon::DaemonOptions {
+        let report = executor::daemon::run(executor::daemon::DaemonOptions {
             cell: shared::embedded::FileRef::default_cell(),
             config: c,
             ipc: shared::embedded::FileRef::default_ipc(),
@@ -643,14 +643,14 @@ pub struct ComputeRow {
     pub cycle: Stats,
 }
 
-fn compute_row(cell_file: &str, mode: crate::driver::sim::SimMode, cycles: usize) -> Result<ComputeRow, String> {
-    use crate::control::{ImpedanceLaw, LawConfig};
-    use crate::controller::{Controller, Event, Inbound};
-    use crate::driver::RobotDriver;
-    use crate::driver::sim::{SimConfig, SimDriver};
-    use crate::interpolator::{Interpolator, StartTolerances};
-    use crate::safety::{SafetyConfig, Supervisor};
+fn compute_row(cell_file: &str, mode: executor::driver::sim::SimMode, cycles: usize) -> Result<ComputeRow, String> {
     use crossbeam_queue::ArrayQueue;
+    use executor::control::{ImpedanceLaw, LawConfig};
+    use executor::controller::{Controller, Event, Inbound};
+    use executor::driver::RobotDriver;
+    use executor::driver::sim::{SimConfig, SimDriver};
+    use executor::interpolator::{Interpolator, StartTolerances};
+    use executor::safety::{SafetyConfig, Supervisor};
 
     let cell = shared::config::Cell::load(&shared::embedded::FileRef {
         source: shared::embedded::Source::Embedded,
@@ -691,7 +691,7 @@ fn compute_row(cell_file: &str, mode: crate::driver::sim::SimMode, cycles: usize
     let mut h = hist();
     for k in 0..cycles {
         let t = k as f64 * 1e-3;
-        let wake = crate::timing::Wake { deadline_ns: 0, lateness_ns: 0, period_ns: 1_000_000, missed: 0 };
+        let wake = executor::timing::Wake { deadline_ns: 0, lateness_ns: 0, period_ns: 1_000_000, missed: 0 };
         let a = rt::now_ns();
         let _ = sim.read(t, &mut meas);
         let cmd = *ctrl.step(t, 1e-3, &wake, &meas, &inbox, &events, &returns);
@@ -706,8 +706,8 @@ fn compute_row(cell_file: &str, mode: crate::driver::sim::SimMode, cycles: usize
         cell: cell.config.name.clone(),
         dof: n,
         driver: match mode {
-            crate::driver::sim::SimMode::Position => "position (admittance)".into(),
-            crate::driver::sim::SimMode::Torque => "torque".into(),
+            executor::driver::sim::SimMode::Position => "position (admittance)".into(),
+            executor::driver::sim::SimMode::Torque => "torque".into(),
         },
         cycle: stats(&h),
     })
@@ -722,12 +722,6 @@ pub struct MemoryRow {
     pub planner_peak_rss_mib: f64,
     /// Shared memory the cell's services use (MiB, files in /dev/shm).
     pub shared_memory_mib: f64,
-}
-
-/// Peak resident set of process `pid` (KiB, `VmHWM` in /proc/PID/status).
-pub fn vm_hwm_kib(pid: u32) -> Option<u64> {
-    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()
 }
 
 fn shm_bytes(prefix: &str) -> u64 {
@@ -759,56 +753,43 @@ fn memory_row() -> Result<MemoryRow, String> {
     )
     .map_err(|e| e.to_string())?;
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let planner = exe.with_file_name("planner");
     let ns = format!("benchmem{}", std::process::id());
+    // Both daemons are this binary's (`lab __executor`, `lab __planner`): the same code as
+    // the `executor` and `planner` binaries, with the lab's few extra pages of code.
     let mut ex = Command::new(&exe)
-        .args(["--namespace", &ns, "--no-status", "--ipc-config", ipc.to_str().unwrap()])
+        .args(["__executor", "--namespace", &ns, "--no-status", "--ipc-config", ipc.to_str().unwrap()])
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .map_err(|e| e.to_string())?;
     std::thread::sleep(Duration::from_millis(1500));
-    let mut pl = if planner.exists() {
-        Some(
-            Command::new(&planner)
-                .args([
-                    "run",
-                    job.to_str().unwrap(),
-                    "--no-spawn",
-                    "--quiet",
-                    "--namespace",
-                    &ns,
-                    "--ipc-config",
-                    ipc.to_str().unwrap(),
-                    "--out",
-                    dir.join("out").to_str().unwrap(),
-                ])
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .map_err(|e| e.to_string())?,
-        )
-    } else {
-        None
-    };
+    let mut pl = Command::new(&exe)
+        .args([
+            "__planner",
+            "run",
+            job.to_str().unwrap(),
+            "--no-spawn",
+            "--quiet",
+            "--namespace",
+            &ns,
+            "--ipc-config",
+            ipc.to_str().unwrap(),
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .map_err(|e| e.to_string())?;
     let (mut ex_hwm, mut pl_hwm, mut shm) = (0u64, 0u64, 0u64);
     let t = Instant::now();
     while t.elapsed() < Duration::from_secs(30) {
-        ex_hwm = ex_hwm.max(vm_hwm_kib(ex.id()).unwrap_or(0));
+        ex_hwm = ex_hwm.max(shared::host::peak_rss_kib(ex.id()).unwrap_or(0));
         shm = shm.max(shm_bytes(&prefix));
-        match pl.as_mut() {
-            Some(p) => {
-                pl_hwm = pl_hwm.max(vm_hwm_kib(p.id()).unwrap_or(0));
-                if let Ok(Some(_)) = p.try_wait() {
-                    break;
-                }
-            }
-            None => {
-                if t.elapsed() > Duration::from_secs(3) {
-                    break;
-                }
-            }
+        pl_hwm = pl_hwm.max(shared::host::peak_rss_kib(pl.id()).unwrap_or(0));
+        if let Ok(Some(_)) = pl.try_wait() {
+            break;
         }
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -846,20 +827,6 @@ pub struct SuiteOptions {
     pub out: std::path::PathBuf,
     /// Fewer samples and shorter loops (for tests).
     pub quick: bool,
-}
-
-/// The CPU model, CPU count and kernel, for benchmark reports.
-pub fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    // Count CPUs from /proc (the calling thread may already be pinned to one).
-    let cores = std::fs::read_to_string("/proc/cpuinfo").map_or(0, |s| s.lines().filter(|l| l.starts_with("processor")).count());
-    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
-    format!("{cpu}, {cores} CPUs, Linux {}", kernel.trim())
 }
 
 fn date() -> String {
@@ -900,7 +867,7 @@ pub fn run_suite(o: &SuiteOptions) -> Result<SuiteReport, String> {
     link.push(link_row("trajectory, 13 joints × 85 cp (default raster)", "trajectory", 13, 85, n / 2)?);
     say("link: trajectory 21 joints × 400 control points (near capacity)");
     link.push(link_row("trajectory, 21 joints × 400 cp", "trajectory", 21, 400, n / 4)?);
-    let cfg = crate::config::ExecutorConfig::default();
+    let cfg = executor::config::ExecutorConfig::default();
     let mut loop_timing = Vec::new();
     for rate in [1000.0, 4000.0] {
         for hog in [false, true] {
@@ -911,14 +878,14 @@ pub fn run_suite(o: &SuiteOptions) -> Result<SuiteReport, String> {
     let cycles = if o.quick { 5_000 } else { 30_000 };
     let mut compute = Vec::new();
     for cell in ["configs/cells/iiwa_single.toml", "configs/cell.toml", "configs/cells/iiwa_pair.toml"] {
-        for mode in [crate::driver::sim::SimMode::Position, crate::driver::sim::SimMode::Torque] {
+        for mode in [executor::driver::sim::SimMode::Position, executor::driver::sim::SimMode::Torque] {
             say(&format!("compute: {cell} {mode:?}"));
             compute.push(compute_row(cell, mode, cycles)?);
         }
     }
     say("memory: both daemons running a short job");
     let memory = memory_row().ok();
-    let report = SuiteReport { date: date(), machine: machine(), link, loop_timing, compute, memory };
+    let report = SuiteReport { date: date(), machine: shared::host::machine(), link, loop_timing, compute, memory };
     std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
     std::fs::write(o.out.join("latency.json"), serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?)
         .map_err(|e| e.to_string())?;

@@ -6,9 +6,9 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use executor::driver::process::sanding::{SandingConfig, SandingPatch};
-use executor::driver::process::scrubbing::{ScrubbingConfig, StainPatch};
-use executor::driver::process::{ImpedanceAxis, ToolState};
+use process_sim::sanding::{SandingConfig, SandingPatch};
+use process_sim::scrubbing::{ScrubbingConfig, StainPatch};
+use process_sim::{ImpedanceAxis, ToolState};
 
 struct Counting;
 thread_local! { static ALLOCS: Cell<usize> = const { Cell::new(0) }; }

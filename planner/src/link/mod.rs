@@ -1,6 +1,16 @@
 //! The planner's end of the iceoryx2 link: publishes trajectories, process parameters and
 //! heartbeats; subscribes to robot state, executor events and trial feedback. Every received
 //! message is validated before use; invalid ones are counted and dropped.
+//!
+//! [`run_moves`] runs a sequence of moves with their process parameters through it (the raster
+//! job, every learning trial, `planner send`); [`connect`] reaches the cell's executor or
+//! starts one as a separate process.
+
+mod runner;
+mod spawn;
+
+pub use runner::{ExecError, ExecOptions, ExecReport, Step, run_moves};
+pub use spawn::{ConnectError, ConnectOptions, ExecutorChild, ExecutorLauncher, connect, ipc_settings};
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
@@ -77,7 +87,7 @@ impl Link {
 
     fn header(&mut self) -> Header {
         self.seq += 1;
-        Header::new(self.seq, executor::rt::now_ns())
+        Header::new(self.seq, shared::clock::now_ns())
     }
 
     /// Sends a trajectory file with a start policy; returns its id.

@@ -1,18 +1,18 @@
-//! Runs reference trials of the simulated finishing processes (`executor::driver::process`)
+//! Runs reference trials of the simulated finishing processes (`process_sim`)
 //! and prints their outcome and CPU time; `--table` reproduces the sweeps of
 //! PROCESS_MODEL.md §6 (6 seeds each) for comparison with the prototype.
 //!
 //! ```text
-//! cargo run --release -p executor --example process_trial -- sanding 0.01 0.5 400 800 [seed]
-//! cargo run --release -p executor --example process_trial -- scrubbing 0.3 11.25 3500 3 5 [seed]
-//! cargo run --release -p executor --example process_trial -- --table
-//! cargo run --release -p executor --example process_trial -- --step-cost
+//! cargo run --release -p process-sim --example process_trial -- sanding 0.01 0.5 400 800 [seed]
+//! cargo run --release -p process-sim --example process_trial -- scrubbing 0.3 11.25 3500 3 5 [seed]
+//! cargo run --release -p process-sim --example process_trial -- --table
+//! cargo run --release -p process-sim --example process_trial -- --step-cost
 //! ```
 use std::time::Instant;
 
-use executor::driver::process::sanding::{self, SandingConfig, SandingParams};
-use executor::driver::process::scrubbing::{self, ScrubbingConfig, ScrubbingParams};
-use executor::driver::process::{ImpedanceAxis, ToolState};
+use process_sim::sanding::{self, SandingConfig, SandingParams};
+use process_sim::scrubbing::{self, ScrubbingConfig, ScrubbingParams};
+use process_sim::{ImpedanceAxis, ToolState};
 
 const SEEDS: u64 = 6;
 

@@ -1,0 +1,290 @@
+//! The learner against a dense grid of the same trials: how many trials the chapter 7 learner
+//! needs to come within 1 % of the best a full-factorial grid finds, on the simulated process
+//! (`lab learn-vs-grid sanding|scrubbing`, BENCHMARKS.md).
+//!
+//! Two kinds of trials ([`Trials`]): the process model's own reference trials
+//! ([`ReferenceTrials`]: the physics with a 1-DOF impedance robot per axis, `process_sim`),
+//! and the closed loop's trials on the executor's controller and simulator stepped in this
+//! process ([`crate::cell_trials::CellTrials`]). A grid's trials run on every core.
+//!
+//! Owns: the grid, the scored learner runs. The problems are the job's
+//! (`planner::job::ProcessProblem`), the method the planner's learner.
+
+use planner::job::{ProcessPoint, ProcessProblem};
+use planner::learn::learner::{self, Learner, Settings};
+use planner::learn::{LearnError, Oracle, Outcome};
+use process_sim::{sanding, scrubbing};
+
+/// One reference trial of `problem` at `x` on the fresh patch `seed`
+/// ([`process_sim::sanding::run_trial`], [`process_sim::scrubbing::run_trial`]); returns the
+/// constraint values.
+pub fn reference_trial(problem: &ProcessProblem, x: &[f64], seed: u64) -> Result<Vec<f64>, LearnError> {
+    let bad = |e: process_sim::ParamError| LearnError::BadResult(e.to_string());
+    let m = match problem.point(x) {
+        Some(ProcessPoint::Sanding(p)) => {
+            let cfg = sanding::SandingConfig::default();
+            let params = sanding::SandingParams {
+                v_rel: p.v,
+                normal_force_n: p.normal_force_n,
+                k_z_n_per_m: p.k_z_n_per_m,
+                k_xy_n_per_m: p.k_xy_n_per_m,
+                ..sanding::SandingParams::default()
+            };
+            let m = sanding::run_trial(&cfg, &params, seed).map_err(bad)?.measurement;
+            planner::job::TrialMeasurement {
+                trial_id: seed,
+                ra_before_m: cfg.initial_ra_m,
+                ra_after_m: m.ra_m,
+                peak_temperature_c: m.peak_temp_c,
+                cleaned_fraction: 0.0,
+                damaged_fraction: 0.0,
+                burnt: m.burnt,
+                damaged: false,
+            }
+        }
+        Some(ProcessPoint::Scrubbing(p)) => {
+            let cfg = scrubbing::ScrubbingConfig::default();
+            let params = scrubbing::ScrubbingParams {
+                v_rel: p.v,
+                normal_force_n: p.normal_force_n,
+                k_xy_n_per_m: p.k_x_n_per_m,
+                osc_freq_hz: p.osc_freq_hz,
+                osc_amp_n: p.osc_amp_n,
+                ..scrubbing::ScrubbingParams::default()
+            };
+            let m = scrubbing::run_trial(&cfg, &params, seed).map_err(bad)?.measurement;
+            planner::job::TrialMeasurement {
+                trial_id: seed,
+                ra_before_m: 0.0,
+                ra_after_m: 0.0,
+                peak_temperature_c: 0.0,
+                cleaned_fraction: m.cleaned_fraction,
+                damaged_fraction: m.damaged_fraction,
+                burnt: false,
+                damaged: m.damaged,
+            }
+        }
+        None => return Err(LearnError::BadResult(format!("{x:?} is not a {} point", problem.process))),
+    };
+    Ok(problem.constraints(&m))
+}
+
+/// A simulator of trials: the constraint values of `problem` at `x` on the fresh patch
+/// `seed`. Deterministic in (x, seed), and callable from several threads at once.
+pub trait Trials: Sync {
+    /// Runs one trial.
+    fn trial(&self, problem: &ProcessProblem, x: &[f64], seed: u64) -> Result<Vec<f64>, LearnError>;
+    /// What runs the trials ("reference", "cell").
+    fn name(&self) -> &'static str;
+}
+
+/// The process model's reference trials ([`reference_trial`]): the physics with a 1-DOF
+/// impedance robot per axis, no cell.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ReferenceTrials;
+
+impl Trials for ReferenceTrials {
+    fn trial(&self, problem: &ProcessProblem, x: &[f64], seed: u64) -> Result<Vec<f64>, LearnError> {
+        reference_trial(problem, x, seed)
+    }
+
+    fn name(&self) -> &'static str {
+        "reference"
+    }
+}
+
+/// Trials of the simulated process; trial k of run `seed` uses patch seed `seed·10⁶ + k`.
+pub struct SimProcessOracle<'a> {
+    problem: &'a ProcessProblem,
+    sim: &'a dyn Trials,
+    seed: u64,
+    /// Trials run.
+    pub trials: u64,
+}
+
+impl<'a> SimProcessOracle<'a> {
+    /// An oracle for `problem` with trials from `sim`.
+    pub fn new(problem: &'a ProcessProblem, sim: &'a dyn Trials, seed: u64) -> Self {
+        SimProcessOracle { problem, sim, seed, trials: 0 }
+    }
+}
+
+impl Oracle for SimProcessOracle<'_> {
+    fn objective(&mut self, points: &[Vec<f64>]) -> Result<Vec<f64>, LearnError> {
+        Ok(points.iter().map(|p| self.problem.objective(p)).collect())
+    }
+
+    fn experiment(&mut self, x: &[f64]) -> Result<Outcome, LearnError> {
+        let g = self.sim.trial(self.problem, x, self.seed * 1_000_000 + self.trials)?;
+        self.trials += 1;
+        Ok(Outcome { f: self.problem.objective(x), g })
+    }
+}
+
+/// The best feasible grid point.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct GridBest {
+    /// Levels per axis.
+    pub levels: usize,
+    /// Trials run.
+    pub trials: usize,
+    /// Feasible trials.
+    pub feasible: usize,
+    /// Best feasible point.
+    pub point: Option<Vec<f64>>,
+    /// Its objective.
+    pub f: f64,
+    /// Wall time of the grid (s).
+    #[serde(default)]
+    pub wall_s: f64,
+    /// Threads it ran on.
+    #[serde(default)]
+    pub threads: usize,
+}
+
+impl GridBest {
+    /// CPU time per trial (s): wall time × threads ÷ trials (the threads were busy throughout).
+    pub fn cpu_per_trial_s(&self) -> f64 {
+        self.wall_s * self.threads as f64 / self.trials.max(1) as f64
+    }
+}
+
+/// A full-factorial grid of `levels` per axis, one trial of `sim` (own patch seed) per point, on
+/// `threads` threads; `progress` gets the count done now and then.
+pub fn dense_grid(
+    problem: &ProcessProblem,
+    sim: &dyn Trials,
+    levels: usize,
+    threads: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<GridBest, LearnError> {
+    let d = problem.lower.len();
+    let total = levels.pow(d as u32);
+    let point = |mut k: usize| -> Vec<f64> {
+        (0..d)
+            .map(|j| {
+                let l = k % levels;
+                k /= levels;
+                problem.lower[j] + (problem.upper[j] - problem.lower[j]) * l as f64 / (levels - 1) as f64
+            })
+            .collect()
+    };
+    let started = std::time::Instant::now();
+    // Per grid point: its objective when the trial was feasible.
+    let outcomes = planner::learn::par_map(total, threads, |k| {
+        if k.is_multiple_of((total / 20).max(1)) {
+            progress(k, total);
+        }
+        let x = point(k);
+        sim.trial(problem, &x, 900_000_000 + k as u64).map(|g| g.iter().all(|v| *v >= 0.0).then(|| problem.objective(&x)))
+    });
+    let (mut feasible, mut f, mut best) = (0, f64::INFINITY, None);
+    for (k, o) in outcomes.into_iter().enumerate() {
+        if let Some(fk) = o? {
+            feasible += 1;
+            if fk < f {
+                (f, best) = (fk, Some(k));
+            }
+        }
+    }
+    let point = best.map(point);
+    Ok(GridBest { levels, trials: total, feasible, point, f, wall_s: started.elapsed().as_secs_f64(), threads })
+}
+
+/// One learner run on the simulated process.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ProcessRun {
+    /// Seed.
+    pub seed: u64,
+    /// Trials run.
+    pub trials: usize,
+    /// Trials until a feasible trial within 1 % of the grid's best objective.
+    pub to_target: Option<usize>,
+    /// The best feasible trial's point and objective.
+    pub best_point: Option<Vec<f64>>,
+    /// Its objective.
+    pub best_f: f64,
+    /// Trial at which the best was found.
+    pub best_at: Option<usize>,
+    /// Why the learner stopped.
+    pub stop: String,
+}
+
+/// Runs the learner on `problem` with `budget` trials of `sim` and `seed`, scored against `target`
+/// (feasible with f ≤ target).
+pub fn learn_on_sim(
+    problem: &ProcessProblem,
+    sim: &dyn Trials,
+    budget: usize,
+    seed: u64,
+    target: f64,
+    settings: &Settings,
+) -> Result<ProcessRun, LearnError> {
+    let mut l = Learner::new(problem.spec(budget, seed), settings.clone())?;
+    let mut oracle = SimProcessOracle::new(problem, sim, seed);
+    let stop = learner::run(&mut l, &mut oracle, Vec::new(), &mut |_| Ok(()), &mut |_, _| {})?;
+    let to_target = l.experiments().iter().position(|e| e.feasible && e.f <= target).map(|i| i + 1);
+    let best = l.best();
+    Ok(ProcessRun {
+        seed,
+        trials: l.experiments().len(),
+        to_target,
+        best_point: best.map(|b| b.point.clone()),
+        best_f: best.map_or(f64::INFINITY, |b| b.f),
+        best_at: best.map(|b| b.index + 1),
+        stop: stop.label(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_job_states_the_process_model() {
+        // The job carries what a real cell knows of its material and tool; for the simulated
+        // cell those must be the process model's own values.
+        let c = planner::job::LearnConfig::default();
+        let (sa, sc) = (sanding::SandingConfig::default(), scrubbing::ScrubbingConfig::default());
+        assert_eq!(c.sanding.burn_temp_c, sa.burn_temp_c);
+        assert_eq!(c.sanding.ra_raw_m, sa.initial_ra_m);
+        assert_eq!(c.sanding.v_ref_mps, sa.robot.v_ref_mps);
+        assert_eq!(c.scrubbing.v_ref_mps, sc.robot.v_ref_mps);
+        let t = &c.scrubbing.trial;
+        assert_eq!(t.stroke_m, 2.0 * sc.stroke_half_length_m);
+        assert!((t.across_m - sc.pitch_m * (sc.strokes - 1) as f64).abs() < 1e-15);
+        assert_eq!(t.lines, sc.strokes * sc.coverages);
+        assert_eq!(t.k_z_n_per_m, sc.k_z_n_per_m);
+    }
+
+    #[test]
+    fn constraints_read_the_trial() {
+        // The dissertation's sanding optimum lies near the Ra boundary; 2 N burns (the
+        // model's calibration, PROCESS_MODEL.md §6).
+        let s = ProcessProblem::sanding();
+        let hot = reference_trial(&s, &[0.01, 2.0, 400.0, 800.0], 7).unwrap();
+        assert!(hot[1] < 0.0, "2 N at v = 0.01 burns: {hot:?}");
+        assert!(hot[0] > 0.0, "and is smooth: {hot:?}");
+        let light = reference_trial(&s, &[0.01, 0.25, 400.0, 800.0], 7).unwrap();
+        assert!(light[0] < 0.0, "0.25 N leaves Ra > 10 µm: {light:?}");
+        let c = ProcessProblem::scrubbing();
+        let weak = reference_trial(&c, &[0.3, 5.0, 3500.0, 3.0, 5.0], 3).unwrap();
+        assert!(weak[0] < 0.0, "5 N does not clean: {weak:?}");
+        // Out-of-range parameters are an error, not a panic.
+        assert!(reference_trial(&c, &[-1.0, 5.0, 3500.0, 3.0, 5.0], 3).is_err());
+    }
+
+    #[test]
+    fn refining_trials_improve_on_the_design() {
+        // 30 sanding trials: the 17 of the design, then 13 refining ones, which must find a
+        // feasible point with a lower objective than the design's best.
+        let s = ProcessProblem::sanding();
+        let mut l = Learner::new(s.spec(30, 0), Settings::default()).unwrap();
+        let mut o = SimProcessOracle::new(&s, &ReferenceTrials, 0);
+        learner::run(&mut l, &mut o, Vec::new(), &mut |_| Ok(()), &mut |_, _| {}).unwrap();
+        let design_best = l.experiments()[..17].iter().filter(|e| e.feasible).map(|e| e.f).fold(f64::INFINITY, f64::min);
+        let best = l.best().unwrap();
+        assert!(best.index >= 17 && best.f < design_best, "best {best:?}, design best {design_best}");
+        assert_eq!(o.trials, 30);
+    }
+}

@@ -1,0 +1,126 @@
+//! Finishing jobs: the only room that knows the whole pipeline (chapter 8's orchestration).
+//!
+//! A job file ([`JobConfig`], `configs/default_job.toml`) names a cell and says what to do on
+//! it: a raster to sand with contact parameters ([`run`]), and what to learn and how to score
+//! trials ([`session`], chapter 7's closed loop on the cell). The job layer calls the planners
+//! (the raster planner, `pathcon`) and the learner, and runs their moves on the executor
+//! through [`crate::link`]; they never call it.
+//!
+//! Rooms:
+//! - `config`: the job file's schema, validated completely at load;
+//! - `problem`: the process learning problems and their typed points;
+//! - `raster`: the raster planner;
+//! - `moves`: the free moves around a path (approach, descent, retreat, lifts);
+//! - `trial`: one learning trial as moves on the cell, and what it measured;
+//! - `session`: a learning session on the cell (the main job), resumable, with its report;
+//! - `run`: planning and executing a raster job;
+//! - `report`: the reports of both, in words, Markdown and SVG.
+
+mod config;
+mod moves;
+mod problem;
+mod raster;
+mod report;
+pub mod run;
+pub mod session;
+pub mod trial;
+
+pub use config::{
+    ContactConfig, FitConfig, JobConfig, LearnConfig, OutputConfig, RasterConfig, SandingLearn, SandingTrial, ScrubbingLearn,
+    ScrubbingTrial, TimingConfig,
+};
+pub use moves::{Connecting, LIFT_M, MoveError, connecting_moves, end_point, joint_move, joint_move_at, q_at, spline_move};
+pub use problem::{ProcessPoint, ProcessProblem, SandingPoint, ScrubbingPoint};
+pub use raster::{FitFigures, IkFigures, Planned, RunReport, TimingFigures, plan_raster};
+pub use report::{execution_summary, outcome_text, point_text, raster_summary, run_markdown, trial_line};
+pub use trial::{TrialMeasurement, TrialPlan, TrialRecord, plan_trial};
+
+use shared::config::Cell;
+use shared::embedded::FileRef;
+use shared::spline::TimeProfile;
+
+/// Why a job could not run.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JobError {
+    /// A file is missing or malformed, or a field is out of range (names the field).
+    Config(String),
+    /// A waypoint has no IK solution close to its neighbour's.
+    Unreachable {
+        /// Waypoint index.
+        waypoint: usize,
+        /// Its path parameter.
+        s: f64,
+        /// Best position error found (m).
+        position_error_m: f64,
+        /// Best axis error found (rad).
+        orientation_error_rad: f64,
+    },
+    /// The spline fit could not meet the tolerance with as many control points as waypoints.
+    Fit(String),
+    /// A free move around the path could not be planned.
+    Move(MoveError),
+    /// Writing results failed.
+    Io(String),
+}
+
+impl core::fmt::Display for JobError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Config(e) => write!(f, "configuration: {e}"),
+            Self::Unreachable { waypoint, s, position_error_m, orientation_error_rad } => write!(
+                f,
+                "waypoint {waypoint} (s = {s:.4}) is unreachable from its neighbour's configuration: best position error {position_error_m:.3e} m, axis error {orientation_error_rad:.3e} rad"
+            ),
+            Self::Fit(e) => write!(f, "spline fit: {e}"),
+            Self::Move(e) => write!(f, "{e}"),
+            Self::Io(e) => write!(f, "output: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for JobError {}
+
+impl From<MoveError> for JobError {
+    fn from(e: MoveError) -> Self {
+        JobError::Move(e)
+    }
+}
+
+/// A loaded job: its configuration and built cell.
+#[derive(Debug, Clone)]
+pub struct Job {
+    /// Where the job came from.
+    pub file: FileRef,
+    /// Its configuration.
+    pub config: JobConfig,
+    /// The cell it runs on.
+    pub cell: Cell,
+}
+
+impl Job {
+    /// Reads and checks a job and its cell: every field, before anything is planned or moved.
+    pub fn load(file: FileRef) -> Result<Job, JobError> {
+        let text = file.read().map_err(JobError::Config)?;
+        let config: JobConfig =
+            toml::from_str(&text).map_err(|e| JobError::Config(format!("{}: {}", file.display(), e.to_string().trim_end())))?;
+        config.check().map_err(|e| JobError::Config(format!("{}: {e}", file.display())))?;
+        let cell = Cell::load(&file.relative(&config.cell)).map_err(|e| JobError::Config(e.to_string()))?;
+        Ok(Job { file, config, cell })
+    }
+
+    /// The job of `path` on disk, or the embedded default when `None`.
+    pub fn load_or_default(path: Option<&str>) -> Result<Job, JobError> {
+        Job::load(path.map_or_else(FileRef::default_job, FileRef::disk))
+    }
+
+    /// The time profile of `[timing]`.
+    pub fn profile(&self) -> Result<TimeProfile, JobError> {
+        TimeProfile::from_name(&self.config.timing.profile, self.config.timing.blend_fraction)
+            .map_err(|r| JobError::Config(format!("timing.profile = {r}")))
+    }
+
+    /// The joint speed limits of the cell, in ensemble order.
+    pub fn speed_limits(&self) -> Vec<f64> {
+        self.cell.ensemble.limits().iter().map(|l| l.velocity).collect()
+    }
+}

@@ -1,0 +1,518 @@
+//! A learning session on the cell (the main job; `planner learn --closed-loop PROCESS`): the
+//! chapter 7 learner's experiments as trials on the executor, every trial appended to the
+//! experiment file the moment it is measured, a resumed session repeating none, then the
+//! parameters found confirmed on fresh patches (one trial is one patch's luck), and the
+//! session's reports.
+//!
+//! A trial the executor faults (a tracking error, a force limit) is recorded as infeasible and
+//! the session goes on; three faulted trials in a row end it (the cell, not the parameters, is
+//! then what is wrong).
+//!
+//! Owns: the session's loop, its files and its report. The method is `learn`'s, the trials
+//! [`super::trial`]'s, the link `link`'s.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use shared::process::ProcessKind;
+
+use super::problem::ProcessProblem;
+use super::report::{outcome_text, point_text, run_markdown};
+use super::trial::{FIRST_TRIAL, TrialMeasurement, TrialRecord, plan_trial};
+use super::{Job, JobError};
+use crate::learn::learner::{self, Event};
+use crate::learn::store::Store;
+use crate::learn::{Experiment, LearnError, Learner, Oracle, Outcome, Settings, StopReason, plot};
+use crate::link::{ConnectError, ConnectOptions, ExecError, ExecOptions, Link, connect, run_moves};
+
+/// Faulted trials in a row after which a session ends.
+pub const MAX_FAULTS_IN_A_ROW: usize = 3;
+
+/// How to run a session.
+#[derive(Debug, Clone)]
+pub struct SessionOptions {
+    /// The process to learn.
+    pub process: ProcessKind,
+    /// Trials, the design included.
+    pub budget: usize,
+    /// Seed of the learner's random choices.
+    pub seed: u64,
+    /// Simulated time per wall time of an executor the session starts.
+    pub speedup: f64,
+    /// The experiment file (default: `OUT/closed-loop-PROCESS.experiments.jsonl`).
+    pub store: Option<PathBuf>,
+    /// Start over: move an existing experiment file aside.
+    pub fresh: bool,
+    /// Output folder.
+    pub out_dir: PathBuf,
+    /// Fresh patches to confirm the parameters found on (0: none).
+    pub confirm: usize,
+    /// How to reach (or start) the executor.
+    pub connect: ConnectOptions,
+    /// How long to wait for an executor to appear or come back (s).
+    pub executor_timeout_s: f64,
+    /// The learner's settings.
+    pub settings: Settings,
+}
+
+/// Fresh-patch trials that confirm the main job's result.
+pub const CONFIRM_TRIALS: usize = 3;
+
+impl SessionOptions {
+    /// The job's own session (its `[learn]`): what the main job runs.
+    pub fn of_job(job: &Job, connect: ConnectOptions) -> SessionOptions {
+        let l = &job.config.learn;
+        SessionOptions {
+            process: l.process,
+            budget: l.budget,
+            seed: 0,
+            speedup: l.speedup,
+            store: None,
+            fresh: false,
+            out_dir: PathBuf::from("out/learn"),
+            confirm: CONFIRM_TRIALS,
+            connect,
+            executor_timeout_s: 15.0,
+            settings: Settings::default(),
+        }
+    }
+
+    /// The experiment file.
+    pub fn store_path(&self) -> PathBuf {
+        self.store.clone().unwrap_or_else(|| self.out_dir.join(format!("closed-loop-{}.experiments.jsonl", self.process)))
+    }
+}
+
+/// Why a session could not go on.
+#[derive(Debug)]
+pub enum SessionError {
+    /// Bad options or job settings (names the field and value).
+    Config(String),
+    /// No executor could be reached or started.
+    Connect(ConnectError),
+    /// The experiment file cannot be used (or the learner's spec is bad).
+    Learn(LearnError),
+    /// A trial could not run (its id and why).
+    Trial(u64, ExecError),
+    /// A trial could not be planned.
+    Plan(u64, JobError),
+    /// Too many trials in a row were stopped by a fault (the last one's).
+    Faults(usize, String),
+    /// Writing a report failed.
+    Io(PathBuf, std::io::Error),
+    /// Interrupted by a signal; what was measured is kept.
+    Interrupted,
+}
+
+impl core::fmt::Display for SessionError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Config(e) => f.write_str(e),
+            Self::Connect(e) => write!(f, "{e}"),
+            Self::Learn(e) => write!(f, "{e}"),
+            Self::Trial(id, e) => write!(f, "trial {id}: {e}"),
+            Self::Plan(id, e) => write!(f, "trial {id}: planning: {e}"),
+            Self::Faults(n, last) => {
+                write!(f, "{n} trials in a row were stopped by a fault (last: {last}); is the cell all right?")
+            }
+            Self::Io(p, e) => write!(f, "{}: {e}", p.display()),
+            Self::Interrupted => f.write_str("interrupted"),
+        }
+    }
+}
+
+impl core::error::Error for SessionError {}
+
+/// The best trial of a session.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BestTrial {
+    /// Its point.
+    pub point: Vec<f64>,
+    /// Its objective.
+    pub f: f64,
+    /// Its trial number in the session (1-based).
+    pub trial: usize,
+}
+
+/// The parameters found, run again on fresh patches.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Confirmation {
+    /// The point.
+    pub point: Vec<f64>,
+    /// Its trials.
+    pub trials: Vec<TrialRecord>,
+}
+
+impl Confirmation {
+    /// How many of the trials met every constraint.
+    pub fn passed(&self) -> usize {
+        self.trials.iter().filter(|t| t.g.iter().all(|v| *v >= 0.0)).count()
+    }
+}
+
+/// What a session did (also `closed-loop-PROCESS.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionReport {
+    /// The process.
+    pub process: ProcessKind,
+    /// The problem learnt.
+    pub problem: ProcessProblem,
+    /// Why the learner stopped.
+    pub stop: String,
+    /// Experiments in the file (resumed ones included).
+    pub experiments: usize,
+    /// Experiments resumed from the file.
+    pub resumed: usize,
+    /// The best feasible trial.
+    pub best: Option<BestTrial>,
+    /// The trials run in this session.
+    pub trials_this_run: Vec<TrialRecord>,
+    /// The confirmation of the best trial.
+    pub confirmation: Option<Confirmation>,
+    /// The experiment file.
+    pub store: String,
+    /// Trials stopped by a fault (recorded as infeasible).
+    pub faulted_trials: usize,
+}
+
+/// The files a session wrote.
+#[derive(Debug, Clone)]
+pub struct SessionFiles {
+    /// Markdown: the parameters found and every trial.
+    pub markdown: PathBuf,
+    /// The convergence plot.
+    pub svg: PathBuf,
+    /// The report as JSON.
+    pub json: PathBuf,
+    /// The experiment file.
+    pub store: PathBuf,
+}
+
+/// What a session reports while it runs.
+#[derive(Debug)]
+pub enum Progress<'a> {
+    /// Resuming from this many trials in the file.
+    Resumed(usize, &'a Path),
+    /// A trial ended: its record, the learner's experiment, the budget and the best so far.
+    Trial(&'a TrialRecord, &'a Experiment, usize, Option<&'a Experiment>),
+    /// The confirmation starts (trial, patches; `true`: read from an earlier run instead).
+    Confirming(usize, usize, bool),
+    /// A confirmation trial ended.
+    Confirmed(&'a TrialRecord),
+}
+
+/// Trials on the cell behind a link.
+struct CellOracle<'a> {
+    problem: &'a ProcessProblem,
+    job: &'a Job,
+    link: &'a mut Link,
+    opts: ExecOptions,
+    interrupted: &'a dyn Fn() -> bool,
+    next_trial: u64,
+    trials: &'a std::cell::RefCell<Vec<TrialRecord>>,
+    faults_in_a_row: usize,
+    faulted: usize,
+    /// The error that ended the session, kept typed (the learner sees it as an oracle error).
+    failure: Option<SessionError>,
+}
+
+impl CellOracle<'_> {
+    fn fail(&mut self, e: SessionError) -> LearnError {
+        let text = e.to_string();
+        self.failure = Some(e);
+        LearnError::Oracle(text)
+    }
+
+    /// Runs one trial at `x`: its record, or `None` when a fault stopped it.
+    fn trial(&mut self, x: &[f64]) -> Result<TrialRecord, LearnError> {
+        let trial_id = self.next_trial;
+        self.next_trial += 1;
+        let plan = match plan_trial(self.job, self.problem, x, trial_id) {
+            Ok(p) => p,
+            Err(e) => return Err(self.fail(SessionError::Plan(trial_id, e))),
+        };
+        let feed_mps = plan.job.config.timing.tool_speed_mps;
+        let report = match run_moves(&plan.job.cell, &plan.q_start, &plan.steps, self.link, self.opts, self.interrupted) {
+            Ok(r) => r,
+            Err(ExecError::Interrupted) => return Err(self.fail(SessionError::Interrupted)),
+            Err(ExecError::Fault(why)) => {
+                // The cell stopped the trial (tracking, force, a lost heartbeat): the point is
+                // infeasible as far as this trial tells.
+                self.faults_in_a_row += 1;
+                self.faulted += 1;
+                if self.faults_in_a_row >= MAX_FAULTS_IN_A_ROW {
+                    return Err(self.fail(SessionError::Faults(self.faults_in_a_row, why)));
+                }
+                return Ok(TrialRecord {
+                    trial_id,
+                    point: x.to_vec(),
+                    feed_mps,
+                    measurement: TrialMeasurement {
+                        trial_id,
+                        ra_before_m: f64::NAN,
+                        ra_after_m: f64::NAN,
+                        peak_temperature_c: f64::NAN,
+                        cleaned_fraction: f64::NAN,
+                        damaged_fraction: f64::NAN,
+                        burnt: false,
+                        damaged: false,
+                    },
+                    force_mean_n: f64::NAN,
+                    raster_s: 0.0,
+                    g: vec![-1.0; 2],
+                    fault: Some(why),
+                });
+            }
+            Err(e) => return Err(self.fail(SessionError::Trial(trial_id, e))),
+        };
+        let Some(m) = report.measurement.filter(|m| m.trial_id == trial_id) else {
+            let why = format!(
+                "no measurement arrived within {} s after the retreat (does the executor simulate the process? `executor --sim-process {}`)",
+                self.opts.await_measurement_s, self.problem.process
+            );
+            return Err(self.fail(SessionError::Trial(trial_id, ExecError::Fault(why))));
+        };
+        self.faults_in_a_row = 0;
+        let g = self.problem.constraints(&m);
+        Ok(TrialRecord {
+            trial_id,
+            point: x.to_vec(),
+            feed_mps,
+            measurement: m,
+            force_mean_n: report.force_mean_n,
+            raster_s: report.raster_s,
+            g,
+            fault: None,
+        })
+    }
+}
+
+impl Oracle for CellOracle<'_> {
+    fn objective(&mut self, points: &[Vec<f64>]) -> Result<Vec<f64>, LearnError> {
+        Ok(points.iter().map(|p| self.problem.objective(p)).collect())
+    }
+
+    fn experiment(&mut self, x: &[f64]) -> Result<Outcome, LearnError> {
+        let rec = self.trial(x)?;
+        let g = rec.g.clone();
+        self.trials.borrow_mut().push(rec);
+        Ok(Outcome { f: self.problem.objective(x), g })
+    }
+}
+
+/// A confirmation written by an earlier run for the same point and count, if readable.
+fn read_confirmation(path: &Path, point: &[f64], n: usize) -> Option<Confirmation> {
+    let c: Confirmation = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
+    (c.point == point && c.trials.len() == n).then_some(c)
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<(), SessionError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| SessionError::Io(path.to_path_buf(), e.into()))?;
+    crate::files::write_atomic(path, &text).map_err(|e| SessionError::Io(path.to_path_buf(), e))
+}
+
+/// Runs a learning session of `job` on its cell (module docs). `interrupted()` is polled;
+/// `progress` hears of every trial. Writes the reports into `opts.out_dir`.
+pub fn run_session(
+    job: &Job,
+    opts: &SessionOptions,
+    interrupted: &dyn Fn() -> bool,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<(SessionReport, SessionFiles), SessionError> {
+    let started = Instant::now();
+    let process = opts.process;
+    let problem = ProcessProblem::from_config(process, &job.config.learn).map_err(SessionError::Config)?;
+    if !(1.0..=100.0).contains(&opts.speedup) {
+        return Err(SessionError::Config(format!("--speedup {} must lie in [1, 100]", opts.speedup)));
+    }
+    if opts.budget == 0 {
+        return Err(SessionError::Config("--budget 0 must be at least 1".into()));
+    }
+    let store_path = opts.store_path();
+    let confirm_path = opts.out_dir.join(format!("closed-loop-{process}.confirmation.json"));
+    let spec = problem.spec(opts.budget, opts.seed);
+    let opened = Store::open(&store_path, &spec, opts.fresh).map_err(SessionError::Learn)?;
+    let mut store = opened.store;
+    let resumed = opened.experiments.len();
+    if resumed > 0 {
+        progress(Progress::Resumed(resumed, &store_path));
+    }
+    let k = format!("{}", opts.speedup);
+    let extra = ["--sim-process", process.name(), "--sim-speedup", &k];
+    let namespace = opts.connect.namespace.clone().unwrap_or_else(|| job.cell.config.name.clone());
+    let (mut link, child) = connect(
+        &job.file.relative(&job.config.cell),
+        &namespace,
+        &opts.connect,
+        &extra,
+        &format!(", simulated {process}, {}x real time", opts.speedup),
+        &format!(" (it must measure the trials: --sim-process {process} on a simulator)"),
+    )
+    .map_err(SessionError::Connect)?;
+    let exec = ExecOptions { executor_timeout_s: opts.executor_timeout_s, progress: false, await_measurement_s: 10.0 };
+    let mut learner = Learner::new(spec, opts.settings.clone()).map_err(SessionError::Learn)?;
+    let records = std::cell::RefCell::new(Vec::new());
+    let mut oracle = CellOracle {
+        problem: &problem,
+        job,
+        link: &mut link,
+        opts: exec,
+        interrupted,
+        next_trial: FIRST_TRIAL + resumed as u64,
+        trials: &records,
+        faults_in_a_row: 0,
+        faulted: 0,
+        failure: None,
+    };
+    let budget = opts.budget;
+    let ran = learner::run(&mut learner, &mut oracle, opened.experiments, &mut |e| store.append(e), &mut |l, ev| {
+        if let Event::Ran(e) = ev
+            && let Some(r) = records.borrow().last()
+        {
+            progress(Progress::Trial(r, e, budget, l.best()));
+        }
+    });
+    let result = ran.and_then(|reason| {
+        // Confirm the parameters found on fresh patches: one trial is one patch's luck.
+        let Some(b) = learner.best().cloned().filter(|_| opts.confirm > 0 && !interrupted()) else {
+            return Ok((reason, None));
+        };
+        if let Some(c) = read_confirmation(&confirm_path, &b.point, opts.confirm) {
+            progress(Progress::Confirming(b.index + 1, opts.confirm, true));
+            return Ok((reason, Some(c)));
+        }
+        progress(Progress::Confirming(b.index + 1, opts.confirm, false));
+        let mut trials = Vec::with_capacity(opts.confirm);
+        for _ in 0..opts.confirm {
+            let t = oracle.trial(&b.point)?;
+            progress(Progress::Confirmed(&t));
+            records.borrow_mut().push(t.clone());
+            trials.push(t);
+        }
+        let c = Confirmation { point: b.point.clone(), trials };
+        write_json(&confirm_path, &c).map_err(|e| oracle.fail(e))?;
+        Ok((reason, Some(c)))
+    });
+    let failure = oracle.failure.take();
+    let faulted = oracle.faulted;
+    let trials = records.into_inner();
+    drop(link);
+    if let Some(c) = child {
+        c.stop();
+    }
+    let (reason, confirmation) = match result {
+        Ok(r) => r,
+        Err(e) => return Err(failure.unwrap_or(SessionError::Learn(e))),
+    };
+    write_reports(&problem, &learner, reason, resumed, trials, confirmation, faulted, &store_path, opts, started)
+}
+
+#[allow(clippy::too_many_arguments)] // one call site: the end of `run_session`
+fn write_reports(
+    problem: &ProcessProblem,
+    learner: &Learner,
+    reason: StopReason,
+    resumed: usize,
+    trials: Vec<TrialRecord>,
+    confirmation: Option<Confirmation>,
+    faulted_trials: usize,
+    store_path: &Path,
+    opts: &SessionOptions,
+    started: Instant,
+) -> Result<(SessionReport, SessionFiles), SessionError> {
+    let process = problem.process;
+    let best = learner.best().map(|b| BestTrial { point: b.point.clone(), f: b.f, trial: b.index + 1 });
+    let confirmed: Vec<(bool, String)> = confirmation
+        .iter()
+        .flat_map(|c| &c.trials)
+        .map(|t| (t.g.iter().all(|v| *v >= 0.0), outcome_text(problem, &t.measurement)))
+        .collect();
+    let report = SessionReport {
+        process,
+        problem: problem.clone(),
+        stop: reason.label(),
+        experiments: learner.experiments().len(),
+        resumed,
+        best,
+        trials_this_run: trials,
+        confirmation,
+        store: store_path.display().to_string(),
+        faulted_trials,
+    };
+    let dir = &opts.out_dir;
+    let files = SessionFiles {
+        json: dir.join(format!("closed-loop-{process}.json")),
+        svg: dir.join(format!("closed-loop-{process}.svg")),
+        markdown: dir.join(format!("closed-loop-{process}.md")),
+        store: store_path.to_path_buf(),
+    };
+    write_json(&files.json, &report)?;
+    let title = format!("Learning {process} parameters on the cell: {} trials", learner.experiments().len());
+    let io = |p: &Path| {
+        let p = p.to_path_buf();
+        move |e| SessionError::Io(p, e)
+    };
+    crate::files::write_atomic(&files.svg, &plot::convergence_svg(learner.experiments(), &title)).map_err(io(&files.svg))?;
+    let md = run_markdown(problem, learner.experiments(), &reason.label(), started.elapsed().as_secs_f64(), &confirmed);
+    crate::files::write_atomic(&files.markdown, &md).map_err(io(&files.markdown))?;
+    Ok((report, files))
+}
+
+/// The session's summary for a terminal: the parameters found and the confirmation.
+pub fn summary(report: &SessionReport, files: &SessionFiles) -> String {
+    let p = &report.problem;
+    let mut s = match &report.best {
+        Some(b) => format!(
+            "learned {}: best f = {:.4} at {} (trial {} of {}); {}",
+            report.process,
+            b.f,
+            point_text(p, &b.point),
+            b.trial,
+            report.experiments,
+            report.stop
+        ),
+        None => format!("learned {}: no feasible trial in {} ({})", report.process, report.experiments, report.stop),
+    };
+    if let Some(c) = &report.confirmation {
+        let what: Vec<String> = c.trials.iter().map(|t| outcome_text(p, &t.measurement)).collect();
+        s.push_str(&format!("\nconfirmed on {} of {} fresh patches: {}", c.passed(), c.trials.len(), what.join("; ")));
+    }
+    s.push_str(&format!(
+        "\nwrote {}, {}, {} and {}",
+        files.markdown.display(),
+        files.svg.display(),
+        files.json.display(),
+        files.store.display()
+    ));
+    s
+}
+
+/// One progress line per trial: "learn: 12/50 (refine) trial 1011 measured: v … → Ra …,
+/// force … N | f = … feasible | best …".
+pub fn trial_progress_line(
+    problem: &ProcessProblem,
+    r: &TrialRecord,
+    e: &Experiment,
+    budget: usize,
+    best: Option<&Experiment>,
+) -> String {
+    let best = best.map(|b| format!("{:.4} (trial {})", b.f, b.index + 1)).unwrap_or_else(|| "none feasible".into());
+    let what = match &r.fault {
+        Some(why) => format!("trial {} stopped by a fault at {}: {why}", r.trial_id, point_text(problem, &r.point)),
+        None => format!(
+            "trial {} measured: {} → {}, force {:.2} N",
+            r.trial_id,
+            point_text(problem, &r.point),
+            outcome_text(problem, &r.measurement),
+            r.force_mean_n
+        ),
+    };
+    let phase = if e.phase == crate::learn::Phase::Design { "design" } else { "refine" };
+    format!(
+        "learn: {}/{budget} ({phase}) {what} | f = {:.4} {} | best {best}",
+        e.index + 1,
+        e.f,
+        if e.feasible { "feasible" } else { "infeasible" }
+    )
+}
