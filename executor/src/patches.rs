@@ -1,5 +1,5 @@
 //! Process trials on the simulated cell: a fresh patch of the part for every trial, and its
-//! measurement afterwards (chapter 7's experiments, physics in [`crate::driver::process`]).
+//! measurement afterwards (chapter 7's experiments, physics in the `process_sim` crate).
 //!
 //! A trial starts with impedance parameters of a new, non-zero `trial_id`: from then on the
 //! simulator sands or scrubs a patch of the part wherever the tool touches it. Free-motion

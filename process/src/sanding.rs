@@ -779,6 +779,7 @@ fn cell_y(j: usize, dy: f64, width: f64) -> f64 {
 }
 
 /// Bilinear interpolation of a cell-centred field (clamped at the edges).
+#[allow(clippy::too_many_arguments)] // a numeric kernel: the grid's shape and the query point
 fn bilinear(f: &[f64], nx: usize, ny: usize, dx: f64, dy: f64, width: f64, x: f64, y: f64) -> f64 {
     let fx = (x / dx - 0.5).clamp(0.0, (nx - 1) as f64);
     let i0 = (fx.floor() as usize).min(nx.saturating_sub(2));

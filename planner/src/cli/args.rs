@@ -81,7 +81,7 @@ pub enum Command {
         /// An embedded scenario by repository path (see `planner bench --list`).
         #[arg(long, hide = true)]
         embedded: Option<String>,
-        /// Trajectory file to write (default: out/<scenario name>.traj.json).
+        /// Trajectory file to write (default: `out/<scenario name>.traj.json`).
         #[arg(long)]
         out: Option<String>,
         /// Report file (default: next to the trajectory, .report.json).

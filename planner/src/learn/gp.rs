@@ -239,6 +239,7 @@ impl Gp {
 
     /// The posterior for fixed hyperparameters; raises the noise if K is not numerically
     /// positive definite.
+    #[allow(clippy::too_many_arguments)] // the training data, its scaling and the hyperparameters
     fn condition(
         kernel: Kernel,
         x: &[f64],

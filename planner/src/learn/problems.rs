@@ -105,6 +105,7 @@ pub fn by_name(name: &str) -> Option<TestProblem> {
 }
 
 /// Builds a problem, taking `dim` from the bounds.
+#[allow(clippy::too_many_arguments)] // one row of the TP table: every column is a field
 fn problem(
     name: &'static str,
     source: &'static str,

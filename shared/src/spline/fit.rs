@@ -174,6 +174,7 @@ pub fn fit(
 
 /// Fits `n_seg` segments of `n_ctrl_per_seg` control points each on equal parts of [0, 1],
 /// joined with C^`continuity` continuity (0 ≤ continuity < degree), exactly.
+#[allow(clippy::too_many_arguments)] // the fit's data and its shape: each is one number of the problem
 pub fn fit_segments(
     s: &[f64],
     y: &[f64],
