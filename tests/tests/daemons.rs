@@ -81,7 +81,7 @@ fn bad_trajectories_are_rejected_with_a_reason_while_the_robot_holds() {
     });
     let o = send(&far);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(o.status.code(), Some(1), "a rejected trajectory exits 1: {err}");
     assert!(err.contains("rejected") && err.contains("iiwa/iiwa_joint_2") && err.contains("limit"), "{err}");
     // Knots out of order: the planner side refuses to send it at all.
     let knots = home_move(&dir, "knots.json", 0.05, |v| {

@@ -448,6 +448,8 @@ fn every_scenario_plans_within_tolerance_under_independent_checks() {
     }
 }
 
+/// Plans a scenario that must fail; returns stderr. Bad scenarios exit with 2, plans that fail
+/// (unreachable, constraints not met, out of time) with 1.
 fn plan_err(dir: &std::path::Path, name: &str, text: &str, extra: &[&str]) -> String {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
@@ -458,7 +460,10 @@ fn plan_err(dir: &std::path::Path, name: &str, text: &str, extra: &[&str]) -> St
     let out = run("planner", &args, "");
     assert!(!out.status.success(), "{name} should fail");
     assert!(!out_path.exists(), "{name}: no trajectory may be written on failure");
-    String::from_utf8_lossy(&out.stderr).to_string()
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    let bad_input = err.contains("scenario:");
+    assert_eq!(out.status.code(), Some(if bad_input { 2 } else { 1 }), "{name}: {err}");
+    err
 }
 
 #[test]
@@ -483,7 +488,7 @@ fn bad_unreachable_and_late_scenarios_end_with_a_clear_error() {
         "shape = { kind = \"waypoints\", poses = [[0.0, 0.0, 3.0, 3.14159, 0.0, 0.0], [0.1, 0.0, 3.0, 3.14159, 0.0, 0.0]] }\n";
     let e =
         plan_err(&dir, "far.toml", &format!("{head}[[paths]]\norientation = \"axis\"\n{far}[solver]\nik_restarts = 3\n"), &[]);
-    assert!(e.contains("unreachable") && e.contains("#0 (s = 0.0000"), "{e}");
+    assert!(e.contains("unreachable") && e.contains("#0 (s = 0.0000") && !e.contains("scenario:"), "{e}");
 
     // A feed the joints cannot reach: the process constraint is named.
     let e = plan_err(
