@@ -23,4 +23,4 @@ pub use error::{KinError, ModelError};
 pub fn check_q_pub(q: &[f64], expected: usize) -> Result<(), KinError> {
     error::check_q(q, expected)
 }
-pub use model::{Collision, Joint, JointKind, JointLimits, Link, RobotModel, Shape};
+pub use model::{Collision, Joint, JointKind, JointLimits, Link, RobotModel, Shape, Visual};

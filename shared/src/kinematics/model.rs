@@ -1,6 +1,6 @@
 //! The robot model: a URDF read once into a validated link/joint tree.
 //!
-//! Owns: links (with their collision primitives), joints (type, origin, axis, limits, mimic),
+//! Owns: links (with their collision and visual geometry), joints (type, origin, axis, limits, mimic),
 //! the parent/child structure, and the checks that make the tree usable (unique names, known
 //! links, no loops). It does not pick a chain; [`RobotModel::chain`] does that and only then
 //! rejects what the chosen chain cannot model (floating joints, mimics on the chain, ...), so
@@ -85,7 +85,7 @@ impl JointLimits {
     }
 }
 
-/// A collision primitive of a link, in the link frame.
+/// A geometric element of a link (collision or visual), in its own frame.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
     /// Axis-aligned box with full side lengths (m).
@@ -112,10 +112,13 @@ pub enum Shape {
         /// Radius (m).
         radius: f64,
     },
-    /// A mesh file, kept as a name only (collision uses primitives and spheres).
+    /// A mesh file, kept as its name as written (`package://pkg/...`, relative or absolute;
+    /// `planner::collision` resolves and loads it).
     Mesh {
         /// The filename as written.
         filename: String,
+        /// Scale along the mesh's x, y, z (the URDF `scale` attribute; 1 when absent).
+        scale: [f64; 3],
     },
 }
 
@@ -130,13 +133,30 @@ pub struct Collision {
     pub shape: Shape,
 }
 
+/// A visual element of a link: what a viewer draws (never used for collision).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Visual {
+    /// The `name` attribute, if any.
+    pub name: Option<String>,
+    /// Pose of the element in the link frame.
+    pub origin: Pose,
+    /// Its geometry.
+    pub shape: Shape,
+    /// The material's name, if one is given (inline or a reference to a robot-level one).
+    pub material: Option<String>,
+    /// Colour as RGBA in [0, 1]: the inline `<color>`, else the robot-level material's.
+    pub rgba: Option<[f64; 4]>,
+}
+
 /// A link of the model.
 #[derive(Debug, Clone)]
 pub struct Link {
     /// Unique name.
     pub name: String,
-    /// Collision primitives.
+    /// Collision elements.
     pub collisions: Vec<Collision>,
+    /// Visual elements.
+    pub visuals: Vec<Visual>,
 }
 
 /// A joint of the model.
@@ -196,7 +216,11 @@ impl RobotModel {
             if link_by_name.insert(l.name.clone(), links.len()).is_some() {
                 return Err(ModelError::DuplicateLink { link: l.name.clone() });
             }
-            links.push(Link { name: l.name.clone(), collisions: l.collision.iter().map(convert_collision).collect() });
+            links.push(Link {
+                name: l.name.clone(),
+                collisions: l.collision.iter().map(convert_collision).collect(),
+                visuals: l.visual.iter().map(|v| convert_visual(v, &robot.materials)).collect(),
+            });
         }
         let mut joints: Vec<Joint> = Vec::with_capacity(robot.joints.len());
         let mut joint_names = HashMap::with_capacity(robot.joints.len());
@@ -433,13 +457,72 @@ impl RobotModel {
     }
 }
 
-fn convert_collision(c: &urdf_rs::Collision) -> Collision {
-    let shape = match &c.geometry {
+fn convert_shape(g: &urdf_rs::Geometry) -> Shape {
+    match g {
         urdf_rs::Geometry::Box { size } => Shape::Box { size: size.0 },
         urdf_rs::Geometry::Cylinder { radius, length } => Shape::Cylinder { radius: *radius, length: *length },
         urdf_rs::Geometry::Capsule { radius, length } => Shape::Capsule { radius: *radius, length: *length },
         urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
-        urdf_rs::Geometry::Mesh { filename, .. } => Shape::Mesh { filename: filename.clone() },
-    };
-    Collision { name: c.name.clone(), origin: pose_from_xyz_rpy(c.origin.xyz.0, c.origin.rpy.0), shape }
+        urdf_rs::Geometry::Mesh { filename, scale } => {
+            Shape::Mesh { filename: filename.clone(), scale: scale.map_or([1.0; 3], |s| s.0) }
+        }
+    }
+}
+
+fn convert_collision(c: &urdf_rs::Collision) -> Collision {
+    Collision { name: c.name.clone(), origin: pose_from_xyz_rpy(c.origin.xyz.0, c.origin.rpy.0), shape: convert_shape(&c.geometry) }
+}
+
+/// A visual with its colour: the inline one, else that of the robot-level material of the same
+/// name (URDF lets a link refer to a material defined once at the top).
+fn convert_visual(v: &urdf_rs::Visual, materials: &[urdf_rs::Material]) -> Visual {
+    let material = v.material.as_ref().filter(|m| !m.name.is_empty()).map(|m| m.name.clone());
+    let rgba = v.material.as_ref().and_then(|m| m.color.as_ref()).map(|c| c.rgba.0).or_else(|| {
+        let name = material.as_deref()?;
+        materials.iter().find(|m| m.name == name).and_then(|m| m.color.as_ref()).map(|c| c.rgba.0)
+    });
+    Visual {
+        name: v.name.clone(),
+        origin: pose_from_xyz_rpy(v.origin.xyz.0, v.origin.rpy.0),
+        shape: convert_shape(&v.geometry),
+        material,
+        rgba,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn visuals_and_mesh_scales_are_kept() {
+        let urdf = r#"<robot name="r">
+  <material name="steel"><color rgba="0.6 0.6 0.65 1"/></material>
+  <link name="a">
+    <visual name="shell">
+      <origin xyz="0.1 0 0.2" rpy="0 0 1.5707963267948966"/>
+      <geometry><mesh filename="package://r/meshes/a.dae" scale="0.001 0.002 0.003"/></geometry>
+      <material name="steel"/>
+    </visual>
+    <visual><geometry><box size="1 2 3"/></geometry><material name="red"><color rgba="1 0 0 0.5"/></material></visual>
+    <visual><geometry><sphere radius="0.1"/></geometry></visual>
+    <collision><geometry><mesh filename="meshes/a.stl"/></geometry></collision>
+  </link>
+</robot>"#;
+        let m = RobotModel::from_urdf_str(urdf).unwrap();
+        let l = &m.links()[0];
+        assert_eq!(l.visuals.len(), 3);
+        let v = &l.visuals[0];
+        assert_eq!(v.name.as_deref(), Some("shell"));
+        assert_eq!(v.shape, Shape::Mesh { filename: "package://r/meshes/a.dae".into(), scale: [0.001, 0.002, 0.003] });
+        assert_eq!(v.material.as_deref(), Some("steel"));
+        assert_eq!(v.rgba, Some([0.6, 0.6, 0.65, 1.0]));
+        let p = v.origin * nalgebra::Point3::new(1.0, 0.0, 0.0);
+        assert!((p - nalgebra::Point3::new(0.1, 1.0, 0.2)).norm() < 1e-12, "{p}");
+        assert_eq!(l.visuals[1].rgba, Some([1.0, 0.0, 0.0, 0.5]));
+        assert_eq!(l.visuals[1].shape, Shape::Box { size: [1.0, 2.0, 3.0] });
+        assert_eq!((l.visuals[2].material.clone(), l.visuals[2].rgba), (None, None));
+        // No scale attribute: 1 along every axis.
+        assert_eq!(l.collisions[0].shape, Shape::Mesh { filename: "meshes/a.stl".into(), scale: [1.0; 3] });
+    }
 }
