@@ -23,7 +23,7 @@ fn main() {
         let still = BSpline::new(1, e.dof(), vec![0.0, 0.0, 1.0, 1.0], [q.clone(), q.clone()].concat()).unwrap();
         let mut rows = Vec::new();
         for &(a, b) in &model.pairs {
-            let one = planner::pathcon::collide::CollisionModel { pairs: vec![(a, b)], ..model.clone() };
+            let one = planner::collision::CollisionModel { pairs: vec![(a, b)], ..model.clone() };
             let d = one.check(e, &still, 1).0.min_m;
             if d < 0.05 {
                 rows.push((d, format!("{} – {}", model.bodies[a].name, model.bodies[b].name)));

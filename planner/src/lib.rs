@@ -12,7 +12,8 @@
 //! - [`path`]: workspace paths c(s) ⊂ SE(3) (eq 4.1);
 //! - [`pathcon`]: path-constrained trajectories for the whole cell (chapter 4: scenario files,
 //!   IK seed, successive refinement, dense validation, baselines);
-//! - [`collision`]: per-link sphere sets for fast collision checks (chapter 4, Fig 4.19);
+//! - [`collision`]: one collision world for every planner: URDF primitives and meshes,
+//!   obstacles, signed distances and sphere sets (chapter 4, eq 4.17, Fig 4.19);
 //! - [`learn`]: learning process parameters from few experiments (chapter 7: GP surrogates,
 //!   probability of optimality, ask/tell protocol, TP1–TP16 benchmark);
 //! - [`cli`]: the `kin` and `ik` JSON tools;

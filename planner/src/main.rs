@@ -152,7 +152,7 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         rng_seed: u64,
     },
-    /// Generate the sphere set of a URDF's collision primitives (TOML).
+    /// Generate the sphere set of a URDF's collision elements, primitives and meshes (TOML).
     Spheres {
         /// URDF file.
         #[arg(long)]
@@ -338,10 +338,7 @@ fn run(args: Args) -> Result<(), CliError> {
         }
         Command::Spheres { urdf, out } => {
             let model = RobotModel::from_urdf_file(&urdf).map_err(|e| CliError(format!("{urdf}: {e}")))?;
-            let (set, skipped) = spheres::generate(&model);
-            for l in skipped {
-                eprintln!("warning: link '{l}' has mesh collision geometry; it gets no spheres");
-            }
+            let set = spheres::generate(&model, &shared::embedded::FileRef::disk(&urdf)).map_err(|e| CliError(e.to_string()))?;
             let text = set.to_toml(&urdf);
             match out {
                 Some(path) => std::fs::write(&path, text).map_err(|e| CliError(format!("{path}: {e}")))?,

@@ -101,6 +101,26 @@ impl FileRef {
         }
     }
 
+    /// Reads the file as bytes (meshes). Embedded files are text, so an embedded mesh is an
+    /// ASCII STL, an OBJ or a COLLADA file.
+    pub fn read_bytes(&self) -> Result<Vec<u8>, String> {
+        match self.source {
+            Source::Disk => std::fs::read(&self.path).map_err(|e| format!("cannot read '{}': {e}", self.path.display())),
+            Source::Embedded => self.read().map(String::into_bytes),
+        }
+    }
+
+    /// Whether this names a folder (on disk; embedded: a prefix of some embedded file).
+    pub fn is_dir(&self) -> bool {
+        match self.source {
+            Source::Disk => self.path.is_dir(),
+            Source::Embedded => {
+                let key = normalize(&self.path);
+                !key.is_empty() && FILES.iter().any(|(p, _)| p.strip_prefix(key.as_str()).is_some_and(|r| r.starts_with('/')))
+            }
+        }
+    }
+
     /// A file named relative to this one's folder (absolute paths stay absolute).
     pub fn relative(&self, rel: &str) -> FileRef {
         let p = Path::new(rel);
@@ -157,6 +177,12 @@ mod tests {
         let urdf = cell.relative("../robots/iiwa7.urdf");
         assert!(urdf.read().unwrap().contains("<robot name=\"iiwa7\">"));
         assert!(cell.relative("../robots/nope.urdf").read().unwrap_err().contains("robots/nope.urdf"));
+        assert_eq!(urdf.read_bytes().unwrap(), urdf.read().unwrap().into_bytes());
+        assert!(cell.relative("../robots").is_dir() && cell.relative("../configs").is_dir());
+        assert!(!cell.relative("../robot").is_dir() && !cell.relative("../robots/iiwa7.urdf").is_dir());
+        let disk = FileRef::disk(concat!(env!("CARGO_MANIFEST_DIR"), "/src/lib.rs"));
+        assert!(disk.relative("kinematics").is_dir() && !disk.is_dir());
+        assert_eq!(disk.read_bytes().unwrap(), std::fs::read(&disk.path).unwrap());
     }
 
     #[test]

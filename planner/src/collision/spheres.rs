@@ -5,12 +5,21 @@
 //! length L gets k spheres on its axis at spacing d = L/(k−1), each of radius √(r² + (d/2)²),
 //! which contains every point of the cylinder between two centres and at the end caps; a box
 //! is split into near-cubic cells, one sphere per cell with the cell's half-diagonal as
-//! radius; a sphere is kept as it is. Meshes are not covered (the URDFs here use primitives)
-//! and are reported. Sets are stored next to the URDF as `<robot>.spheres.toml`, written by
+//! radius; a sphere is kept as it is. A mesh is covered piece by piece: the bounding box of
+//! the piece's vertices is split into cells as a box is, and every cell that no face plane of
+//! the piece's convex hull separates from it keeps its sphere (centre, half-diagonal). Every
+//! point of the hull, hence every vertex and every point of every triangle, lies in a kept
+//! cell. Sets are stored next to the URDF as `<robot>.spheres.toml`, written by
 //! `planner spheres`, so they can be hand-tuned and reviewed like any other robot data.
 
 use serde::{Deserialize, Serialize};
-use shared::kinematics::{Collision, RobotModel, Shape};
+use shared::embedded::FileRef;
+use shared::kinematics::{RobotModel, Shape};
+use shared::math::Pose;
+
+use super::error::CollisionError;
+use super::geometry::{Geometry, robot_elements};
+use super::mesh::{Mesh, bounds};
 
 /// A sphere in a link frame: centre (m) and radius (m).
 pub type Sphere = [f64; 4];
@@ -38,24 +47,48 @@ pub struct SphereSet {
 /// Largest spacing between sphere centres as a multiple of the primitive's radius.
 const SPACING: f64 = 1.0;
 
-/// Covers one primitive (in its link frame).
-pub fn cover(c: &Collision) -> Option<Vec<Sphere>> {
-    let local: Vec<[f64; 4]> = match &c.shape {
-        Shape::Sphere { radius } => vec![[0.0, 0.0, 0.0, *radius]],
-        Shape::Cylinder { radius, length } => along_z(*radius, *length, false),
-        Shape::Capsule { radius, length } => along_z(*radius, *length, true),
-        Shape::Box { size } => box_cells(size),
-        Shape::Mesh { .. } => return None,
+/// Covers one collision element placed at `origin` in its frame (never empty).
+pub fn cover(origin: &Pose, g: &Geometry) -> Vec<Sphere> {
+    let local: Vec<[f64; 4]> = match (g.as_primitive(), g.as_mesh()) {
+        (Some(Shape::Sphere { radius }), _) => vec![[0.0, 0.0, 0.0, *radius]],
+        (Some(Shape::Cylinder { radius, length }), _) => along_z(*radius, *length, false),
+        (Some(Shape::Capsule { radius, length }), _) => along_z(*radius, *length, true),
+        (Some(Shape::Box { size }), _) => box_cells(size),
+        (_, Some(m)) => mesh_cells(m),
+        _ => unreachable!("a geometry is a primitive or a mesh"),
     };
-    Some(
-        local
-            .into_iter()
-            .map(|[x, y, z, r]| {
-                let p = c.origin * nalgebra::Point3::new(x, y, z);
-                [p.x, p.y, p.z, r]
-            })
-            .collect(),
-    )
+    local
+        .into_iter()
+        .map(|[x, y, z, r]| {
+            let p = origin * nalgebra::Point3::new(x, y, z);
+            [p.x, p.y, p.z, r]
+        })
+        .collect()
+}
+
+/// The cells of each piece's vertex bounds that its hull may reach (module doc).
+fn mesh_cells(m: &Mesh) -> Vec<Sphere> {
+    let mut out = Vec::new();
+    for piece in &m.pieces {
+        let pts: Vec<_> = m.piece_points(piece).collect();
+        let (lo, hi) = bounds(&pts);
+        let size = [hi.x - lo.x, hi.y - lo.y, hi.z - lo.z];
+        let mid = nalgebra::center(&lo, &hi);
+        let e = cell_extent(&size);
+        for [x, y, z, r] in box_cells(&size) {
+            let c = nalgebra::Vector3::new(mid.x + x, mid.y + y, mid.z + z);
+            // The cell's lowest value of n·x is n·c − Σ|n_k| e_k/2; it is separated when that
+            // exceeds d (with 1 µm slack for the hull's f32 vertices).
+            let separated = piece
+                .planes
+                .iter()
+                .any(|(n, d)| n.dot(&c) - 0.5 * (n.x.abs() * e[0] + n.y.abs() * e[1] + n.z.abs() * e[2]) > d + 1e-6);
+            if !separated {
+                out.push([c.x, c.y, c.z, r]);
+            }
+        }
+    }
+    out
 }
 
 fn along_z(r: f64, len: f64, capsule: bool) -> Vec<Sphere> {
@@ -73,13 +106,23 @@ fn along_z(r: f64, len: f64, capsule: bool) -> Vec<Sphere> {
     (0..k).map(|i| [0.0, 0.0, -len / 2.0 + i as f64 * d, rad]).collect()
 }
 
-fn box_cells(size: &[f64; 3]) -> Vec<Sphere> {
+/// The edge lengths of the cells [`box_cells`] splits a box into: about as wide as the
+/// thinnest side, but at most 4 along the longest side.
+fn cell_extent(size: &[f64; 3]) -> [f64; 3] {
+    let n = cell_counts(size);
+    core::array::from_fn(|i| size[i] / n[i] as f64)
+}
+
+fn cell_counts(size: &[f64; 3]) -> [usize; 3] {
     let min = size.iter().cloned().fold(f64::INFINITY, f64::min).max(1e-6);
     let max = size.iter().cloned().fold(0.0, f64::max);
-    // Cells about as wide as the thinnest side, but at most 4 along the longest side.
     let cell = min.max(max / 4.0);
-    let n: [usize; 3] = core::array::from_fn(|i| (size[i] / cell).ceil().max(1.0) as usize);
-    let e: [f64; 3] = core::array::from_fn(|i| size[i] / n[i] as f64);
+    core::array::from_fn(|i| (size[i] / cell).ceil().max(1.0) as usize)
+}
+
+fn box_cells(size: &[f64; 3]) -> Vec<Sphere> {
+    let n = cell_counts(size);
+    let e = cell_extent(size);
     let r = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
     let mut v = Vec::new();
     for i in 0..n[0] {
@@ -97,24 +140,14 @@ fn box_cells(size: &[f64; 3]) -> Vec<Sphere> {
     v
 }
 
-/// Generates the sphere set of every link with collision primitives. Returns the set and the
-/// links whose meshes were skipped.
-pub fn generate(model: &RobotModel) -> (SphereSet, Vec<String>) {
-    let mut links = Vec::new();
-    let mut skipped = Vec::new();
-    for l in model.links() {
-        let mut spheres = Vec::new();
-        for c in &l.collisions {
-            match cover(c) {
-                Some(s) => spheres.extend(s),
-                None => skipped.push(l.name.clone()),
-            }
-        }
-        if !spheres.is_empty() {
-            links.push(LinkSpheres { link: l.name.clone(), spheres });
-        }
-    }
-    (SphereSet { robot: model.name().to_string(), links }, skipped)
+/// Generates the sphere set of every link with collision elements; meshes resolve against
+/// `urdf` (errors name the link and the file).
+pub fn generate(model: &RobotModel, urdf: &FileRef) -> Result<SphereSet, CollisionError> {
+    let links = robot_elements(model, urdf, &urdf.display(), "")?
+        .into_iter()
+        .map(|l| LinkSpheres { link: l.link, spheres: l.elements.iter().flat_map(|e| cover(&e.origin, &e.geometry)).collect() })
+        .collect();
+    Ok(SphereSet { robot: model.name().to_string(), links })
 }
 
 impl SphereSet {
@@ -197,11 +230,11 @@ mod tests {
             Shape::Sphere { radius: 0.08 },
         ];
         for shape in shapes {
-            let c = Collision { name: None, origin: pose_from_xyz_rpy([0.1, -0.2, 0.3], [0.4, 0.5, -0.6]), shape: shape.clone() };
-            let s = cover(&c).unwrap();
+            let origin = pose_from_xyz_rpy([0.1, -0.2, 0.3], [0.4, 0.5, -0.6]);
+            let s = cover(&origin, &Geometry::primitive(shape.clone()).unwrap());
             assert!(s.len() <= 40, "{shape:?}: {} spheres", s.len());
             for p in interior(&shape) {
-                let world = c.origin * nalgebra::Point3::from(p);
+                let world = origin * nalgebra::Point3::from(p);
                 assert!(covered(&s, &world), "{shape:?}: point {p:?} not covered");
             }
         }
@@ -212,11 +245,11 @@ mod tests {
         let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots");
         for robot in ["iiwa7", "ur5", "epson_c3", "planar_mobile_arm", "mobile_base", "spindle", "part_holder", "panel", "table"]
         {
-            let model = RobotModel::from_urdf_file(format!("{root}/{robot}.urdf")).unwrap();
+            let urdf = format!("{root}/{robot}.urdf");
+            let model = RobotModel::from_urdf_file(&urdf).unwrap();
             let text = std::fs::read_to_string(format!("{root}/{robot}.spheres.toml")).unwrap_or_else(|e| panic!("{robot}: {e}"));
             let set = SphereSet::from_toml(&text, &model).unwrap();
-            let (fresh, skipped) = generate(&model);
-            assert!(skipped.is_empty());
+            let fresh = generate(&model, &FileRef::disk(&urdf)).unwrap();
             assert_eq!(
                 set, fresh,
                 "{robot}.spheres.toml is stale: rerun `planner spheres --urdf robots/{robot}.urdf --out robots/{robot}.spheres.toml`"

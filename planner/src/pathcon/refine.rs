@@ -38,8 +38,8 @@ use shared::kinematics::{Ensemble, EnsembleScratch};
 use shared::spline::{BSpline, BasisDerivs, basis_derivs, find_span};
 
 use super::band::{Band, solve_low_rank};
-use super::collide::{CollisionModel, Contact, Placement};
 use super::scenario::PathConstraint;
+use crate::collision::{CollisionModel, Contact, Placement};
 
 /// Weights and bounds of the objective.
 #[derive(Debug, Clone)]

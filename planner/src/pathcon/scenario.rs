@@ -12,8 +12,8 @@ use shared::ik::{OrientationMatch, PoseTarget, PositionMatch};
 use shared::kinematics::FrameId;
 use shared::math::pose_from_xyz_rpy;
 
-use super::collide::{CollisionConfig, CollisionModel, ObstacleConfig};
 use super::curve::Curve;
+use crate::collision::{CollisionConfig, CollisionError, CollisionModel, Obstacle, ObstacleConfig};
 use crate::path::Path;
 
 /// A scenario file as written.
@@ -347,6 +347,12 @@ pub struct Scenario {
     pub nonholonomic: Option<[usize; 3]>,
 }
 
+impl From<CollisionError> for ScenarioError {
+    fn from(e: CollisionError) -> Self {
+        ScenarioError { field: e.field().to_string(), reason: e.reason() }
+    }
+}
+
 pub(super) fn err(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
     ScenarioError { field: field.into(), reason: reason.into() }
 }
@@ -509,7 +515,8 @@ impl Scenario {
         let cell_file = file.relative(&config.cell);
         let frames: Vec<_> = paths.iter().map(|p| (p.frame, p.reference)).collect();
         let collision = if config.collision.enabled {
-            let m = CollisionModel::build(e, &cell.config, &cell_file, &config.obstacles, &config.collision, &frames)?;
+            let obstacles = Obstacle::from_configs(&config.obstacles, &file)?;
+            let m = CollisionModel::build(e, &cell.config, &cell_file, &obstacles, &config.collision, &frames)?;
             (!m.pairs.is_empty()).then_some(m)
         } else {
             None

@@ -470,7 +470,11 @@ fn convert_shape(g: &urdf_rs::Geometry) -> Shape {
 }
 
 fn convert_collision(c: &urdf_rs::Collision) -> Collision {
-    Collision { name: c.name.clone(), origin: pose_from_xyz_rpy(c.origin.xyz.0, c.origin.rpy.0), shape: convert_shape(&c.geometry) }
+    Collision {
+        name: c.name.clone(),
+        origin: pose_from_xyz_rpy(c.origin.xyz.0, c.origin.rpy.0),
+        shape: convert_shape(&c.geometry),
+    }
 }
 
 /// A visual with its colour: the inline one, else that of the robot-level material of the same
