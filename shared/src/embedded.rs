@@ -19,6 +19,10 @@ pub const FILES: &[(&str, &str)] = &[
     ("configs/scenarios/door_opening.toml", include_str!("../../configs/scenarios/door_opening.toml")),
     ("configs/scenarios/mobile_sanding.toml", include_str!("../../configs/scenarios/mobile_sanding.toml")),
     ("configs/scenarios/planar_mobile_arm.toml", include_str!("../../configs/scenarios/planar_mobile_arm.toml")),
+    ("configs/scenarios/planar_mobile_arm_mesh.toml", include_str!("../../configs/scenarios/planar_mobile_arm_mesh.toml")),
+    // Meshes are embedded as text (OBJ, ASCII STL, COLLADA): FILES holds text only.
+    ("configs/meshes/pillar.obj", include_str!("../../configs/meshes/pillar.obj")),
+    ("configs/meshes/crate.stl", include_str!("../../configs/meshes/crate.stl")),
     ("configs/scenarios/three_arm_cyclic.toml", include_str!("../../configs/scenarios/three_arm_cyclic.toml")),
     ("robots/iiwa7.urdf", include_str!("../../robots/iiwa7.urdf")),
     ("robots/ur5.urdf", include_str!("../../robots/ur5.urdf")),

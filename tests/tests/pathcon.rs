@@ -57,6 +57,28 @@ fn parry_of(g: &k::link::Geometry<f64>, pose: &Isometry3<f64>) -> Option<(parry3
     ))
 }
 
+/// A mesh obstacle as the convex hull of its vertices, read here (OBJ `v` lines, ASCII STL
+/// `vertex` lines), scaled and placed.
+fn mesh_hull(
+    file: &std::path::Path,
+    shape: &toml::Value,
+    pose: &Isometry3<f64>,
+) -> (parry3d::math::Pose, Box<dyn parry3d::shape::Shape>) {
+    let scale = shape.get("scale").map_or([1.0; 3], arr3);
+    let text = std::fs::read_to_string(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    let pts: Vec<parry3d::math::Vec3> = text
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("v ").or_else(|| l.trim().strip_prefix("vertex ")))
+        .map(|l| {
+            let c: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            let p = pose * k::nalgebra::Point3::new(c[0] * scale[0], c[1] * scale[1], c[2] * scale[2]);
+            parry3d::math::Vec3::new(p.x as f32, p.y as f32, p.z as f32)
+        })
+        .collect();
+    let hull = parry3d::shape::ConvexPolyhedron::from_convex_hull(&pts).unwrap_or_else(|| panic!("{}: no hull", file.display()));
+    (parry3d::math::Pose::identity(), Box::new(hull))
+}
+
 /// The cell rebuilt with `k`: every member's chain and mount, as its TOML says.
 struct Cell {
     members: Vec<Member>,
@@ -349,7 +371,11 @@ fn check_scenario(file: &str) {
                     let xyz = o.get("xyz").map_or([0.0; 3], arr3);
                     let r = o.get("rpy").map_or([0.0; 3], arr3);
                     let sh = &o["shape"];
+                    let pose = Isometry3::from_parts(Translation3::new(xyz[0], xyz[1], xyz[2]), rpy(r));
                     let g = match sh["kind"].as_str().unwrap() {
+                        "mesh" => {
+                            return Some(mesh_hull(&sc_path.parent().unwrap().join(sh["file"].as_str().unwrap()), sh, &pose));
+                        }
                         "box" => {
                             let s3 = arr3(&sh["size"]);
                             k::link::Geometry::Box { depth: s3[0], width: s3[1], height: s3[2] }
@@ -358,7 +384,7 @@ fn check_scenario(file: &str) {
                         "cylinder" => k::link::Geometry::Cylinder { radius: num(&sh["radius_m"]), length: num(&sh["length_m"]) },
                         other => panic!("obstacle kind {other}"),
                     };
-                    parry_of(&g, &Isometry3::from_parts(Translation3::new(xyz[0], xyz[1], xyz[2]), rpy(r)))
+                    parry_of(&g, &pose)
                 })
                 .collect();
             let member_of = |f: &str| f.split('/').next().unwrap().to_string();

@@ -8,7 +8,7 @@
 //! read such a body as clear). For a convex object H is the object itself; for a non-convex
 //! one H contains it, so distances are never larger than the mesh's (conservative: a
 //! collision is never missed) and [`Piece::hull_excess_m`] says by how much the hull fills in:
-//! the deepest point of the object's surface inside H. Vendors' collision meshes are mostly
+//! the largest distance from H's surface to the object. Vendors' collision meshes are mostly
 //! convex or split into convex objects; a non-convex one can be split in the file.
 //!
 //! **Files.** `package://pkg/rest` resolves to `A/rest` for the nearest folder A at or above
@@ -16,15 +16,16 @@
 //! `pkg/meshes/...`); failing that, to `A/pkg/rest` for the nearest such A that contains a
 //! folder `pkg` (packages side by side). No `ROS_PACKAGE_PATH` lookup. `file:///abs` is an
 //! absolute path; any other `scheme://` is an error; anything else is relative to the URDF's
-//! folder. COLLADA `<unit meter>` and node transforms are applied, `<up_axis>` is not (the
-//! loader ignores it; ROS tools treat Z-up files as written).
+//! folder. COLLADA `<unit meter>` and node transforms are applied (one transformed node per
+//! geometry; see `collada_without_unit`), `<up_axis>` is not (the loader ignores it).
 
 use std::ops::Range;
 use std::path::{Component, Path, PathBuf};
 
 use nalgebra::{Point3, Vector3};
 use parry3d::math::Vec3;
-use parry3d::shape::{ConvexPolyhedron, SharedShape};
+use parry3d::query::PointQuery;
+use parry3d::shape::{ConvexPolyhedron, SharedShape, TriMesh};
 use shared::embedded::{FileRef, Source};
 
 use super::error::MeshError;
@@ -53,8 +54,9 @@ pub struct Piece {
     pub hull: SharedShape,
     /// The hull's faces as planes n·x ≤ d (n the outward unit normal, d in m).
     pub planes: Vec<(Vector3<f64>, f64)>,
-    /// Deepest point of the object's surface (its vertices and triangle centroids) inside the
-    /// hull (m): 0 (to rounding) for a convex object.
+    /// How far the hull fills in (m): the largest distance from a point of the hull's surface
+    /// to the object, sampled on a grid of 15 points per hull face (vertices and edge
+    /// midpoints included). 0 (to f32 rounding) for a convex object.
     pub hull_excess_m: f64,
 }
 
@@ -69,6 +71,12 @@ impl Mesh {
             return Err(MeshError::UnknownFormat { extension: ext });
         }
         let bytes = file.read_bytes().map_err(|reason| MeshError::Unreadable { reason })?;
+        let (bytes, scale) = if ext.eq_ignore_ascii_case("dae") {
+            let (b, unit) = collada_without_unit(&bytes)?;
+            (b, scale.map(|s| s * unit))
+        } else {
+            (bytes, scale)
+        };
         // OBJ material libraries are not needed for collision: do not read them.
         let no_mtl = |_: &Path| -> std::io::Result<Vec<u8>> { Err(std::io::Error::other("not read")) };
         let scene = mesh_loader::Loader::default()
@@ -170,15 +178,71 @@ fn hull_piece(name: String, range: Range<usize>, vertices: &[Point3<f64>], tris:
         return Err(flat());
     }
     let hull = ConvexPolyhedron::from_convex_mesh(hv, &hi_idx).ok_or_else(flat)?;
-    // How deep the object's own surface lies inside its hull (0 when convex).
-    let depth = |p: &Point3<f64>| planes.iter().map(|(n, d)| d - n.dot(&p.coords)).fold(f64::INFINITY, f64::min);
+    // How far the hull fills in: distances from points of the hull's faces to the object's
+    // surface (hull points are on the object or outside it, so that is the distance to the
+    // object). 0 when the object is convex.
+    let tri_v: Vec<Vec3> = vertices.iter().map(|p| Vec3::new(p.x as f32, p.y as f32, p.z as f32)).collect();
+    let surface =
+        TriMesh::new(tri_v, tris.to_vec()).map_err(|e| MeshError::Rejected { reason: format!("object '{name}': {e}") })?;
     let mut excess = 0.0f64;
-    for t in tris {
-        let [a, b, c] = t.map(|i| vertices[i as usize]);
-        let g = Point3::from((a.coords + b.coords + c.coords) / 3.0);
-        excess = excess.max(depth(&g)).max(depth(&a)).max(depth(&b)).max(depth(&c));
+    const G: usize = 4;
+    for f in &hi_idx {
+        let [a, b, c] = f.map(|i| hv64[i as usize].coords);
+        for i in 0..=G {
+            for j in 0..=G - i {
+                let (u, v) = (i as f64 / G as f64, j as f64 / G as f64);
+                let p = a * (1.0 - u - v) + b * u + c * v;
+                let pt = Vec3::new(p.x as f32, p.y as f32, p.z as f32);
+                let proj = surface.project_local_point(pt, false);
+                excess = excess.max((proj.point - pt).length() as f64);
+            }
+        }
     }
     Ok(Piece { name, triangles: range, hull: SharedShape::new(hull), planes, hull_excess_m: excess.max(0.0) })
+}
+
+/// mesh-loader 0.1.13 applies a COLLADA file's `<unit meter>` as a transform of the scene
+/// root composed in the wrong order with the nodes' own (child·parent where parent·child is
+/// right): node translations stay in file units. So the unit is read here, the loader gets
+/// the file with `meter="1"`, and the caller scales the result. A geometry under two or more
+/// transformed nodes, where the order matters as well, is refused rather than loaded wrong.
+fn collada_without_unit(bytes: &[u8]) -> Result<(Vec<u8>, f64), MeshError> {
+    let rejected = |reason: String| MeshError::Rejected { reason };
+    let text = std::str::from_utf8(bytes).map_err(|e| rejected(format!("not UTF-8 text: {e}")))?;
+    let doc = roxmltree::Document::parse(text).map_err(|e| rejected(e.to_string()))?;
+    for g in doc.descendants().filter(|n| n.has_tag_name("instance_geometry")) {
+        let moved: Vec<&str> = g
+            .ancestors()
+            .filter(|n| {
+                n.has_tag_name("node")
+                    && n.children().any(|c| {
+                        c.is_element()
+                            && matches!(c.tag_name().name(), "matrix" | "translate" | "rotate" | "scale" | "lookat" | "skew")
+                    })
+            })
+            .map(|n| n.attribute("id").or(n.attribute("name")).unwrap_or("?"))
+            .collect();
+        if moved.len() >= 2 {
+            return Err(rejected(format!(
+                "geometry under nested node transforms ({}): the loader composes them in the wrong order; flatten the scene",
+                moved.join(" in ")
+            )));
+        }
+    }
+    let unit = doc
+        .root_element()
+        .children()
+        .find(|n| n.has_tag_name("asset"))
+        .and_then(|a| a.children().find(|n| n.has_tag_name("unit")))
+        .and_then(|u| u.attribute_node("meter"));
+    let Some(unit) = unit else { return Ok((bytes.to_vec(), 1.0)) };
+    let meter: f64 =
+        unit.value().trim().parse().map_err(|_| rejected(format!("<unit meter=\"{}\"> is not a number", unit.value())))?;
+    if !(meter.is_finite() && meter > 0.0) {
+        return Err(rejected(format!("<unit meter=\"{meter}\"> must be positive")));
+    }
+    let r = unit.range_value();
+    Ok(([&bytes[..r.start], b"1", &bytes[r.end..]].concat(), meter))
 }
 
 /// Axis-aligned bounds of points.
