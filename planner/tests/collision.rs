@@ -277,6 +277,22 @@ fn sphere_sets_of_meshes_contain_every_vertex_and_every_triangle() {
     assert_eq!((one.pieces.len(), two.pieces.len()), (1, 2));
     assert!((one.hull_excess_m() - 0.1).abs() < 1e-6, "{}", one.hull_excess_m());
     assert!(two.hull_excess_m() < 1e-6, "{}", two.hull_excess_m());
+    // The world names the filled-in one for a notice, and only that one.
+    let f = FileRef::disk(data("mesh_cell.toml"));
+    let cell = Cell::load(&f).unwrap();
+    let obstacles: Vec<Obstacle> = [("one", one), ("two", two)]
+        .into_iter()
+        .map(|(name, m)| Obstacle {
+            name: name.into(),
+            frame: "world".into(),
+            pose: pose_from_xyz_rpy([1.0, 0.0, 0.0], [0.0; 3]),
+            geometry: Geometry::mesh(m.into()),
+        })
+        .collect();
+    let w = CollisionModel::build(&cell.ensemble, &cell.config, &f, &obstacles, &CollisionConfig::default(), &[]).unwrap();
+    let filled = w.filled_in_meshes(1e-3);
+    assert_eq!(filled.len(), 1, "{filled:?}");
+    assert!(filled[0].0.starts_with("obstacle/one: L, object 'L'") && (filled[0].1 - 0.1).abs() < 1e-6, "{filled:?}");
 }
 
 #[test]
@@ -517,6 +533,7 @@ fn an_unavoidable_mesh_obstacle_is_named_in_the_failure() {
     let text = text[..text.find("[[obstacles]]").unwrap()].to_string()
         + "\n[[obstacles]]\nname = \"rock\"\nxyz = [1.8, 0.0, 0.15]\nshape = { kind = \"mesh\", file = \"../meshes/pillar.obj\", scale = [0.5, 0.5, 0.5] }\n\n[solver]\ntime_limit_s = 5.0\n";
     let sc = Scenario::from_toml(FileRef::disk(&file), &text).unwrap_or_else(|e| panic!("{e}"));
-    let e = plan(&sc, &mut |_| {}).err().expect("the rock is on the path").to_string();
+    let Err(e) = plan(&sc, &mut |_| {}) else { panic!("planned through the rock on the path") };
+    let e = e.to_string();
     assert!(e.contains("obstacle/rock"), "{e}");
 }

@@ -55,8 +55,8 @@ pub struct Piece {
     /// The hull's faces as planes n·x ≤ d (n the outward unit normal, d in m).
     pub planes: Vec<(Vector3<f64>, f64)>,
     /// How far the hull fills in (m): the largest distance from a point of the hull's surface
-    /// to the object, sampled on a grid of 15 points per hull face (vertices and edge
-    /// midpoints included). 0 (to f32 rounding) for a convex object.
+    /// to the object, sampled at each hull face's centroid and edge midpoints (a lower bound).
+    /// 0 (to f32 rounding) for a convex object.
     pub hull_excess_m: f64,
 }
 
@@ -184,18 +184,14 @@ fn hull_piece(name: String, range: Range<usize>, vertices: &[Point3<f64>], tris:
     let tri_v: Vec<Vec3> = vertices.iter().map(|p| Vec3::new(p.x as f32, p.y as f32, p.z as f32)).collect();
     let surface =
         TriMesh::new(tri_v, tris.to_vec()).map_err(|e| MeshError::Rejected { reason: format!("object '{name}': {e}") })?;
+    // Samples: each hull face's centroid and edge midpoints (its vertices are the object's).
     let mut excess = 0.0f64;
-    const G: usize = 4;
     for f in &hi_idx {
         let [a, b, c] = f.map(|i| hv64[i as usize].coords);
-        for i in 0..=G {
-            for j in 0..=G - i {
-                let (u, v) = (i as f64 / G as f64, j as f64 / G as f64);
-                let p = a * (1.0 - u - v) + b * u + c * v;
-                let pt = Vec3::new(p.x as f32, p.y as f32, p.z as f32);
-                let proj = surface.project_local_point(pt, false);
-                excess = excess.max((proj.point - pt).length() as f64);
-            }
+        for p in [(a + b + c) / 3.0, (a + b) / 2.0, (b + c) / 2.0, (c + a) / 2.0] {
+            let pt = Vec3::new(p.x as f32, p.y as f32, p.z as f32);
+            let proj = surface.project_local_point(pt, false);
+            excess = excess.max((proj.point - pt).length() as f64);
         }
     }
     Ok(Piece { name, triangles: range, hull: SharedShape::new(hull), planes, hull_excess_m: excess.max(0.0) })

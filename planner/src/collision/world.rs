@@ -235,6 +235,20 @@ impl CollisionModel {
         })
     }
 
+    /// Bodies with a non-convex mesh object that its hull fills in by more than `min_m`:
+    /// (`body: mesh file, object`, how far in m), for a notice.
+    pub fn filled_in_meshes(&self, min_m: f64) -> Vec<(String, f64)> {
+        let mut out = Vec::new();
+        for b in &self.bodies {
+            for m in b.elements.iter().filter_map(|e| e.geometry.as_mesh()) {
+                for p in m.pieces.iter().filter(|p| p.hull_excess_m > min_m) {
+                    out.push((format!("{}: {}, object '{}'", b.name, m.source, p.name), p.hull_excess_m));
+                }
+            }
+        }
+        out
+    }
+
     /// Total number of spheres.
     pub fn spheres(&self) -> usize {
         self.bodies.iter().map(|b| b.spheres.len()).sum()
