@@ -265,10 +265,7 @@ pub fn run(args: Args, launcher: &ExecutorLauncher) -> Result<(), CliError> {
         }
         Command::Spheres { urdf, out } => {
             let model = RobotModel::from_urdf_file(&urdf).map_err(|e| CliError::bad(format!("{urdf}: {e}")))?;
-            let (set, skipped) = spheres::generate(&model);
-            for l in skipped {
-                eprintln!("warning: link '{l}' has mesh collision geometry; it gets no spheres");
-            }
+            let set = spheres::generate(&model, &shared::embedded::FileRef::disk(&urdf)).map_err(|e| CliError::bad(e.to_string()))?;
             let text = set.to_toml(&urdf);
             match out {
                 Some(path) => std::fs::write(&path, text).map_err(|e| CliError::failed(format!("{path}: {e}")))?,
