@@ -5,6 +5,7 @@ use serde::Deserialize;
 use shared::embedded::FileRef;
 
 use crate::driver::sim::{ContactConfig, SimConfig, SimMode};
+use crate::interpolator::{DEFAULT_QUEUE_DEPTH, MAX_QUEUE_DEPTH};
 use crate::rt::RtRequest;
 use crate::safety::{SafetyConfig, StalePolicy};
 
@@ -42,11 +43,19 @@ pub struct StartSection {
     pub velocity_tolerance: f64,
     /// Controlled stop deceleration.
     pub stop_deceleration: f64,
+    /// Moves that may wait behind the running one (1..=[`MAX_QUEUE_DEPTH`]; every buffer for
+    /// them is allocated at start-up).
+    pub queue_depth: usize,
 }
 
 impl Default for StartSection {
     fn default() -> Self {
-        StartSection { position_tolerance: 0.002, velocity_tolerance: 0.01, stop_deceleration: 2.0 }
+        StartSection {
+            position_tolerance: 0.002,
+            velocity_tolerance: 0.01,
+            stop_deceleration: 2.0,
+            queue_depth: DEFAULT_QUEUE_DEPTH,
+        }
     }
 }
 
@@ -236,6 +245,12 @@ impl ExecutorConfig {
         positive("start.position_tolerance", self.start.position_tolerance)?;
         positive("start.velocity_tolerance", self.start.velocity_tolerance)?;
         positive("start.stop_deceleration", self.start.stop_deceleration)?;
+        if !(1..=MAX_QUEUE_DEPTH).contains(&self.start.queue_depth) {
+            return Err(format!(
+                "start.queue_depth = {} must be within 1..={MAX_QUEUE_DEPTH} (the executor's queue and trajectory buffers are fixed at start-up for at most {MAX_QUEUE_DEPTH} waiting moves)",
+                self.start.queue_depth
+            ));
+        }
         positive("safety.path_tolerance", self.safety.path_tolerance)?;
         positive("safety.goal_tolerance", self.safety.goal_tolerance)?;
         positive("safety.force_limit_n", self.safety.force_limit_n)?;
@@ -366,6 +381,15 @@ mod tests {
         assert!(cfg.check().unwrap_err().contains("loop.spin_us = 2000"));
         let cfg: ExecutorConfig = toml::from_str("[sim]\nspeedup = 0.5\n").unwrap();
         assert!(cfg.check().unwrap_err().contains("sim.speedup = 0.5 must be within [1, 100]"));
+        for bad in [0, MAX_QUEUE_DEPTH + 1] {
+            let cfg: ExecutorConfig = toml::from_str(&format!("[start]\nqueue_depth = {bad}\n")).unwrap();
+            let e = cfg.check().unwrap_err();
+            assert!(e.contains(&format!("start.queue_depth = {bad} must be within 1..={MAX_QUEUE_DEPTH}")), "{e}");
+        }
+        let cfg: ExecutorConfig = toml::from_str(&format!("[start]\nqueue_depth = {MAX_QUEUE_DEPTH}\n")).unwrap();
+        cfg.check().unwrap();
+        let e = toml::from_str::<ExecutorConfig>("[start]\nqueue_depth = -1\n").unwrap_err().to_string();
+        assert!(e.contains("queue_depth"), "{e}");
     }
 
     #[test]

@@ -6,7 +6,21 @@
 //! Nothing here allocates, locks or blocks: inputs and outputs are lock-free bounded queues
 //! (`crossbeam_queue::ArrayQueue`), trajectories travel as preallocated [`Prepared`] buffers
 //! that are swapped, never created or dropped: the ingest thread hands over a filled buffer,
-//! the controller hands back the stale one it replaced (or the same one, if rejected).
+//! the controller hands back the stale one it replaced (or the same one, if rejected). The
+//! controller owns one slot per trajectory the interpolator can hold (queue depth + 3),
+//! allocated in [`Controller::new`].
+//!
+//! **Parameters with a move.** A trajectory that carries [`ProcessParams`] has them applied in
+//! the cycle it becomes active (started now, at its time, at the end of its predecessor, or as
+//! a blend target), after the interpolator's sample and before the control law, exactly as an
+//! [`Inbound::Params`] taken in that cycle would be: the law uses them in that cycle, the
+//! parameter count the loop watches for the driver's `process_params` hook changes, and
+//! [`Event::ParamsApplied`] names the move.
+//!
+//! **Cancellation.** A stop, a fault or a blend that ends trajectories before their end reports
+//! each one as [`Event::Cancelled`] (the running one with `started = true`, then the queue in
+//! order), so every accepted trajectory ends in `Finished`, `Cancelled` or (a timed start that
+//! could not start) `Rejected`.
 
 use crossbeam_queue::ArrayQueue;
 use shared::math::MAX_DOF;
@@ -14,12 +28,16 @@ use shared::msg::ProcessParams;
 
 use crate::control::ImpedanceLaw;
 use crate::driver::{DriverFault, JointCommand, JointState};
-use crate::interpolator::{Interpolator, Motion, Prepared, Rejection, Setpoint};
+use crate::interpolator::{Interpolator, MAX_HELD, Motion, Prepared, Rejection, Setpoint};
 use crate::safety::{Fault, Notice, Supervisor};
 use crate::timing::Wake;
 
-/// Trajectories the controller can hold at once (running, blending from, queued, timed).
-pub const SLOTS: usize = 4;
+/// The most trajectory slots a controller can have (running, blending from, timed, and the
+/// deepest queue).
+pub const MAX_SLOTS: usize = MAX_HELD;
+/// Inbound messages taken per cycle at most (bounded work; a full queue of moves sent at once
+/// is in within a few cycles).
+pub const INBOUND_PER_CYCLE: usize = 8;
 
 /// What arrives for the loop.
 #[derive(Debug, Clone)]
@@ -34,19 +52,51 @@ pub enum Inbound {
     Stop,
 }
 
+/// Why an accepted trajectory will not run to its end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cancel {
+    /// A stop was requested ([`Inbound::Stop`]).
+    Stop,
+    /// A fault stopped the motion.
+    Fault(Fault),
+    /// A blend replaced it (or the trajectory it was queued behind).
+    Replaced,
+}
+
 /// What the loop reports. `Copy`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Event {
-    /// A trajectory was accepted.
-    Accepted(u64),
+    /// A trajectory was accepted; `waiting` moves now wait behind the running one, of `depth`.
+    Accepted {
+        /// The trajectory.
+        id: u64,
+        /// Moves waiting after it was accepted.
+        waiting: usize,
+        /// The queue depth.
+        depth: usize,
+    },
     /// A trajectory was refused.
     Rejected(u64, Rejection),
     /// A trajectory started moving.
     Started(u64),
     /// A trajectory ended normally.
     Finished(u64),
-    /// Parameters of a trial are in force.
-    ParamsApplied(u64),
+    /// Parameters are in force.
+    ParamsApplied {
+        /// Their trial id.
+        trial: u64,
+        /// The move that carried them (0: a parameters message).
+        trajectory: u64,
+    },
+    /// An accepted trajectory will not run to its end.
+    Cancelled {
+        /// The trajectory.
+        id: u64,
+        /// Whether it had started (else it was waiting).
+        started: bool,
+        /// Why.
+        why: Cancel,
+    },
     /// A fault: the motion is being stopped.
     Fault(Fault),
     /// A stop requested from outside began.
@@ -91,7 +141,7 @@ pub struct Controller {
     law: ImpedanceLaw,
     safety: Supervisor,
     slots: Vec<Prepared>,
-    in_use: [bool; SLOTS],
+    in_use: [bool; MAX_SLOTS],
     fault: Option<Fault>,
     cmd: JointCommand,
     cycle: u64,
@@ -107,15 +157,17 @@ impl Controller {
         (self.law.params(), self.params_version)
     }
 
-    /// A controller holding `q0`. `max_ctrl` (control points per joint) sizes the trajectory buffers. Allocates here,
-    /// never in `step`.
+    /// A controller holding `q0`, with one trajectory slot per trajectory `interp` can hold
+    /// ([`Interpolator::max_held`]: its queue depth + 3); `max_ctrl` (control points per
+    /// joint) sizes them. Allocates here, never in `step`.
     pub fn new(interp: Interpolator, law: ImpedanceLaw, safety: Supervisor, q0: &[f64], max_ctrl: usize) -> Controller {
+        let n_slots = interp.max_held().min(MAX_SLOTS);
         Controller {
             interp,
             law,
             safety,
-            slots: (0..SLOTS).map(|_| Prepared::with_capacity(max_ctrl)).collect(),
-            in_use: [false; SLOTS],
+            slots: (0..n_slots).map(|_| Prepared::with_capacity(max_ctrl)).collect(),
+            in_use: [false; MAX_SLOTS],
             fault: None,
             cmd: JointCommand::hold(q0.len(), q0),
             cycle: 0,
@@ -156,12 +208,35 @@ impl Controller {
         !self.interp.busy() && self.interp.last().motion == Motion::Idle
     }
 
+    /// Trajectory slots (the queue depth + 3).
+    pub fn slots(&self) -> usize {
+        self.slots.len()
+    }
+
     fn raise(&mut self, t: f64, f: Fault, events: &ArrayQueue<Event>) {
         if self.fault.is_none() {
             self.fault = Some(f);
             self.interp.stop(t);
             self.safety.clear_goal();
             let _ = events.push(Event::Fault(f));
+            self.report_dropped(Cancel::Fault(f), events);
+        }
+    }
+
+    /// Reports what the interpolator dropped (slots are intact until the next sample).
+    fn report_dropped(&mut self, why: Cancel, events: &ArrayQueue<Event>) {
+        let dropped = self.interp.take_dropped();
+        for &(slot, started) in dropped.as_slice() {
+            let _ = events.push(Event::Cancelled { id: self.slots[slot].id, started, why });
+        }
+    }
+
+    /// The parameters of the move in `slot` (if it carries any) are in force from now on.
+    fn apply_move_params(&mut self, slot: usize, events: &ArrayQueue<Event>) {
+        if let Some(p) = self.slots[slot].params {
+            self.law.set_params(&p);
+            self.params_version += 1;
+            let _ = events.push(Event::ParamsApplied { trial: p.header.trial_id, trajectory: self.slots[slot].id });
         }
     }
 
@@ -174,8 +249,11 @@ impl Controller {
         match msg {
             Inbound::Trajectory(mut p, start_s) => {
                 let id = p.id;
-                let Some(slot) = (0..SLOTS).find(|&s| !self.in_use[s]) else {
-                    let _ = events.push(Event::Rejected(id, Rejection::QueueFull));
+                let Some(slot) = (0..self.slots.len()).find(|&s| !self.in_use[s]) else {
+                    // Cannot happen while slots = what the interpolator can hold; refused, not
+                    // lost, if it ever did.
+                    let (waiting, depth) = (self.interp.queued(), self.interp.queue_depth());
+                    let _ = events.push(Event::Rejected(id, Rejection::QueueFull { waiting, depth }));
                     let _ = returns.push(p);
                     return;
                 };
@@ -187,10 +265,14 @@ impl Controller {
                         if self.fault.is_some() && !self.interp.busy_stopping() {
                             self.fault = None;
                         }
-                        let _ = events.push(Event::Accepted(id));
+                        let (waiting, depth) = (self.interp.queued(), self.interp.queue_depth());
+                        let _ = events.push(Event::Accepted { id, waiting, depth });
+                        // A blend may have replaced the running trajectory and the queue.
+                        self.report_dropped(Cancel::Replaced, events);
                         if started {
                             self.safety.clear_goal();
                             let _ = events.push(Event::Started(id));
+                            self.apply_move_params(slot, events);
                         }
                     }
                     Err(r) => {
@@ -204,13 +286,14 @@ impl Controller {
             Inbound::Params(p) => {
                 self.law.set_params(&p);
                 self.params_version += 1;
-                let _ = events.push(Event::ParamsApplied(p.header.trial_id));
+                let _ = events.push(Event::ParamsApplied { trial: p.header.trial_id, trajectory: 0 });
             }
             Inbound::Heartbeat => self.safety.heartbeat(t),
             Inbound::Stop => {
                 self.interp.stop(t);
                 self.safety.clear_goal();
                 let _ = events.push(Event::StopRequested);
+                self.report_dropped(Cancel::Stop, events);
             }
         }
     }
@@ -230,7 +313,7 @@ impl Controller {
     ) -> &JointCommand {
         self.cycle += 1;
         // Bounded work per cycle: at most a few messages.
-        for _ in 0..4 {
+        for _ in 0..INBOUND_PER_CYCLE {
             match inbox.pop() {
                 Some(m) => self.take_inbound(t, m, events, returns),
                 None => break,
@@ -250,6 +333,9 @@ impl Controller {
         if let Some(id) = tr.started {
             self.safety.clear_goal();
             let _ = events.push(Event::Started(id));
+            if let Some(slot) = tr.started_slot {
+                self.apply_move_params(slot, events);
+            }
         }
         if let Some((id, r)) = tr.rejected {
             let _ = events.push(Event::Rejected(id, r));

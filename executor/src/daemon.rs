@@ -18,7 +18,7 @@ use shared::embedded::FileRef;
 
 use crate::config::ExecutorConfig;
 use crate::control::{ImpedanceLaw, LawConfig};
-use crate::controller::{Controller, Event, Inbound, SLOTS, Sample};
+use crate::controller::{Controller, Event, Inbound, Sample};
 use crate::driver::RobotDriver;
 use crate::driver::sim::{SimDriver, SimProcess};
 use crate::ingest::{self, IngestSetup};
@@ -59,8 +59,18 @@ pub struct DaemonReport {
 
 /// The largest trajectory (control points per joint) the buffers are sized for.
 const MAX_CTRL_PER_JOINT: usize = shared::msg::MAX_CTRL;
-/// Trajectory buffers on the ingest side.
-const INGEST_BUFFERS: usize = 4;
+
+/// Trajectory buffers on the ingest side for a queue of `depth`: a whole queue's worth sent at
+/// once is prepared without waiting for buffers to come back from the loop.
+pub(crate) fn ingest_buffers(depth: usize) -> usize {
+    depth + 4
+}
+
+/// Capacity of the loop's inbox: every prepared trajectory at once, and room for parameters,
+/// heartbeats and a stop besides.
+pub(crate) fn inbox_capacity(depth: usize) -> usize {
+    ingest_buffers(depth) + 16
+}
 
 fn keep_off_loop_cpu(cpu: Option<usize>) {
     // Best effort: without it the threads merely share the loop's core, as they would anyway.
@@ -91,16 +101,23 @@ fn make_driver(
 }
 
 /// The controller of `cfg` for `cell`, starting at `q0`, over a driver with `caps` (the
-/// daemon's and [`crate::offline`]'s).
-pub(crate) fn controller_for(cfg: &ExecutorConfig, cell: &Cell, q0: &[f64], caps: crate::driver::Capabilities) -> Controller {
+/// daemon's and [`crate::offline`]'s). Its queue is `[start] queue_depth` deep.
+pub(crate) fn controller_for(
+    cfg: &ExecutorConfig,
+    cell: &Cell,
+    q0: &[f64],
+    caps: crate::driver::Capabilities,
+) -> Result<Controller, String> {
     let interp = Interpolator::new(
         q0,
         cell.ensemble.limits(),
         StartTolerances { position: cfg.start.position_tolerance, velocity: cfg.start.velocity_tolerance },
         cfg.start.stop_deceleration,
-    );
+    )
+    .with_queue_depth(cfg.start.queue_depth)
+    .map_err(|e| format!("start.queue_depth: {e}"))?;
     let law = ImpedanceLaw::new(LawConfig::default(), caps, cell.ensemble.clone(), cell.tool, cell.part);
-    Controller::new(interp, law, Supervisor::new(cfg.safety_config()), q0, MAX_CTRL_PER_JOINT)
+    Ok(Controller::new(interp, law, Supervisor::new(cfg.safety_config()), q0, MAX_CTRL_PER_JOINT))
 }
 
 /// Runs the daemon until a signal (or `run_for_s`). Errors are start-up problems, with the
@@ -131,11 +148,13 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
     let caps = driver.info().capabilities;
     let joints = driver.info().joints.clone();
     let driver_name = driver.info().name.clone();
-    let mut ctrl = controller_for(&cfg, &cell, &q0, caps);
+    let mut ctrl = controller_for(&cfg, &cell, &q0, caps)?;
+    let depth = cfg.start.queue_depth;
 
-    let inbox = Arc::new(ArrayQueue::<Inbound>::new(16));
-    let events = Arc::new(ArrayQueue::<Event>::new(256));
-    let returns = Arc::new(ArrayQueue::<Box<Prepared>>::new(INGEST_BUFFERS + SLOTS + 2));
+    let inbox = Arc::new(ArrayQueue::<Inbound>::new(inbox_capacity(depth)));
+    // A stop with a full queue reports every move: room for that on top of a busy cycle.
+    let events = Arc::new(ArrayQueue::<Event>::new(256 + 2 * ctrl.slots()));
+    let returns = Arc::new(ArrayQueue::<Box<Prepared>>::new(ingest_buffers(depth) + ctrl.slots() + 2));
     let samples = Arc::new(ArrayQueue::<Sample>::new(4096));
     let stop = opts.stop.clone().unwrap_or_else(|| Arc::new(AtomicBool::new(false)));
     let rt_done = Arc::new(AtomicBool::new(false));
@@ -157,7 +176,7 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, String> {
             namespace: namespace.clone(),
             joints: joints.clone(),
             limits: cell.ensemble.limits().to_vec(),
-            buffers: (0..INGEST_BUFFERS).map(|_| Box::new(Prepared::with_capacity(MAX_CTRL_PER_JOINT))).collect(),
+            buffers: (0..ingest_buffers(depth)).map(|_| Box::new(Prepared::with_capacity(MAX_CTRL_PER_JOINT))).collect(),
             poll_us: opts.ingest_poll_us,
             speedup: cfg.speedup(),
         };

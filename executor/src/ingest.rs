@@ -2,12 +2,17 @@
 //! arrives, and hands the loop only what is safe to use.
 //!
 //! A trajectory is validated (`Trajectory::validate`: counts, knots, finite values, timing,
-//! start policy), mapped onto the driver's joints by name, checked against the joint position
-//! and speed limits (`Trajectory::check_limits`, the bound the planner times with), and
-//! converted into a preallocated [`Prepared`] buffer — all off the real-time thread. A
-//! rejection is published at once as an event with its reason; the loop never sees it.
-//! Parameters are validated the same way. Every half second it also looks for dead planner
-//! nodes and removes what they left behind.
+//! start policy, the process parameters it carries), mapped onto the driver's joints by name,
+//! checked against the joint position and speed limits (`Trajectory::check_limits`, the bound
+//! the planner times with), and converted into a preallocated [`Prepared`] buffer — all off
+//! the real-time thread. A rejection is published at once as an event with its reason; the
+//! loop never sees it. Parameters are validated the same way. Every half second it also looks
+//! for dead planner nodes and removes what they left behind.
+//!
+//! Flow: a trajectory is taken from iceoryx2 only when a buffer is free (four more buffers
+//! than the queue is deep; the loop hands each back as soon as it has taken the move, accepted
+//! or not), so a burst of moves waits in the service's buffer instead of being refused;
+//! whether the queue has room is the interpolator's decision, named in its rejection.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -76,7 +81,11 @@ pub fn run(
             free.push(b);
         }
         let mut worked = false;
-        while let Ok(Some(sample)) = traj_sub.receive() {
+        // Only with a buffer to prepare into: otherwise the move waits in iceoryx2's buffer
+        // until the loop hands one back (within a cycle or two).
+        while !free.is_empty()
+            && let Ok(Some(sample)) = traj_sub.receive()
+        {
             worked = true;
             let msg: &Trajectory = sample.payload();
             let id = msg.header.trajectory_id;
@@ -104,6 +113,7 @@ pub fn run(
                 continue;
             }
             let Some(mut buf) = free.pop() else {
+                // Not reached: the loop above takes a sample only with a free buffer.
                 reject(&ev_pub, id, event_code::QUEUE_FULL, u32::MAX, 0.0, 0.0);
                 continue;
             };

@@ -1,8 +1,9 @@
 //! Interpolation of the active trajectory at the loop's actual time, with start policies,
-//! queueing, blended replacement in motion, and controlled stops.
+//! a queue of moves behind it, blended replacement in motion, and controlled stops.
 //!
 //! Trajectories arrive [`Prepared`] (checked and copied off the real-time thread) in numbered
-//! slots; the interpolator only ever holds slot numbers. Each running trajectory carries the
+//! slots; the interpolator only ever holds slot numbers, in fixed arrays (a queue of up to
+//! [`MAX_QUEUE_DEPTH`] slots, nothing on the heap). Each running trajectory carries the
 //! power form of the knot span it is in, made when it enters the span (O(joints · p²), once
 //! per many cycles), so installing a trajectory costs a copy, not a conversion. Each cycle
 //! [`Interpolator::sample`] returns the set point (q, q̇, q̈ feed-forward) in the driver's
@@ -12,22 +13,43 @@
 //! - **now**: only while idle; the first point must match the held position within
 //!   `start_tolerance`.
 //! - **at time**: as *now*, at a given CLOCK_MONOTONIC time.
-//! - **queued**: starts exactly when the active one ends (`t0 = t0_prev + T_prev`); its start
-//!   must match the active one's end position and velocity.
+//! - **queued**: waits in a FIFO of up to `queue_depth` moves (`[start] queue_depth`, default
+//!   [`DEFAULT_QUEUE_DEPTH`]) and starts exactly when the one before it ends
+//!   (`t0_k = t0_{k−1} + T_{k−1}`, on the loop's clock: back to back, no gap, whatever the
+//!   sender's timing); its start must match the end position and velocity of the last move
+//!   accepted before it (the active one when the queue is empty). With nothing running it
+//!   starts at once, as *now*. A move offered to a full queue is refused
+//!   ([`Rejection::QueueFull`], naming the depth). At most one start and one end happen per
+//!   `sample`; a move shorter than a period therefore shows for one cycle, but its successor's
+//!   start time still follows the chain above.
 //! - **blend**: replaces the active trajectory in mid-motion. Over the blend time B the set
 //!   point is `(1 − β) · old(t) + β · new(t)` with β the quintic smoothstep of (t − t_s)/B:
 //!   β, β' vanish at both ends, so position **and** velocity are continuous at the switch and
 //!   at the end of the blend; the extra speed is at most `1.875 · |Δq| / B`, checked against
-//!   the joint speed limits before the blend is accepted.
+//!   the joint speed limits before the blend is accepted. A blend empties the queue (the
+//!   queued moves continued the replaced trajectory, not the new one).
+//!
+//! A timed start waits alone: refused while moves are queued, and a queued move is refused
+//! while a timed one waits.
 //!
 //! # Stops
 //! [`Interpolator::stop`] turns whatever is running into a per-joint deceleration ramp from
-//! the current set point to rest, hard enough never to reach a joint limit, then holds.
+//! the current set point to rest, hard enough never to reach a joint limit, then holds. It
+//! empties the queue. Every trajectory dropped before its end (by a stop, or replaced by a
+//! blend) is listed once in [`Interpolator::take_dropped`], so the caller can report it.
 
 use shared::kinematics::JointLimits;
 use shared::math::MAX_DOF;
-use shared::msg::StartPolicy;
+use shared::msg::{ProcessParams, StartPolicy};
 use shared::spline::{ControlTable, SpanCursor, TimeScaling, apply_chain_rule};
+
+/// The most moves that can wait behind the running one (the fixed capacity of the queue).
+pub const MAX_QUEUE_DEPTH: usize = 64;
+/// The queue depth unless configured otherwise (`[start] queue_depth`).
+pub const DEFAULT_QUEUE_DEPTH: usize = 16;
+/// The most trajectories the interpolator holds at once: running, blending from, a timed
+/// start, and a full queue.
+pub const MAX_HELD: usize = MAX_QUEUE_DEPTH + 3;
 
 /// A trajectory ready to run: checked, its control points copied, mapped onto the driver's
 /// joints. Power-form coefficients are made span by span as the run reaches them (see
@@ -54,6 +76,8 @@ pub struct Prepared {
     pub q_end: [f64; MAX_DOF],
     /// Velocity at t = T.
     pub qd_end: [f64; MAX_DOF],
+    /// Process parameters to apply when it starts (validated with the message).
+    pub params: Option<ProcessParams>,
 }
 
 impl Prepared {
@@ -70,12 +94,14 @@ impl Prepared {
             qd_start: [0.0; MAX_DOF],
             q_end: [0.0; MAX_DOF],
             qd_end: [0.0; MAX_DOF],
+            params: None,
         }
     }
 
     /// Loads a validated wire trajectory: maps its joints onto `driver_joints` by name,
     /// copies knots and control points within this slot's capacity (no allocation when the
-    /// slot was made with enough room), and computes the endpoints. Not real-time (it reads
+    /// slot was made with enough room), takes the attached process parameters, and computes
+    /// the endpoints. Not real-time (it reads
     /// the whole message), but cheap enough for the ingest thread.
     pub fn load(&mut self, msg: &shared::msg::Trajectory, driver_joints: &[String]) -> Result<(), PrepareError> {
         let n = msg.n_joints as usize;
@@ -93,6 +119,7 @@ impl Prepared {
         self.n = n;
         self.timing = msg.timing();
         self.start = msg.start();
+        self.params = msg.params().copied();
         self.compute_endpoints();
         Ok(())
     }
@@ -190,8 +217,14 @@ pub struct Setpoint {
 pub enum Rejection {
     /// `now`/`at time` while another trajectory runs (use queued or blend).
     Busy,
-    /// A trajectory is already waiting (queued or timed).
-    QueueFull,
+    /// No room to wait: `waiting` moves wait already and the queue holds `depth`; or
+    /// (`waiting < depth`) a timed start is involved, which waits alone.
+    QueueFull {
+        /// Moves waiting (queued, or the timed one).
+        waiting: usize,
+        /// The queue depth.
+        depth: usize,
+    },
     /// The first point is too far from where the robot is (or from the previous end).
     StartMismatch {
         /// Driver joint.
@@ -254,11 +287,19 @@ struct Ramp {
     t0: f64,
 }
 
-/// Slots the interpolator gave up this cycle (at most three: blend source, active, queued).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Slots the interpolator gave up this cycle (after a stop: everything it held).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Released {
-    slots: [usize; 4],
+    // A blend replacing a blend and a stop in the same cycle release at most MAX_HELD; the
+    // margin makes that bound not the only guard against a lost slot.
+    slots: [usize; MAX_HELD + 4],
     len: usize,
+}
+
+impl Default for Released {
+    fn default() -> Self {
+        Released { slots: [0; MAX_HELD + 4], len: 0 }
+    }
 }
 
 impl Released {
@@ -275,11 +316,86 @@ impl Released {
     }
 }
 
+/// Trajectories dropped before their end (see [`Interpolator::take_dropped`]): slot numbers,
+/// each with whether it had started. The slots stay intact until they are released (the next
+/// `sample`), so their ids can still be read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Dropped {
+    slots: [(usize, bool); MAX_HELD + 4],
+    len: usize,
+}
+
+impl Default for Dropped {
+    fn default() -> Self {
+        Dropped { slots: [(0, false); MAX_HELD + 4], len: 0 }
+    }
+}
+
+impl Dropped {
+    fn push(&mut self, slot: usize, started: bool) {
+        if slot != usize::MAX && self.len < self.slots.len() {
+            self.slots[self.len] = (slot, started);
+            self.len += 1;
+        }
+    }
+
+    /// (slot, had started), in the order running, queued (front first), timed.
+    pub fn as_slice(&self) -> &[(usize, bool)] {
+        &self.slots[..self.len]
+    }
+}
+
+/// The queue: a ring of slot numbers, FIFO, fixed capacity.
+#[derive(Debug, Clone, Copy)]
+struct SlotQueue {
+    ring: [usize; MAX_QUEUE_DEPTH],
+    head: usize,
+    len: usize,
+}
+
+impl SlotQueue {
+    const EMPTY: SlotQueue = SlotQueue { ring: [0; MAX_QUEUE_DEPTH], head: 0, len: 0 };
+
+    fn push_back(&mut self, s: usize) {
+        debug_assert!(self.len < MAX_QUEUE_DEPTH);
+        self.ring[(self.head + self.len) % MAX_QUEUE_DEPTH] = s;
+        self.len += 1;
+    }
+
+    fn pop_front(&mut self) -> Option<usize> {
+        if self.len == 0 {
+            return None;
+        }
+        let s = self.ring[self.head];
+        self.head = (self.head + 1) % MAX_QUEUE_DEPTH;
+        self.len -= 1;
+        Some(s)
+    }
+
+    fn iter(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.len).map(move |k| self.ring[(self.head + k) % MAX_QUEUE_DEPTH])
+    }
+}
+
+/// A queue depth outside 1..=[`MAX_QUEUE_DEPTH`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct QueueDepthError(pub usize);
+
+impl core::fmt::Display for QueueDepthError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "queue depth {} must be within 1..={MAX_QUEUE_DEPTH}", self.0)
+    }
+}
+
+impl core::error::Error for QueueDepthError {}
+
 /// Events of one `sample` call.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Transitions {
     /// A trajectory started (its id).
     pub started: Option<u64>,
+    /// The slot of the trajectory that started (its parameters apply now).
+    pub started_slot: Option<usize>,
     /// A trajectory ended normally (its id).
     pub finished: Option<u64>,
     /// A timed trajectory could not start when its time came.
@@ -297,12 +413,14 @@ pub struct Interpolator {
     hold: [f64; MAX_DOF],
     active: Option<Run>,
     blend_from: Option<(Run, f64, f64)>, // (old run, blend start, duration)
-    queued: Option<usize>,
+    queue: SlotQueue,
+    depth: usize,
     timed: Option<(usize, f64)>,
     ramp: Option<Ramp>,
     stop_decel: f64,
     last: Setpoint,
     pending_release: Released,
+    dropped: Dropped,
 }
 
 fn smoothstep(x: f64) -> [f64; 3] {
@@ -312,7 +430,8 @@ fn smoothstep(x: f64) -> [f64; 3] {
 }
 
 impl Interpolator {
-    /// Holding `q0` (driver order) for `limits.len()` joints.
+    /// Holding `q0` (driver order) for `limits.len()` joints, with a queue of
+    /// [`DEFAULT_QUEUE_DEPTH`] (see [`with_queue_depth`](Self::with_queue_depth)).
     pub fn new(q0: &[f64], limits: &[JointLimits], tol: StartTolerances, stop_decel: f64) -> Interpolator {
         let n = q0.len();
         let mut hold = [0.0; MAX_DOF];
@@ -326,7 +445,8 @@ impl Interpolator {
             hold,
             active: None,
             blend_from: None,
-            queued: None,
+            queue: SlotQueue::EMPTY,
+            depth: DEFAULT_QUEUE_DEPTH,
             timed: None,
             ramp: None,
             stop_decel,
@@ -340,7 +460,39 @@ impl Interpolator {
                 s: 0.0,
             },
             pending_release: Released::default(),
+            dropped: Dropped::default(),
         }
+    }
+
+    /// The same with room for `depth` queued moves behind the running one.
+    pub fn with_queue_depth(mut self, depth: usize) -> Result<Interpolator, QueueDepthError> {
+        if !(1..=MAX_QUEUE_DEPTH).contains(&depth) {
+            return Err(QueueDepthError(depth));
+        }
+        self.depth = depth;
+        Ok(self)
+    }
+
+    /// How many moves may wait behind the running one.
+    pub fn queue_depth(&self) -> usize {
+        self.depth
+    }
+
+    /// How many moves wait behind the running one now.
+    pub fn queued(&self) -> usize {
+        self.queue.len
+    }
+
+    /// The most trajectories held at once with this depth (running, blending from, timed,
+    /// queued): the number of slots a caller needs.
+    pub fn max_held(&self) -> usize {
+        self.depth + 3
+    }
+
+    /// The trajectories dropped before their end since the last call (by [`stop`](Self::stop),
+    /// or replaced by a blend in [`offer`](Self::offer)); each is listed once.
+    pub fn take_dropped(&mut self) -> Dropped {
+        core::mem::take(&mut self.dropped)
     }
 
     /// Holds `q` (driver order) from now on: where `activate` found the robot. Only while
@@ -369,7 +521,7 @@ impl Interpolator {
 
     /// Whether a trajectory is running, blending or waiting.
     pub fn busy(&self) -> bool {
-        self.active.is_some() || self.queued.is_some() || self.timed.is_some() || self.ramp.is_some()
+        self.active.is_some() || self.queue.len > 0 || self.timed.is_some() || self.ramp.is_some()
     }
 
     fn check_start(&self, p: &Prepared, q: &[f64; MAX_DOF]) -> Result<(), Rejection> {
@@ -401,8 +553,9 @@ impl Interpolator {
                 Ok(true)
             }
             StartPolicy::AtTime { .. } => {
-                if self.timed.is_some() || self.queued.is_some() {
-                    return Err(Rejection::QueueFull);
+                if self.timed.is_some() || self.queue.len > 0 {
+                    let waiting = self.queue.len + self.timed.is_some() as usize;
+                    return Err(Rejection::QueueFull { waiting, depth: self.depth });
                 }
                 if start_s < now {
                     return Err(Rejection::StartTimePassed);
@@ -420,16 +573,23 @@ impl Interpolator {
                     Ok(true)
                 }
                 Some(run) => {
-                    if self.queued.is_some() || self.timed.is_some() {
-                        return Err(Rejection::QueueFull);
+                    if self.queue.len >= self.depth || self.timed.is_some() {
+                        let waiting = self.queue.len + self.timed.is_some() as usize;
+                        return Err(Rejection::QueueFull { waiting, depth: self.depth });
                     }
-                    let prev = &slots[run.slot];
+                    // Where everything accepted so far leaves the robot: the hold, moved by
+                    // the running trajectory and then by each queued one in turn; the
+                    // velocity is the last one's (joints it does not move are at rest).
                     let mut end = [0.0; MAX_DOF];
                     let mut vend = [0.0; MAX_DOF];
                     end[..self.n].copy_from_slice(&self.hold[..self.n]);
-                    for k in 0..prev.n {
-                        end[prev.map[k]] = prev.q_end[k];
-                        vend[prev.map[k]] = prev.qd_end[k];
+                    for s in core::iter::once(run.slot).chain(self.queue.iter()) {
+                        let prev = &slots[s];
+                        vend = [0.0; MAX_DOF];
+                        for k in 0..prev.n {
+                            end[prev.map[k]] = prev.q_end[k];
+                            vend[prev.map[k]] = prev.qd_end[k];
+                        }
                     }
                     self.check_start(p, &end)?;
                     for k in 0..p.n {
@@ -439,7 +599,7 @@ impl Interpolator {
                             return Err(Rejection::VelocityMismatch { joint: j, error });
                         }
                     }
-                    self.queued = Some(slot);
+                    self.queue.push_back(slot);
                     Ok(false)
                 }
             },
@@ -457,10 +617,13 @@ impl Interpolator {
                 match self.active {
                     Some(old) => {
                         if let Some((older, _, _)) = self.blend_from.take() {
-                            // A blend replacing a blend: the oldest trajectory is dropped, the
-                            // current mixture is frozen into the hold offset of the new blend.
+                            // A blend replacing a blend: the oldest trajectory is dropped (it
+                            // was reported when it was replaced), the current mixture is
+                            // frozen into the hold offset of the new blend.
                             self.release_later(older.slot);
                         }
+                        // Blended out: it will not run to its end.
+                        self.dropped.push(old.slot, true);
                         self.blend_from = Some((old, now, blend_s));
                     }
                     None => {
@@ -468,7 +631,8 @@ impl Interpolator {
                         self.blend_from = Some((Run::new(usize::MAX, now), now, blend_s));
                     }
                 }
-                if let Some(q) = self.queued.take() {
+                while let Some(q) = self.queue.pop_front() {
+                    self.dropped.push(q, false);
                     self.release_later(q);
                 }
                 self.active = Some(new);
@@ -565,6 +729,7 @@ impl Interpolator {
             } else {
                 self.active = Some(Run::new(slot, t_start));
                 tr.started = Some(slots[slot].id);
+                tr.started_slot = Some(slot);
             }
         }
 
@@ -575,9 +740,10 @@ impl Interpolator {
                 self.set_hold_to_end(&slots[slot]);
                 tr.released.push(slot);
                 self.active = None;
-                if let Some(q) = self.queued.take() {
+                if let Some(q) = self.queue.pop_front() {
                     let next = Run::new(q, t0 + slots[slot].timing.duration_s);
                     tr.started = Some(slots[q].id);
+                    tr.started_slot = Some(q);
                     self.active = Some(next);
                 }
             }
@@ -622,8 +788,9 @@ impl Interpolator {
         (sp, tr)
     }
 
-    /// Starts a controlled stop from the last set point; gives back every slot. Each joint
-    /// decelerates at `stop_decel`, or harder if that is needed to stay inside its limits.
+    /// Starts a controlled stop from the last set point; gives back every slot and lists the
+    /// running, queued and timed trajectories in [`take_dropped`](Self::take_dropped). Each
+    /// joint decelerates at `stop_decel`, or harder if that is needed to stay inside its limits.
     pub fn stop(&mut self, now: f64) {
         let n = self.n;
         let cur = self.last;
@@ -636,15 +803,19 @@ impl Interpolator {
             a[j] = self.stop_decel.max(need).min(1e9);
         }
         if let Some(r) = self.active.take() {
+            self.dropped.push(r.slot, true);
             self.release_later(r.slot);
         }
         if let Some((r, _, _)) = self.blend_from.take() {
+            // Already listed when the blend replaced it.
             self.release_later(r.slot);
         }
-        if let Some(q) = self.queued.take() {
+        while let Some(q) = self.queue.pop_front() {
+            self.dropped.push(q, false);
             self.release_later(q);
         }
         if let Some((s, _)) = self.timed.take() {
+            self.dropped.push(s, false);
             self.release_later(s);
         }
         self.ramp = Some(Ramp { q0: cur.q, v0: cur.qd, a, t0: now });

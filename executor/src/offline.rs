@@ -6,12 +6,14 @@
 //! impedance law, supervisor) built from the same [`ExecutorConfig`], the same [`SimDriver`]
 //! with a process patch, stepped one period per cycle exactly like the daemon's virtual clock
 //! (`[sim] speedup`). What the daemon's other threads do is done here in line: a trajectory is
-//! validated and prepared as ingest does, a heartbeat is given every 100 ms of loop time, the
-//! next move is queued when the one before it starts and its parameters are applied then (as
-//! `planner`'s execute sends them), and the finished patch is measured as the patch worker
-//! does ([`crate::patches::measure`]). So a trial here and one across the daemons differ only
-//! in when messages arrive: here a move's parameters take effect the cycle after it starts,
-//! there a few milliseconds of wall time later.
+//! validated and prepared as ingest does, a heartbeat is given every 100 ms of loop time, and
+//! the finished patch is measured as the patch worker does ([`crate::patches::measure`]).
+//! The moves of a trial are offered up front, as `planner`'s execute sends them — as many as
+//! the queue holds (`[start] queue_depth` behind the running one), the rest one by one as
+//! moves start — each with its process parameters attached to its trajectory, so they apply
+//! in the cycle the move starts. A trial here and one across the daemons therefore run the
+//! same sequence on the executor's clock; only when the moves arrive differs, and that does
+//! not matter while each arrives before its predecessor ends.
 //!
 //! Deterministic: the same moves on the same patch seed give the same measurement.
 //!
@@ -30,15 +32,14 @@ use crate::interpolator::Prepared;
 use crate::patches::{Patch, PatchLink, ProcessKind};
 use crate::timing::Wake;
 
-/// One move of a trial: a trajectory and the parameters to apply when it starts.
+/// One move of a trial: a trajectory, with the parameters to apply when it starts attached
+/// ([`Trajectory::attach_params`]; none: the ones in force stay).
 #[derive(Debug, Clone, Copy)]
 pub struct Move<'a> {
     /// What the move is (for errors: "approach", "raster", ...).
     pub name: &'a str,
-    /// The trajectory (its start policy is used as sent).
+    /// The trajectory (its start policy and attached parameters are used as sent).
     pub trajectory: &'a Trajectory,
-    /// Parameters applied when the move starts (`None`: keep the ones in force).
-    pub params_at_start: Option<ProcessParams>,
 }
 
 /// What a trial did.
@@ -91,6 +92,7 @@ pub struct OfflineCell {
     ctrl: Controller,
     sim: SimDriver,
     link: PatchLink,
+    depth: usize,
     inbox: ArrayQueue<Inbound>,
     events: ArrayQueue<Event>,
     returns: ArrayQueue<Box<Prepared>>,
@@ -135,19 +137,22 @@ impl OfflineCell {
             .map_err(|e| OfflineError::Config(e.to_string()))?
             .with_process(SimProcess::new(link.clone(), cfg.process_origin_xy_m()));
         let meas = sim.activate().map_err(|e| OfflineError::Config(e.to_string()))?;
-        let mut ctrl = crate::daemon::controller_for(cfg, cell, q0, sim.info().capabilities);
+        let mut ctrl = crate::daemon::controller_for(cfg, cell, q0, sim.info().capabilities).map_err(OfflineError::Config)?;
         ctrl.hold_at(&meas.q[..meas.n]);
         let max_ctrl = shared::msg::MAX_CTRL;
+        let depth = cfg.start.queue_depth;
+        let buffers = crate::daemon::ingest_buffers(depth);
         Ok(OfflineCell {
             cell: cell.clone(),
             kind,
+            depth,
+            inbox: ArrayQueue::new(crate::daemon::inbox_capacity(depth)),
+            events: ArrayQueue::new(256 + 2 * ctrl.slots()),
+            returns: ArrayQueue::new(buffers),
             ctrl,
             sim,
             link,
-            inbox: ArrayQueue::new(16),
-            events: ArrayQueue::new(256),
-            returns: ArrayQueue::new(16),
-            spare: (0..4).map(|_| Box::new(Prepared::with_capacity(max_ctrl))).collect(),
+            spare: (0..buffers).map(|_| Box::new(Prepared::with_capacity(max_ctrl))).collect(),
             meas,
             period_s: 1.0 / cfg.loop_.rate_hz,
             cycle: 0,
@@ -216,7 +221,8 @@ impl OfflineCell {
     /// Runs `moves` in order on a fresh patch with seed `patch_seed`, then measures it.
     /// Moves must have distinct trajectory ids. The trial starts with the first impedance
     /// parameters of a trial id; free parameters of the same id lift between strokes;
-    /// parameters of trial 0 end it (and so does the end of the sequence).
+    /// parameters of trial 0 end it (and so does the end of the sequence). Parameters travel
+    /// attached to the moves' trajectories.
     pub fn run_trial(&mut self, moves: &[Move<'_>], patch_seed: u64) -> Result<TrialRun, OfflineError> {
         while self.link.fresh.pop().is_some() {}
         while self.link.used.pop().is_some() {}
@@ -224,21 +230,24 @@ impl OfflineCell {
         let _ = self.link.fresh.push((patch_seed, patch));
         let t_start = self.time_s();
         let budget_s: f64 = 30.0 + moves.iter().map(|m| 2.0 * m.trajectory.duration_s).sum::<f64>();
-        let contact_ids: Vec<bool> = moves.iter().map(|m| m.params_at_start.is_some_and(|p| p.is_trial_contact())).collect();
+        let contact_ids: Vec<bool> = moves.iter().map(|m| m.trajectory.params().is_some_and(|p| p.is_trial_contact())).collect();
         if !contact_ids.contains(&true) {
             return Err(OfflineError::NoMeasurement);
         }
         let mut ids = vec![0u64; moves.len()];
-        // The executor's queue holds one: moves 0 and 1 now, k + 1 when k starts.
-        for k in 0..moves.len().min(2) {
-            ids[k] = self.offer(&moves[k])?;
-        }
+        // As many moves as the queue holds behind the first, the rest as moves start: a
+        // move is offered while fewer than `depth` wait (the first starts at once).
+        let (mut offered, mut started) = (0usize, 0usize);
         let (mut force_sum, mut force_n, mut contact_started, mut contact_s) = (0.0, 0usize, None::<f64>, 0.0);
         let mut first_contact_id = 0;
         let mut active: Option<usize> = None;
         let mut finished_last = false;
         let beat_every = (0.1 / self.period_s).round().max(1.0) as u64;
         while !finished_last {
+            while offered < moves.len() && offered < started.max(1) + self.depth {
+                ids[offered] = self.offer(&moves[offered])?;
+                offered += 1;
+            }
             if self.cycle.is_multiple_of(beat_every) {
                 let _ = self.inbox.push(Inbound::Heartbeat);
             }
@@ -253,15 +262,7 @@ impl OfflineCell {
                     Event::Fault(f) => return Err(OfflineError::Fault(format!("{f:?}"))),
                     Event::Started(id) => {
                         let Some(k) = which(id) else { continue };
-                        if let Some(p) = moves[k].params_at_start {
-                            p.validate().map_err(|e| OfflineError::Rejected(moves[k].name.to_string(), e.to_string()))?;
-                            self.inbox
-                                .push(Inbound::Params(p))
-                                .map_err(|_| OfflineError::Rejected(moves[k].name.to_string(), "inbox full".into()))?;
-                        }
-                        if k >= 1 && k + 1 < moves.len() {
-                            ids[k + 1] = self.offer(&moves[k + 1])?;
-                        }
+                        started += 1;
                         if contact_ids[k] {
                             contact_started = Some(self.time_s());
                             if first_contact_id == 0 {

@@ -14,7 +14,7 @@ use shared::config::Cell;
 use shared::ipc::{self, service};
 use shared::msg::{ExecutorEvent, Feedback, Header, Mode, RobotState, event_code, event_kind, flags};
 
-use crate::controller::{Event, Sample};
+use crate::controller::{Cancel, Event, Sample};
 use crate::interpolator::{Motion, Rejection};
 use crate::safety::{Fault, Notice};
 
@@ -100,7 +100,11 @@ struct TrialStats {
 fn event_line(ev: &ExecutorEvent, names: &[String]) -> String {
     let id = ev.header.trajectory_id;
     match ev.kind {
-        event_kind::ACCEPTED | event_kind::STARTED | event_kind::FINISHED => format!("trajectory {id:#x} {}", ev.kind_name()),
+        event_kind::ACCEPTED => {
+            format!("trajectory {id:#x} accepted ({:.0} waiting, queue depth {:.0})", ev.value, ev.limit)
+        }
+        event_kind::STARTED | event_kind::FINISHED => format!("trajectory {id:#x} {}", ev.kind_name()),
+        event_kind::CANCELLED => format!("trajectory {id:#x} cancelled, {}", ev.describe(names)),
         event_kind::REJECTED => format!("trajectory {id:#x} rejected: {}", ev.describe(names)),
         event_kind::FAULT if ev.code == event_code::STOP_REQUESTED => format!("stopping: {}", ev.describe(names)),
         event_kind::FAULT => format!("fault, stopping: {}", ev.describe(names)),
@@ -108,18 +112,30 @@ fn event_line(ev: &ExecutorEvent, names: &[String]) -> String {
     }
 }
 
+/// A fault's reason code and detail (joint, value).
+fn fault_code(f: &Fault) -> (u32, u32, f64) {
+    match *f {
+        Fault::Driver(_) => (event_code::DRIVER, u32::MAX, 0.0),
+        Fault::PathDeviation { joint, error } => (event_code::PATH_DEVIATION, joint as u32, error),
+        Fault::GoalMissed { joint, error } => (event_code::GOAL_MISSED, joint as u32, error),
+        Fault::ForceLimit { force_n } => (event_code::FORCE_LIMIT, u32::MAX, force_n),
+        Fault::Overruns { missed } => (event_code::OVERRUNS, u32::MAX, missed as f64),
+        Fault::StalePlanner => (event_code::STALE_PLANNER, u32::MAX, 0.0),
+    }
+}
+
 fn event_message(e: &Event) -> ExecutorEvent {
     let mut h = Header::new(0, crate::rt::now_ns());
     let (kind, code, joint, value, limit) = match *e {
-        Event::Accepted(id) => {
+        Event::Accepted { id, waiting, depth } => {
             h.trajectory_id = id;
-            (event_kind::ACCEPTED, event_code::NONE, u32::MAX, 0.0, 0.0)
+            (event_kind::ACCEPTED, event_code::NONE, u32::MAX, waiting as f64, depth as f64)
         }
         Event::Rejected(id, r) => {
             h.trajectory_id = id;
             let (c, j, v, l) = match r {
                 Rejection::Busy => (event_code::BUSY, u32::MAX, 0.0, 0.0),
-                Rejection::QueueFull => (event_code::QUEUE_FULL, u32::MAX, 0.0, 0.0),
+                Rejection::QueueFull { waiting, depth } => (event_code::QUEUE_FULL, u32::MAX, waiting as f64, depth as f64),
                 Rejection::StartMismatch { joint, error, tolerance } => {
                     (event_code::START_MISMATCH, joint as u32, error, tolerance)
                 }
@@ -138,19 +154,22 @@ fn event_message(e: &Event) -> ExecutorEvent {
             h.trajectory_id = id;
             (event_kind::FINISHED, event_code::NONE, u32::MAX, 0.0, 0.0)
         }
-        Event::ParamsApplied(trial) => {
+        Event::ParamsApplied { trial, trajectory } => {
             h.trial_id = trial;
+            h.trajectory_id = trajectory;
             (event_kind::PARAMS_APPLIED, event_code::NONE, u32::MAX, 0.0, 0.0)
         }
-        Event::Fault(f) => {
-            let (c, j, v) = match f {
-                Fault::Driver(_) => (event_code::DRIVER, u32::MAX, 0.0),
-                Fault::PathDeviation { joint, error } => (event_code::PATH_DEVIATION, joint as u32, error),
-                Fault::GoalMissed { joint, error } => (event_code::GOAL_MISSED, joint as u32, error),
-                Fault::ForceLimit { force_n } => (event_code::FORCE_LIMIT, u32::MAX, force_n),
-                Fault::Overruns { missed } => (event_code::OVERRUNS, u32::MAX, missed as f64),
-                Fault::StalePlanner => (event_code::STALE_PLANNER, u32::MAX, 0.0),
+        Event::Cancelled { id, started, why } => {
+            h.trajectory_id = id;
+            let (c, j, _) = match why {
+                Cancel::Stop => (event_code::STOP_REQUESTED, u32::MAX, 0.0),
+                Cancel::Fault(f) => fault_code(&f),
+                Cancel::Replaced => (event_code::REPLACED, u32::MAX, 0.0),
             };
+            (event_kind::CANCELLED, c, j, if started { 1.0 } else { 0.0 }, 0.0)
+        }
+        Event::Fault(f) => {
+            let (c, j, v) = fault_code(&f);
             (event_kind::FAULT, c, j, v, 0.0)
         }
         Event::StopRequested => (event_kind::FAULT, event_code::STOP_REQUESTED, u32::MAX, 0.0, 0.0),
@@ -311,8 +330,22 @@ pub fn run(
                     let t = last.map_or(0.0, |l| l.t);
                     trial = Some(TrialStats { id, trial: last.map_or(0, |l| l.trial_id), t_start: t, ..TrialStats::default() });
                 }
+                // Parameters that came with the move: its trial (the sample that would show
+                // them may not have been drained yet).
+                Event::ParamsApplied { trial: t, trajectory } if trajectory != 0 => {
+                    if let Some(st) = trial.as_mut().filter(|st| st.id == trajectory) {
+                        st.trial = t;
+                    }
+                }
                 Event::Finished(id) | Event::Rejected(id, _) if trial.is_some_and(|t| t.id == id) => {
                     if let Some(st) = trial.take() {
+                        publish_feedback(&fb_pub, &st, last.as_ref(), report.overruns, &report);
+                    }
+                }
+                // Stopped while running (a fault's feedback went out with the fault).
+                Event::Cancelled { id, started: true, .. } if trial.is_some_and(|t| t.id == id) => {
+                    if let Some(mut st) = trial.take() {
+                        st.flags |= flags::ABORTED;
                         publish_feedback(&fb_pub, &st, last.as_ref(), report.overruns, &report);
                     }
                 }
@@ -392,4 +425,38 @@ fn publish_feedback(p: &ipc::Pub<Feedback>, st: &TrialStats, last: Option<&Sampl
     fb.cycle_p50_s = report.compute.value_at_quantile(0.5) as f64 * 1e-9;
     fb.cycle_p99_s = report.compute.value_at_quantile(0.99) as f64 * 1e-9;
     let _ = p.send_copy(fb);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn queue_events_reach_the_wire_with_their_numbers_and_words() {
+        let names: Vec<String> = vec!["a".into(), "b".into()];
+        let m = event_message(&Event::Accepted { id: 5, waiting: 3, depth: 16 });
+        assert_eq!((m.kind, m.header.trajectory_id, m.value, m.limit), (event_kind::ACCEPTED, 5, 3.0, 16.0));
+        m.validate().unwrap();
+        let m = event_message(&Event::Rejected(6, Rejection::QueueFull { waiting: 16, depth: 16 }));
+        assert_eq!((m.kind, m.code, m.value, m.limit), (event_kind::REJECTED, event_code::QUEUE_FULL, 16.0, 16.0));
+        assert_eq!(
+            event_line(&m, &names),
+            "trajectory 0x6 rejected: the queue is full: 16 trajectories wait behind the running one ([start] queue_depth = 16)"
+        );
+        let m = event_message(&Event::Cancelled { id: 7, started: false, why: Cancel::Stop });
+        assert_eq!((m.kind, m.code, m.value), (event_kind::CANCELLED, event_code::STOP_REQUESTED, 0.0));
+        m.validate().unwrap();
+        assert_eq!(event_line(&m, &names), "trajectory 0x7 cancelled, dropped before it started: a stop was requested");
+        let f = Fault::GoalMissed { joint: 1, error: 0.0122 };
+        let m = event_message(&Event::Cancelled { id: 8, started: true, why: Cancel::Fault(f) });
+        assert_eq!((m.code, m.joint, m.value), (event_code::GOAL_MISSED, 1, 1.0));
+        assert_eq!(
+            event_line(&m, &names),
+            "trajectory 0x8 cancelled, ended while running: a missed-goal fault stopped the motion"
+        );
+        let m = event_message(&Event::Cancelled { id: 9, started: false, why: Cancel::Replaced });
+        assert_eq!(m.code, event_code::REPLACED);
+        let m = event_message(&Event::ParamsApplied { trial: 1041, trajectory: 10 });
+        assert_eq!((m.kind, m.header.trial_id, m.header.trajectory_id), (event_kind::PARAMS_APPLIED, 1041, 10));
+    }
 }

@@ -263,3 +263,131 @@ fn installed_limit_check_is_exact_and_agrees_with_the_planners_timing() {
         );
     }
 }
+
+#[test]
+fn a_deep_queue_chains_its_moves_and_checks_each_against_the_one_before() {
+    // Four pieces along a line, each from rest to rest in position order, timed linearly:
+    // the set point must be continuous in position and velocity across all switches.
+    let pts = [[0.0, 0.0], [0.4, 0.2], [0.8, 0.4], [1.2, 0.6], [1.6, 0.8]];
+    let mut slots: Vec<Prepared> = (0..4)
+        .map(|k| {
+            let start = if k == 0 { StartPolicy::Now } else { StartPolicy::Queued };
+            prepared(1 + k as u64, pts[k], pts[k + 1], 1.0, TimeProfile::Linear, start)
+        })
+        .collect();
+    // Continues the running move, not the last queued one: refused once others are queued.
+    slots.push(prepared(9, [0.4, 0.2], [0.8, 0.4], 1.0, TimeProfile::Linear, StartPolicy::Queued));
+    // Continues the last queued one, but a full queue.
+    slots.push(prepared(10, [1.6, 0.8], [1.2, 0.6], 1.0, TimeProfile::Linear, StartPolicy::Queued));
+    let mut it = interp([0.0, 0.0]).with_queue_depth(3).unwrap();
+    assert_eq!(it.queue_depth(), 3);
+    assert_eq!(it.max_held(), 6);
+    assert_eq!(it.offer(0, &slots, 0.0, 0.0), Ok(true));
+    assert_eq!(it.offer(1, &slots, 0.0, 0.0), Ok(false));
+    assert!(
+        matches!(it.offer(4, &slots, 0.0, 0.0), Err(Rejection::StartMismatch { joint: 0, .. })),
+        "checked against move 2's end"
+    );
+    assert_eq!(it.offer(2, &slots, 0.0, 0.0), Ok(false));
+    assert_eq!(it.offer(3, &slots, 0.0, 0.0), Ok(false));
+    assert_eq!(it.queued(), 3);
+    assert_eq!(it.offer(5, &slots, 0.0, 0.0), Err(Rejection::QueueFull { waiting: 3, depth: 3 }));
+    let mut starts = vec![];
+    let (mut q, mut worst) = (vec![], 0.0f64);
+    for k in 1..=4100 {
+        let t = k as f64 * DT;
+        let (sp, tr) = it.sample(t, &slots);
+        if let Some(id) = tr.started {
+            starts.push((id, k, tr.started_slot));
+        }
+        if k % 1000 == 0 && k <= 4000 {
+            // On the chain t0_k = t0_{k-1} + T: exactly at the joints at t = 1, 2, 3, 4 s.
+            assert!((sp.q[0] - pts[k / 1000][0]).abs() < 1e-9, "t = {t}: {}", sp.q[0]);
+        }
+        if t < 3.99 {
+            q.push(sp.q[0]);
+        }
+    }
+    for w in q.windows(3) {
+        worst = worst.max((w[2] - 2.0 * w[1] + w[0]).abs());
+    }
+    // Each starts in the cycle its predecessor ends (t = 1, 2, 3 s; ±1 cycle of rounding).
+    assert_eq!(starts.iter().map(|s| s.0).collect::<Vec<_>>(), vec![2, 3, 4]);
+    for (i, &(_, k, slot)) in starts.iter().enumerate() {
+        assert!((k as i64 - 1000 * (i as i64 + 1)).abs() <= 1, "{starts:?}");
+        assert_eq!(slot, Some(i + 1));
+    }
+    // A jump in position or velocity at a switch would show as a large second difference;
+    // the pieces' own acceleration gives ~1e-6 per cycle².
+    assert!(worst < 1e-5, "second difference {worst}");
+    assert!((it.last().q[0] - 1.6).abs() < 1e-12 && !it.busy());
+}
+
+#[test]
+fn a_stop_and_a_blend_list_what_they_drop_once() {
+    let slots = vec![
+        prepared(1, [0.0, 0.0], [0.4, 0.2], 1.0, TimeProfile::Linear, StartPolicy::Now),
+        prepared(2, [0.4, 0.2], [0.8, 0.4], 1.0, TimeProfile::Linear, StartPolicy::Queued),
+        prepared(3, [0.8, 0.4], [1.2, 0.6], 1.0, TimeProfile::Linear, StartPolicy::Queued),
+        // From near where move 1 is at 0.5 s.
+        prepared(4, [0.2, 0.1], [0.0, 0.5], 2.0, TimeProfile::Quintic, StartPolicy::Blend { blend_s: 0.5 }),
+    ];
+    let mut it = interp([0.0, 0.0]);
+    for s in 0..3 {
+        it.offer(s, &slots, 0.0, 0.0).unwrap();
+    }
+    it.sample(0.5, &slots);
+    assert!(it.take_dropped().as_slice().is_empty());
+    // The blend replaces the running move (blended out: started) and empties the queue.
+    assert_eq!(it.offer(3, &slots, 0.5, 0.0), Ok(true));
+    assert_eq!(it.take_dropped().as_slice(), &[(0, true), (1, false), (2, false)]);
+    assert!(it.take_dropped().as_slice().is_empty(), "listed once");
+    assert_eq!(it.queued(), 0);
+    let (_, tr) = it.sample(0.6, &slots);
+    assert_eq!(tr.released.as_slice(), &[1, 2]);
+    // A stop during the blend lists the blend's target; the blended-out move was listed.
+    it.stop(0.7);
+    assert_eq!(it.take_dropped().as_slice(), &[(3, true)]);
+    let mut released: Vec<usize> = vec![];
+    for k in 0..3000 {
+        let (_, tr) = it.sample(0.7 + k as f64 * DT, &slots);
+        released.extend_from_slice(tr.released.as_slice());
+    }
+    released.sort();
+    assert_eq!(released, vec![0, 3]);
+    // A timed start waits alone.
+    let timed = vec![
+        prepared(5, [0.0, 0.0], [0.4, 0.2], 1.0, TimeProfile::Linear, StartPolicy::Now),
+        prepared(6, [0.4, 0.2], [0.8, 0.4], 1.0, TimeProfile::Linear, StartPolicy::Queued),
+        prepared(7, [0.0, 0.0], [0.4, 0.2], 1.0, TimeProfile::Linear, StartPolicy::AtTime { time_ns: 0 }),
+    ];
+    let mut it = interp([0.0, 0.0]);
+    it.offer(0, &timed, 0.0, 0.0).unwrap();
+    it.offer(1, &timed, 0.0, 0.0).unwrap();
+    assert_eq!(it.offer(2, &timed, 0.0, 5.0), Err(Rejection::QueueFull { waiting: 1, depth: 16 }));
+}
+
+#[test]
+fn queue_depth_is_bounded_by_the_fixed_capacity() {
+    use executor::interpolator::{MAX_QUEUE_DEPTH, QueueDepthError};
+    assert_eq!(interp([0.0; 2]).with_queue_depth(0).unwrap_err(), QueueDepthError(0));
+    let e = interp([0.0; 2]).with_queue_depth(MAX_QUEUE_DEPTH + 1).unwrap_err();
+    assert_eq!(e.to_string(), format!("queue depth {} must be within 1..={MAX_QUEUE_DEPTH}", MAX_QUEUE_DEPTH + 1));
+    // The deepest queue holds exactly its depth.
+    let n = MAX_QUEUE_DEPTH + 2;
+    let slots: Vec<Prepared> = (0..n)
+        .map(|k| {
+            let (a, b) = if k.is_multiple_of(2) { ([0.0, 0.0], [0.1, 0.0]) } else { ([0.1, 0.0], [0.0, 0.0]) };
+            prepared(k as u64 + 1, a, b, 0.5, TimeProfile::Quintic, if k == 0 { StartPolicy::Now } else { StartPolicy::Queued })
+        })
+        .collect();
+    let mut it = interp([0.0; 2]).with_queue_depth(MAX_QUEUE_DEPTH).unwrap();
+    for k in 0..n - 1 {
+        it.offer(k, &slots, 0.0, 0.0).unwrap();
+    }
+    assert_eq!(it.offer(n - 1, &slots, 0.0, 0.0), Err(Rejection::QueueFull { waiting: MAX_QUEUE_DEPTH, depth: MAX_QUEUE_DEPTH }));
+    it.stop(0.0);
+    assert_eq!(it.take_dropped().as_slice().len(), MAX_QUEUE_DEPTH + 1);
+    let (_, tr) = it.sample(0.001, &slots);
+    assert_eq!(tr.released.as_slice().len(), MAX_QUEUE_DEPTH + 1);
+}

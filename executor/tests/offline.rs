@@ -31,9 +31,10 @@ fn trial(force: f64, seed: u64) -> Result<executor::offline::TrialRun, OfflineEr
     let c = cell();
     let (s, ys) = stroke(&c, -0.03, 0.03, 0.0, &c.home);
     let q0 = ys[..c.ensemble.dof()].to_vec();
-    let msg = message(&c, &s, &ys, 4.0, 11, StartPolicy::Now);
+    let mut msg = message(&c, &s, &ys, 4.0, 11, StartPolicy::Now);
+    msg.attach_params(Some(&contact(force)));
     let mut cell = OfflineCell::at(&c, &sanding_cfg(), &q0)?;
-    cell.run_trial(&[Move { name: "stroke", trajectory: &msg, params_at_start: Some(contact(force)) }], seed)
+    cell.run_trial(&[Move { name: "stroke", trajectory: &msg }], seed)
 }
 
 #[test]
@@ -73,10 +74,23 @@ fn bad_setups_and_moves_are_errors() {
     assert!(e.to_string().contains("joint positions"), "{e}");
     // A stroke that does not start where the robot is: rejected, named.
     let (s, ys) = stroke(&c, -0.03, 0.03, 0.0, &c.home);
-    let msg = message(&c, &s, &ys, 4.0, 12, StartPolicy::Now);
+    let mut msg = message(&c, &s, &ys, 4.0, 12, StartPolicy::Now);
+    msg.attach_params(Some(&contact(1.0)));
     let mut cell = OfflineCell::new(&c, &sanding_cfg()).unwrap();
-    let e = cell.run_trial(&[Move { name: "stroke", trajectory: &msg, params_at_start: Some(contact(1.0)) }], 1).unwrap_err();
+    let e = cell.run_trial(&[Move { name: "stroke", trajectory: &msg }], 1).unwrap_err();
     assert!(matches!(&e, OfflineError::Rejected(m, r) if m == "stroke" && r.contains("StartMismatch")), "{e}");
+    // Parameters that would be refused as a message are refused on a move, named.
+    let mut bad = contact(1.0);
+    bad.stiffness[2] = 0.0;
+    msg.attach_params(Some(&bad));
+    let e = cell.run_trial(&[Move { name: "stroke", trajectory: &msg }], 1).unwrap_err();
+    assert!(
+        matches!(&e, OfflineError::Rejected(m, r) if m == "stroke" && r.contains("params: ProcessParams.stiffness[2] = 0")),
+        "{e}"
+    );
+    // No move carries trial parameters: nothing to measure.
+    msg.attach_params(None);
+    assert_eq!(cell.run_trial(&[Move { name: "stroke", trajectory: &msg }], 1).unwrap_err(), OfflineError::NoMeasurement);
 }
 
 #[test]
@@ -112,4 +126,43 @@ fn a_trial_lasts_through_lifts_and_ends_with_another_trials_parameters() {
     sim.process_params(0.0, &next);
     assert_eq!(sim.process().unwrap().trial(), Some(4));
     assert_eq!(link.used.pop().map(|d| d.trial_id), Some(3));
+}
+
+#[test]
+fn a_trial_longer_than_the_queue_runs_the_same_whatever_the_depth() {
+    // Five strokes, forward and back, each carrying the contact parameters: offered up front
+    // into a queue of 16, or one at a time into a queue of 1 (the rest as moves start). The
+    // executor's clock decides when each starts, so both are the same trial to the bit.
+    let c = cell();
+    let n = c.ensemble.dof();
+    let (s, ys) = stroke(&c, -0.03, 0.03, 0.0, &c.home);
+    let back: Vec<f64> = ys.chunks(n).rev().flatten().copied().collect();
+    let q0 = ys[..n].to_vec();
+    let msgs: Vec<_> = (0..5)
+        .map(|k| {
+            let start = if k == 0 { StartPolicy::Now } else { StartPolicy::Queued };
+            let mut m = message(&c, &s, if k % 2 == 0 { &ys } else { &back }, 1.0, 20 + k as u64, start);
+            m.attach_params(Some(&contact(4.0)));
+            m
+        })
+        .collect();
+    let moves: Vec<Move<'_>> = msgs.iter().map(|m| Move { name: "stroke", trajectory: m }).collect();
+    let run = |depth: usize| {
+        let mut cfg = sanding_cfg();
+        cfg.start.queue_depth = depth;
+        OfflineCell::at(&c, &cfg, &q0).unwrap().run_trial(&moves, 9).unwrap()
+    };
+    let (deep, shallow) = (run(16), run(1));
+    assert_eq!(deep.measurement.ra_after_m.to_bits(), shallow.measurement.ra_after_m.to_bits());
+    assert_eq!(deep.measurement.peak_temperature_c.to_bits(), shallow.measurement.peak_temperature_c.to_bits());
+    assert_eq!(deep.force_mean_n.to_bits(), shallow.force_mean_n.to_bits());
+    assert_eq!(deep.loop_time_s, shallow.loop_time_s);
+    // Five seconds of contact moves, back to back (the first starts at once).
+    assert!((deep.contact_move_s - 5.0).abs() < 0.01, "{}", deep.contact_move_s);
+    assert!((deep.loop_time_s - 5.0).abs() < 0.01, "{}", deep.loop_time_s);
+    // A queue deeper than the executor can hold is a configuration error, named.
+    let mut cfg = sanding_cfg();
+    cfg.start.queue_depth = 65;
+    let e = OfflineCell::at(&c, &cfg, &q0).unwrap_err();
+    assert!(e.to_string().contains("start.queue_depth = 65"), "{e}");
 }

@@ -2,10 +2,13 @@
 //! retreat, with heartbeats, progress, validation of everything received, and recovery when
 //! the executor goes away and comes back.
 //!
-//! The sequence: read the robot's state; send free-motion parameters and a joint-space
-//! approach (start policy *now*) from where the robot is to the raster's first point; queue the
-//! raster; when the raster starts, switch to the job's contact parameters and queue a retreat
-//! (30 mm back along the part normal); when the retreat starts, switch back to free motion.
+//! The sequence: read the robot's state; send a joint-space approach (start policy *now*, with
+//! free-motion parameters attached) from where the robot is to the raster's first point, then
+//! the descent, the raster with the job's contact parameters attached and a retreat (30 mm
+//! back along the part normal) with free-motion parameters, all queued. Each move carries its
+//! parameters, which the executor applies in the cycle the move starts, and all moves are sent
+//! up front — as many as the executor's queue holds (its depth comes with the approach's
+//! ACCEPTED event), the rest as moves start — so nothing depends on when the planner runs.
 //! The executor's feedback for the raster becomes the report. If the executor stops
 //! answering (killed), the planner says so, waits for one to come back, and starts over from
 //! where that one's robot is.
@@ -207,14 +210,15 @@ pub fn connecting_moves(job: &Job, raster: &TrajectoryFile) -> Result<Connecting
     Ok(Connecting { q_above_start, q_above_end, descend, retreat })
 }
 
-/// One move after the approach, with the parameters to send when it starts.
+/// One move after the approach, with the parameters that travel with it (applied when it
+/// starts).
 #[derive(Debug, Clone)]
 pub struct Step {
     /// What it is ("descent", "raster", "pass 3", ...).
     pub name: String,
     /// The move.
     pub trajectory: TrajectoryFile,
-    /// Parameters sent when it starts (`None`: keep the ones in force).
+    /// Parameters applied when it starts (`None`: keep the ones in force).
     pub params: Option<ProcessParams>,
 }
 
@@ -338,18 +342,22 @@ pub fn execute_steps(
         let q_now: Vec<f64> = st.q[..e.dof()].to_vec();
         let approach = joint_move(&q_now, q_start, &vmax, &names)?;
         report.approach_s = approach.duration_s + steps.first().map_or(0.0, |s| s.trajectory.duration_s);
-        // The sequence; each waits in the executor's queue until the one before it ends. The
-        // queue holds one, so move k + 1 is sent when move k starts (leaves the queue); a
-        // move's parameters are sent when it starts.
+        // The sequence; each waits in the executor's queue until the one before it ends and
+        // carries the parameters that apply when it starts (the executor's clock, not ours).
+        // The approach goes first; its ACCEPTED event gives the queue depth, and then the
+        // rest go as long as fewer than `depth` wait and at most the service's buffer is
+        // unacknowledged (a full buffer would block the send).
         let free = ProcessParams::free();
-        let mut moves: Vec<(&str, &TrajectoryFile, StartPolicy, Option<ProcessParams>)> =
-            vec![("approach", &approach, StartPolicy::Now, None)];
-        moves.extend(steps.iter().map(|s| (s.name.as_str(), &s.trajectory, StartPolicy::Queued, s.params)));
-        link.send_params(free).map_err(ExecError::Rejected)?;
+        let mut moves: Vec<(&str, TrajectoryFile, StartPolicy)> =
+            vec![("approach", approach.clone().with_params(Some(&free)), StartPolicy::Now)];
+        moves.extend(
+            steps.iter().map(|s| (s.name.as_str(), s.trajectory.clone().with_params(s.params.as_ref()), StartPolicy::Queued)),
+        );
+        let window = shared::ipc::service::TRAJECTORY.1.buffer;
+        let (mut depth, mut sent, mut acked, mut started) = (0usize, 0usize, 0usize, 0usize);
         let mut ids = vec![0u64; moves.len()];
-        for k in 0..moves.len().min(2) {
-            ids[k] = link.send_trajectory(moves[k].1, moves[k].2).map_err(ExecError::Rejected)?;
-        }
+        ids[0] = link.send_trajectory(&moves[0].1, moves[0].2).map_err(ExecError::Rejected)?;
+        sent += 1;
         say(&format!(
             "approach {:.1} s, then {} moves, {:.1} s",
             approach.duration_s,
@@ -404,20 +412,24 @@ pub fn execute_steps(
                 handle_event(ev, &names)?;
                 let Some(k) = ids.iter().position(|&i| i != 0 && i == ev.header.trajectory_id) else { continue };
                 match ev.kind {
+                    event_kind::ACCEPTED => {
+                        acked += 1;
+                        depth = ev.limit as usize;
+                    }
                     event_kind::STARTED => {
-                        if let Some(p) = moves[k].3 {
-                            link.send_params(p).map_err(ExecError::Rejected)?;
-                        }
-                        // Move k left the queue: the next may wait there now.
-                        if k >= 1 && k + 1 < moves.len() {
-                            ids[k + 1] = link.send_trajectory(moves[k + 1].1, moves[k + 1].2).map_err(ExecError::Rejected)?;
-                        }
+                        started += 1;
                         say(&format!("{} started", moves[k].0));
                         last_started |= k == moves.len() - 1;
                     }
                     event_kind::FINISHED if k == moves.len() - 1 => done_at = Some(Instant::now()),
                     _ => {}
                 }
+            }
+            // Room in the queue (fewer than `depth` waiting behind the running move) and in
+            // the service's buffer: send the next moves.
+            while sent < moves.len() && depth > 0 && sent - acked < window && sent < started.max(1) + depth {
+                ids[sent] = link.send_trajectory(&moves[sent].1, moves[sent].2).map_err(ExecError::Rejected)?;
+                sent += 1;
             }
             for fb in r.feedback {
                 if fb.flags & shared::msg::flags::MEASUREMENT != 0 {

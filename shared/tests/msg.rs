@@ -3,8 +3,9 @@
 
 use shared::kinematics::JointLimits;
 use shared::msg::{
-    CapacityError, Feedback, FeedbackError, Header, LimitKind, MAX_CTRL, ParamsError, ProcessParams, RobotState, StartPolicy,
-    StateError, Trajectory, TrajectoryError, TrajectoryFile, flags,
+    CapacityError, ExecutorEvent, Feedback, FeedbackError, Header, LimitKind, MAX_CTRL, ParamsError, ParamsMode, ProcessParams,
+    ProcessParamsFile, RobotState, StartPolicy, StateError, Trajectory, TrajectoryError, TrajectoryFile, event_code, event_kind,
+    flags, params_mode,
 };
 use shared::spline::{BSpline, TimeProfile, TimeScaling, min_duration};
 
@@ -225,4 +226,143 @@ fn type_names_carry_the_format_version() {
     // Sizes are what the capacity docs promise (no hidden growth).
     assert!(std::mem::size_of::<Trajectory>() < 100 * 1024);
     assert_eq!(std::mem::size_of::<Header>(), 40);
+}
+
+/// Contact parameters of trial 1041 with every field set apart from the defaults.
+fn trial_params() -> ProcessParams {
+    let mut p =
+        ProcessParams { mode: params_mode::IMPEDANCE, normal_force_n: 1.83, tool_rpm: 6000.0, ..ProcessParams::default() };
+    p.stiffness = [800.0, 810.0, 400.0, 50.0, 51.0, 52.0];
+    p.damping = [80.0, 81.0, 40.0, 5.0, 5.1, 5.2];
+    p.osc_freq_hz = [2.0, 0.5];
+    p.osc_amp_n = [0.3, 0.1];
+    p.tool_speed_mps = 0.0125;
+    p.header.trial_id = 1041;
+    p
+}
+
+#[test]
+fn parameters_travel_with_a_trajectory_and_are_validated_as_a_message() {
+    let mut t = filled(7, 20);
+    assert_eq!((t.has_params, t.params()), (0, None));
+    let p = trial_params();
+    t.attach_params(Some(&p));
+    t.validate().unwrap();
+    assert_eq!(t.params(), Some(&p));
+    // Every defect of the embedded parameters is the one a ProcessParams message reports.
+    let mut bad = p;
+    bad.stiffness[2] = 0.0;
+    t.attach_params(Some(&bad));
+    assert_eq!(t.validate(), Err(TrajectoryError::Params(bad.validate().unwrap_err())));
+    assert!(
+        t.validate().unwrap_err().to_string().contains("trajectory params: ProcessParams.stiffness[2] = 0"),
+        "{}",
+        t.validate().unwrap_err()
+    );
+    bad = p;
+    bad.mode = 4;
+    t.attach_params(Some(&bad));
+    assert_eq!(t.validate(), Err(TrajectoryError::Params(ParamsError::Mode(4))));
+    t.attach_params(Some(&p));
+    t.params.header.format_version = 2;
+    assert_eq!(t.validate(), Err(TrajectoryError::Params(ParamsError::Version(2))));
+    t.attach_params(Some(&p));
+    t.has_params = 2;
+    assert_eq!(t.validate(), Err(TrajectoryError::HasParams(2)));
+    // Without the flag the content is not read (an empty message carries zeros).
+    t.attach_params(None);
+    assert_eq!(t.params, ProcessParams::ZERO);
+    t.validate().unwrap();
+    // A fill is a new move: it carries no parameters until given its own.
+    t.attach_params(Some(&p));
+    let sp = spline(7, 20);
+    let nm = names(7);
+    let refs: Vec<&str> = nm.iter().map(|s| s.as_str()).collect();
+    t.fill(&sp, &refs, TimeScaling::new(TimeProfile::Linear, 1.0).unwrap(), StartPolicy::Queued).unwrap();
+    assert_eq!(t.params(), None);
+}
+
+#[test]
+fn trajectory_files_carry_parameters_and_old_files_still_load() {
+    let sp = spline(3, 10);
+    let p = trial_params();
+    let file =
+        TrajectoryFile::from_spline(&sp, &names(3), TimeScaling::new(TimeProfile::Quintic, 2.0).unwrap(), StartPolicy::Queued)
+            .with_params(Some(&p));
+    let text = serde_json::to_string(&file).unwrap();
+    assert!(text.contains(r#""mode":"impedance""#) && text.contains(r#""trial_id":1041"#), "{text}");
+    let back = TrajectoryFile::from_json(&text).unwrap();
+    assert_eq!(back, file);
+    let mut msg = Trajectory::boxed();
+    back.to_wire(&mut msg).unwrap();
+    msg.validate().unwrap();
+    assert_eq!(msg.params(), Some(&p), "file → wire keeps every field");
+    assert_eq!(ProcessParamsFile::from(&p).to_params().unwrap(), p);
+    // to_wire_as (another start policy) attaches them too; a file without them removes them.
+    back.to_wire_as(&mut msg, StartPolicy::Now).unwrap();
+    assert_eq!(msg.params(), Some(&p));
+    file.clone().with_params(None).to_wire(&mut msg).unwrap();
+    assert_eq!(msg.params(), None);
+    // A file written before parameters travelled with moves: no "params", none attached.
+    let old = r#"{"duration_s": 1, "timing": {"profile": "linear"}, "start": "queued",
+                  "joints": [{"name": "j", "degree": 1, "knots": [0, 0, 1, 1], "control_points": [0, 0.1]}]}"#;
+    let f = TrajectoryFile::from_json(old).unwrap();
+    assert_eq!(f.params, None);
+    f.to_wire(&mut msg).unwrap();
+    assert_eq!(msg.params(), None);
+    // Omitted fields take the defaults; "mode" is required; bad values are named.
+    let json = |params: &str| old.replace(r#""start": "queued","#, &format!(r#""start": "queued", "params": {params},"#));
+    let f = TrajectoryFile::from_json(&json(r#"{"mode": "free", "trial_id": 3}"#)).unwrap();
+    let got = f.wire_params().unwrap().unwrap();
+    assert_eq!(
+        got,
+        ProcessParams {
+            mode: params_mode::FREE,
+            header: Header { trial_id: 3, ..Header::new(0, 0) },
+            ..ProcessParams::default()
+        }
+    );
+    assert_eq!(f.params.as_ref().unwrap().mode, ParamsMode::Free);
+    let e = TrajectoryFile::from_json(&json(r#"{"trial_id": 3}"#)).unwrap_err();
+    assert!(e.to_string().contains("missing field `mode`"), "{e}");
+    let e = TrajectoryFile::from_json(&json(r#"{"mode": "press"}"#)).unwrap_err();
+    assert!(e.to_string().contains("unknown variant `press`"), "{e}");
+    let e = TrajectoryFile::from_json(&json(r#"{"mode": "free", "force": 3}"#)).unwrap_err();
+    assert!(e.to_string().contains("unknown field `force`"), "{e}");
+    let f = TrajectoryFile::from_json(&json(r#"{"mode": "impedance", "normal_force_n": -2}"#)).unwrap();
+    let e = f.to_wire(&mut msg).unwrap_err();
+    assert_eq!(e.to_string(), "trajectory file: params: ProcessParams.normal_force_n[0] = -2: must not be negative");
+}
+
+#[test]
+fn queue_and_cancellation_events_are_described() {
+    let names: Vec<String> = vec!["a".into()];
+    let full = ExecutorEvent {
+        kind: event_kind::REJECTED,
+        code: event_code::QUEUE_FULL,
+        value: 16.0,
+        limit: 16.0,
+        ..Default::default()
+    };
+    assert_eq!(
+        full.describe(&names),
+        "the queue is full: 16 trajectories wait behind the running one ([start] queue_depth = 16)"
+    );
+    let timed = ExecutorEvent { value: 1.0, ..full };
+    assert!(timed.describe(&names).starts_with("a timed start waits alone"), "{}", timed.describe(&names));
+    let cancelled = ExecutorEvent {
+        header: Header::new(0, 0),
+        kind: event_kind::CANCELLED,
+        code: event_code::STOP_REQUESTED,
+        value: 1.0,
+        ..Default::default()
+    };
+    cancelled.validate().unwrap();
+    assert_eq!(cancelled.kind_name(), "cancelled");
+    assert_eq!(cancelled.describe(&names), "ended while running: a stop was requested");
+    let replaced = ExecutorEvent { code: event_code::REPLACED, value: 0.0, ..cancelled };
+    assert_eq!(replaced.describe(&names), "dropped before it started: a blend replaced it");
+    // Kinds beyond the last defined are still refused.
+    let unknown = ExecutorEvent { kind: event_kind::MAX + 1, ..cancelled };
+    assert!(unknown.validate().is_err());
 }

@@ -69,6 +69,15 @@ pub fn message(c: &Cell, s: &[f64], ys: &[f64], duration: f64, id: u64, start: S
     msg
 }
 
+/// A straight joint-space move from `qa` to `qb` (driver order), quintic in time.
+pub fn joint_line(c: &Cell, qa: &[f64], qb: &[f64], duration: f64, id: u64, start: StartPolicy) -> Box<Trajectory> {
+    let n = c.ensemble.dof();
+    let m = 21;
+    let s: Vec<f64> = (0..m).map(|k| k as f64 / (m - 1) as f64).collect();
+    let ys: Vec<f64> = s.iter().flat_map(|&u| (0..n).map(move |j| qa[j] + u * (qb[j] - qa[j]))).collect();
+    message(c, &s, &ys, duration, id, start)
+}
+
 /// The message as the ingest thread prepares it.
 pub fn prepare(c: &Cell, msg: &Trajectory) -> Box<Prepared> {
     let mut p = Box::new(Prepared::with_capacity(512));
@@ -87,6 +96,8 @@ pub struct Rig {
     pub meas: JointState,
     pub t: f64,
     pub cycle: u64,
+    /// Periods elapsed (the clock).
+    pub ticks: u64,
     pub log: Vec<Event>,
     /// Parameter changes already passed to the driver (as the daemon's loop does).
     pub params_seen: u64,
@@ -94,31 +105,41 @@ pub struct Rig {
 
 impl Rig {
     pub fn new(q0: &[f64], sim_cfg: SimConfig, safety: SafetyConfig) -> Rig {
+        Self::with_queue_depth(q0, sim_cfg, safety, executor::interpolator::DEFAULT_QUEUE_DEPTH)
+    }
+
+    /// A rig whose controller queues `depth` moves behind the running one.
+    pub fn with_queue_depth(q0: &[f64], sim_cfg: SimConfig, safety: SafetyConfig, depth: usize) -> Rig {
         let cell = cell();
         let mut sim = SimDriver::new(cell.ensemble.clone(), cell.tool, cell.part, q0, sim_cfg).unwrap();
         let meas = sim.activate().unwrap();
-        let interp = Interpolator::new(q0, cell.ensemble.limits(), StartTolerances { position: 2e-3, velocity: 1e-2 }, 2.0);
+        let interp = Interpolator::new(q0, cell.ensemble.limits(), StartTolerances { position: 2e-3, velocity: 1e-2 }, 2.0)
+            .with_queue_depth(depth)
+            .unwrap();
         let law = ImpedanceLaw::new(LawConfig::default(), sim.info().capabilities, cell.ensemble.clone(), cell.tool, cell.part);
         let ctrl = Controller::new(interp, law, Supervisor::new(safety), q0, 512);
         Rig {
             cell,
             ctrl,
             sim,
-            inbox: ArrayQueue::new(8),
-            events: ArrayQueue::new(64),
-            returns: ArrayQueue::new(16),
+            inbox: ArrayQueue::new(96),
+            events: ArrayQueue::new(256),
+            returns: ArrayQueue::new(96),
             meas,
             t: 0.0,
             cycle: 0,
+            ticks: 0,
             log: Vec::new(),
             params_seen: 0,
         }
     }
 
-    /// One cycle: read, step, write (events stay queued until `drain`).
+    /// One cycle: read, step, write (events stay queued until `drain`). The clock counts
+    /// periods (t = periods · 1 ms, no accumulated rounding), as the daemon's virtual clock.
     pub fn cycle_once(&mut self, missed: u64) {
         self.cycle += 1;
-        self.t += 1e-3 * (1 + missed) as f64;
+        self.ticks += 1 + missed;
+        self.t = self.ticks as f64 * 1e-3;
         let wake = Wake { deadline_ns: (self.t * 1e9) as u64, lateness_ns: 0, period_ns: 1_000_000, missed };
         if let Err(f) = self.sim.read(self.t, &mut self.meas) {
             self.ctrl.driver_fault(self.t, f, &self.events);

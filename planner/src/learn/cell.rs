@@ -276,13 +276,16 @@ impl CellTrials {
         let e = &plan.job.cell.ensemble;
         let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
         let approach = joint_move(cell.q(), &plan.q_start, &vmax, e.joint_names()).map_err(|e| oracle(e.to_string()))?;
-        let mut msgs = vec![message(&approach, StartPolicy::Now, 1).map_err(oracle)?];
+        // Each move carries its parameters (applied when it starts, as across the daemons).
+        let free = ProcessParams::free();
+        let mut msgs = vec![message(&approach.with_params(Some(&free)), StartPolicy::Now, 1).map_err(oracle)?];
         for (k, s) in plan.steps.iter().enumerate() {
-            msgs.push(message(&s.trajectory, StartPolicy::Queued, 2 + k as u64).map_err(oracle)?);
+            let file = s.trajectory.clone().with_params(s.params.as_ref());
+            msgs.push(message(&file, StartPolicy::Queued, 2 + k as u64).map_err(oracle)?);
         }
-        let mut moves = vec![Move { name: "approach", trajectory: &msgs[0], params_at_start: Some(ProcessParams::free()) }];
+        let mut moves = vec![Move { name: "approach", trajectory: &msgs[0] }];
         for (s, m) in plan.steps.iter().zip(&msgs[1..]) {
-            moves.push(Move { name: &s.name, trajectory: m, params_at_start: s.params });
+            moves.push(Move { name: &s.name, trajectory: m });
         }
         let job = plan.job;
         let run = cell.run_trial(&moves, seed).map_err(|e| oracle(e.to_string()))?;

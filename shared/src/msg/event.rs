@@ -1,5 +1,13 @@
-//! Executor → planner events (accepted, rejected with a reason, started, finished, faults,
-//! stops, planner liveness) and planner → executor heartbeats.
+//! Executor → planner events (accepted, rejected with a reason, started, finished, cancelled,
+//! faults, stops, planner liveness) and planner → executor heartbeats.
+//!
+//! The life of a trajectory: `ACCEPTED` (it runs or waits in the queue; `value` = moves now
+//! waiting behind the running one, `limit` = the queue depth, so a sender knows how many more
+//! it may send) or `REJECTED` (never runs); then `STARTED` (with `PARAMS_APPLIED` in the same
+//! cycle when it carried parameters; that event's `trajectory_id` names it) and `FINISHED`,
+//! or `CANCELLED` when a stop, a fault or a blend ends it early or drops it from the queue:
+//! every accepted trajectory ends in exactly one of `FINISHED`, `CANCELLED`, or `REJECTED`
+//! (a timed start that could not start).
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -7,7 +15,8 @@ use super::Header;
 
 /// Event kinds ([`ExecutorEvent::kind`]).
 pub mod kind {
-    /// A trajectory was accepted.
+    /// A trajectory was accepted; `value` = trajectories waiting behind the running one
+    /// after it, `limit` = the queue depth (`[start] queue_depth`).
     pub const ACCEPTED: u32 = 1;
     /// A trajectory was rejected; `code` says why, `joint`/`value`/`limit` give detail.
     pub const REJECTED: u32 = 2;
@@ -15,7 +24,8 @@ pub mod kind {
     pub const STARTED: u32 = 3;
     /// A trajectory ended normally.
     pub const FINISHED: u32 = 4;
-    /// Process parameters of `trial_id` are in force.
+    /// Process parameters of `trial_id` are in force; `trajectory_id` is the move that carried
+    /// them (0: a `ProcessParams` message).
     pub const PARAMS_APPLIED: u32 = 5;
     /// A fault stopped the motion; `code` says which.
     pub const FAULT: u32 = 6;
@@ -29,8 +39,13 @@ pub mod kind {
     pub const ONLINE: u32 = 10;
     /// The executor is shutting down.
     pub const OFFLINE: u32 = 11;
+    /// An accepted trajectory will not run to its end: a stop, a fault or a blend ended it
+    /// while it ran (`value` = 1) or dropped it from the queue before it started (`value` =
+    /// 0). `code` is the reason: [`super::code::STOP_REQUESTED`], the fault's code, or
+    /// [`super::code::REPLACED`].
+    pub const CANCELLED: u32 = 12;
     /// Highest kind defined.
-    pub const MAX: u32 = 11;
+    pub const MAX: u32 = 12;
 }
 
 /// Reason codes ([`ExecutorEvent::code`]) for rejections and faults.
@@ -45,7 +60,9 @@ pub mod code {
     pub const UNKNOWN_JOINT: u32 = 3;
     /// Busy: another trajectory runs (use queued or blend).
     pub const BUSY: u32 = 4;
-    /// Too many trajectories waiting.
+    /// Too many trajectories waiting (`value` = waiting, `limit` = the queue depth; `value` <
+    /// `limit`: a timed start, which waits alone, is involved; both 0: the executor's inbox
+    /// overflowed).
     pub const QUEUE_FULL: u32 = 5;
     /// The start does not match the current state (`joint`, `value` = error, `limit` = tol).
     pub const START_MISMATCH: u32 = 6;
@@ -71,11 +88,13 @@ pub mod code {
     pub const DRIVER: u32 = 25;
     /// A stop was requested.
     pub const STOP_REQUESTED: u32 = 26;
+    /// Cancelled: a blend replaced the trajectory (or the queue it waited in).
+    pub const REPLACED: u32 = 27;
 }
 
 /// An event of the executor.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::ExecutorEvent/v2")]
+#[type_name("finishing_cell::ExecutorEvent/v3")]
 #[repr(C)]
 pub struct ExecutorEvent {
     /// Header (`trajectory_id`, `trial_id` where they apply).
@@ -144,6 +163,7 @@ impl ExecutorEvent {
             kind::PLANNER_BACK => "planner heartbeat back",
             kind::ONLINE => "online",
             kind::OFFLINE => "offline",
+            kind::CANCELLED => "cancelled",
             _ => "unknown event",
         }
     }
@@ -157,6 +177,22 @@ impl ExecutorEvent {
     /// assert_eq!(ev.describe(&["a".into(), "b".into()]), "joint 'b' missed its goal by 0.0200");
     /// ```
     pub fn describe(&self, joints: &[String]) -> String {
+        if self.kind == kind::CANCELLED {
+            // `value` is whether it had started, not a measure of the reason.
+            let reason = match self.code {
+                code::STOP_REQUESTED => "a stop was requested",
+                code::REPLACED => "a blend replaced it",
+                code::PATH_DEVIATION => "a tracking-error fault stopped the motion",
+                code::GOAL_MISSED => "a missed-goal fault stopped the motion",
+                code::FORCE_LIMIT => "a force-limit fault stopped the motion",
+                code::OVERRUNS => "missed deadlines stopped the motion",
+                code::STALE_PLANNER => "the planner's heartbeat was lost",
+                code::DRIVER => "the robot driver failed",
+                _ => "the motion was stopped",
+            };
+            let when = if self.value > 0.0 { "ended while running" } else { "dropped before it started" };
+            return format!("{when}: {reason}");
+        }
         let joint = joints.get(self.joint as usize).map_or_else(|| format!("joint {}", self.joint), |n| format!("joint '{n}'"));
         let (value, limit) = (self.value, self.limit);
         match self.code {
@@ -165,7 +201,15 @@ impl ExecutorEvent {
             code::LIMIT => format!("{joint} would break its limit: bound {value:.4} vs limit {limit:.4}"),
             code::UNKNOWN_JOINT => format!("trajectory joint {} is not a joint of the executor", self.joint),
             code::BUSY => "another trajectory is running (use queued or blend)".into(),
-            code::QUEUE_FULL => "too many trajectories are waiting".into(),
+            code::QUEUE_FULL if limit > 0.0 && value >= limit => {
+                format!(
+                    "the queue is full: {value:.0} trajectories wait behind the running one ([start] queue_depth = {limit:.0})"
+                )
+            }
+            code::QUEUE_FULL if limit > 0.0 => {
+                format!("a timed start waits alone, and {value:.0} trajectories are waiting (queue depth {limit:.0})")
+            }
+            code::QUEUE_FULL => "too many trajectories are waiting (the executor's inbox is full)".into(),
             code::START_MISMATCH => format!("{joint} starts {value:.4} away from the robot (tolerance {limit:.4})"),
             code::VELOCITY_MISMATCH => format!("{joint}: start velocity differs by {value:.4} from the previous end"),
             code::BLEND_TOO_FAST => format!("{joint}: the blend would reach {value:.3}, limit {limit:.3}"),
@@ -178,6 +222,7 @@ impl ExecutorEvent {
             code::STALE_PLANNER => "the planner's heartbeat was lost".into(),
             code::DRIVER => "the robot driver failed".into(),
             code::STOP_REQUESTED => "a stop was requested".into(),
+            code::REPLACED => "a blend replaced it".into(),
             c => format!("code {c}"),
         }
     }
@@ -185,7 +230,7 @@ impl ExecutorEvent {
 
 /// The planner is alive (sent periodically; the executor acts on silence).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::Heartbeat/v2")]
+#[type_name("finishing_cell::Heartbeat/v3")]
 #[repr(C)]
 pub struct Heartbeat {
     /// Header (seq increases).

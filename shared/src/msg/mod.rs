@@ -2,20 +2,24 @@
 //!
 //! Every payload is `#[repr(C)]`, `Copy`, pointer-free and of fixed capacity, so iceoryx2 can
 //! hand the executor the planner's memory in place (`#[derive(ZeroCopySend)]`). Each type
-//! carries a versioned iceoryx2 type name (`finishing_cell::Trajectory/v1`, ...): a daemon
+//! carries a versioned iceoryx2 type name (`finishing_cell::Trajectory/v3`, ...): a daemon
 //! built with another layout fails to open the service with `IncompatibleTypes` instead of
 //! misreading bytes. Bump [`FORMAT_VERSION`] and every `/vN` together when a layout changes.
 //!
 //! Every message has a `validate()` that returns a typed, `Copy` error naming the field and
 //! the value; receivers call it before using a sample. Nothing here allocates.
 //!
+//! Format history: v2 added the process measurement to `Feedback`; v3 lets a `Trajectory`
+//! carry the `ProcessParams` of its move (`has_params`, `params`) and adds the `CANCELLED`
+//! event kind (queued moves a stop or fault dropped) and the queue's room in `ACCEPTED`.
+//!
 //! | type | direction | content |
 //! |---|---|---|
-//! | [`Trajectory`] | planner → executor | joint B-spline (shared knots), duration, time scaling, start policy |
+//! | [`Trajectory`] | planner → executor | joint B-spline (shared knots), duration, time scaling, start policy, the move's process parameters (optional, applied when it starts) |
 //! | [`ProcessParams`] | planner → executor | tool speed, normal force, Cartesian stiffness/damping, force oscillation, rpm |
 //! | [`Feedback`] | executor → planner | per trial/pass: force statistics, tracking error, Ra before/after, damage, timing |
 //! | [`RobotState`] | executor → planner | q, q̇, τ, wrench, TCP pose, mode, fault |
-//! | [`ExecutorEvent`] | executor → planner | accepted / rejected (with the reason) / started / finished / faults |
+//! | [`ExecutorEvent`] | executor → planner | accepted (with the queue's room) / rejected (with the reason) / started / finished / cancelled by a stop / faults |
 //! | [`Heartbeat`] | planner → executor | the planner is alive |
 
 mod event;
@@ -26,7 +30,7 @@ mod trajectory;
 
 pub use event::{EventError, ExecutorEvent, Heartbeat, code as event_code, kind as event_kind};
 pub use feedback::{Feedback, FeedbackError, flags};
-pub use params::{ParamsError, ProcessParams, mode as params_mode};
+pub use params::{ParamsError, ParamsMode, ProcessParams, ProcessParamsFile, mode as params_mode};
 pub use state::{Mode, RobotState, StateError};
 pub use trajectory::{
     CapacityError, LimitKind, LimitViolation, StartPolicy, Trajectory, TrajectoryError, TrajectoryFile, TrajectoryFileError,
@@ -38,7 +42,7 @@ use iceoryx2::prelude::ZeroCopySend;
 pub use crate::math::MAX_DOF;
 
 /// Layout version written into every header; matches the `/vN` suffix of the type names.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 /// Control points per joint a [`Trajectory`] can carry.
 pub const MAX_CTRL: usize = 512;
 /// Knots a [`Trajectory`] can carry (`MAX_CTRL + MAX_DEGREE + 1`).

@@ -1,7 +1,13 @@
 //! Process parameters proposed by the learner (chapter 7) and applied by the executor's
 //! control law: tool speed, normal-force set point, Cartesian impedance, force oscillation.
+//!
+//! They travel on their own (the `params` service: applied when the executor's loop takes
+//! them) or attached to a [`super::Trajectory`] (applied in the cycle that move starts, on the
+//! executor's clock; see `Trajectory::attach_params`). [`ProcessParamsFile`] is the JSON form,
+//! used inside a `TrajectoryFile`.
 
 use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
 
 use super::{Header, first_non_finite};
 
@@ -11,7 +17,7 @@ use super::{Header, first_non_finite};
 /// `[rx, ry, rz]` rotational (N·m/rad, N·m·s/rad). The force overlay adds
 /// `A_x sin(2π f_x t)` and `A_y sin(2π f_y t)` in the tool's x and y (the scrubbing motion).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("finishing_cell::ProcessParams/v2")]
+#[type_name("finishing_cell::ProcessParams/v3")]
 #[repr(C)]
 pub struct ProcessParams {
     /// Header (trial id in `header.trial_id`).
@@ -107,6 +113,21 @@ pub mod mode {
 }
 
 impl ProcessParams {
+    /// All zeros (invalid: stiffness must be positive); what an empty message carries where
+    /// no parameters are attached.
+    pub const ZERO: ProcessParams = ProcessParams {
+        header: Header::new(0, 0),
+        mode: 0,
+        reserved: 0,
+        tool_speed_mps: 0.0,
+        normal_force_n: 0.0,
+        stiffness: [0.0; 6],
+        damping: [0.0; 6],
+        osc_freq_hz: [0.0; 2],
+        osc_amp_n: [0.0; 2],
+        tool_rpm: 0.0,
+    };
+
     /// Contact parameters of a trial: impedance mode with a non-zero `trial_id` (the moves a
     /// process trial works in; free parameters of the same trial lift between passes).
     pub fn is_trial_contact(&self) -> bool {
@@ -148,5 +169,109 @@ impl ProcessParams {
             }
         }
         Ok(())
+    }
+}
+
+/// [`ProcessParams::mode`] by name (the JSON form).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ParamsMode {
+    /// Free motion: joint tracking only ([`mode::FREE`]).
+    Free,
+    /// Cartesian impedance with force set point and overlay ([`mode::IMPEDANCE`]).
+    Impedance,
+}
+
+/// [`ProcessParams`] as JSON (inside a `TrajectoryFile`: the parameters of that move). Every
+/// field but `mode` is optional and takes the value of [`ProcessParams::default`]; the header
+/// is the sender's, so only the trial id appears here.
+///
+/// ```json
+/// { "mode": "impedance", "trial_id": 1041, "normal_force_n": 1.83,
+///   "stiffness": [800, 800, 400, 50, 50, 50], "tool_rpm": 6000 }
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessParamsFile {
+    /// "free" or "impedance".
+    pub mode: ParamsMode,
+    /// The learning trial (0: none).
+    #[serde(default)]
+    pub trial_id: u64,
+    /// Tool feed speed (m/s).
+    #[serde(default = "d_speed")]
+    pub tool_speed_mps: f64,
+    /// Normal-force set point (N).
+    #[serde(default = "d_force")]
+    pub normal_force_n: f64,
+    /// Cartesian stiffness (N/m ×3, N·m/rad ×3).
+    #[serde(default = "d_stiffness")]
+    pub stiffness: [f64; 6],
+    /// Cartesian damping (N·s/m ×3, N·m·s/rad ×3).
+    #[serde(default = "d_damping")]
+    pub damping: [f64; 6],
+    /// Force overlay frequency x, y (Hz).
+    #[serde(default)]
+    pub osc_freq_hz: [f64; 2],
+    /// Force overlay amplitude x, y (N).
+    #[serde(default)]
+    pub osc_amp_n: [f64; 2],
+    /// Spindle speed (rev/min).
+    #[serde(default)]
+    pub tool_rpm: f64,
+}
+
+fn d_speed() -> f64 {
+    ProcessParams::default().tool_speed_mps
+}
+fn d_force() -> f64 {
+    ProcessParams::default().normal_force_n
+}
+fn d_stiffness() -> [f64; 6] {
+    ProcessParams::default().stiffness
+}
+fn d_damping() -> [f64; 6] {
+    ProcessParams::default().damping
+}
+
+impl From<&ProcessParams> for ProcessParamsFile {
+    fn from(p: &ProcessParams) -> Self {
+        ProcessParamsFile {
+            mode: if p.mode == mode::FREE { ParamsMode::Free } else { ParamsMode::Impedance },
+            trial_id: p.header.trial_id,
+            tool_speed_mps: p.tool_speed_mps,
+            normal_force_n: p.normal_force_n,
+            stiffness: p.stiffness,
+            damping: p.damping,
+            osc_freq_hz: p.osc_freq_hz,
+            osc_amp_n: p.osc_amp_n,
+            tool_rpm: p.tool_rpm,
+        }
+    }
+}
+
+impl ProcessParamsFile {
+    /// The wire form (a fresh header of the current format with the trial id), validated:
+    /// the error names the field as [`ProcessParams::validate`] does.
+    pub fn to_params(&self) -> Result<ProcessParams, ParamsError> {
+        let mut header = Header::new(0, 0);
+        header.trial_id = self.trial_id;
+        let p = ProcessParams {
+            header,
+            mode: match self.mode {
+                ParamsMode::Free => mode::FREE,
+                ParamsMode::Impedance => mode::IMPEDANCE,
+            },
+            reserved: 0,
+            tool_speed_mps: self.tool_speed_mps,
+            normal_force_n: self.normal_force_n,
+            stiffness: self.stiffness,
+            damping: self.damping,
+            osc_freq_hz: self.osc_freq_hz,
+            osc_amp_n: self.osc_amp_n,
+            tool_rpm: self.tool_rpm,
+        };
+        p.validate()?;
+        Ok(p)
     }
 }

@@ -36,7 +36,7 @@ impl Mode {
 
 /// Joint and Cartesian state of the robot at one cycle.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("finishing_cell::RobotState/v2")]
+#[type_name("finishing_cell::RobotState/v3")]
 #[repr(C)]
 pub struct RobotState {
     /// Header (active trajectory id).

@@ -1,5 +1,15 @@
 //! The trajectory message: one clamped B-spline per joint over s ∈ [0, 1] with a shared knot
-//! vector, a duration and time scaling s(t), and a start policy.
+//! vector, a duration and time scaling s(t), a start policy, and optionally the process
+//! parameters of the move.
+//!
+//! **Parameters with the move** (format v3): `has_params = 1` attaches a [`ProcessParams`]
+//! that the executor applies in the control cycle this trajectory becomes active — started
+//! now, at its time, at the end of the one before it in the queue, or as a blend target —
+//! exactly as if a `ProcessParams` message had arrived in that cycle (the law, the driver's
+//! `process_params` hook and telemetry see them). A sequence of moves therefore switches
+//! parameters on the executor's clock, whatever the planner's host is doing. Attach with
+//! [`Trajectory::attach_params`] or a `TrajectoryFile`'s `params`; receivers validate the
+//! embedded parameters exactly as a `ProcessParams` message ([`TrajectoryError::Params`]).
 //!
 //! All joints share one knot vector and degree, as the planner produces them (chapter 4 uses
 //! the same N_cp for every configuration variable); a multi-segment spline travels as one
@@ -12,6 +22,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
+use super::params::{ParamsError, ProcessParams, ProcessParamsFile};
 use super::{FORMAT_VERSION, Header, MAX_CTRL, MAX_DOF, MAX_KNOTS, NAME_LEN, read_name, write_name};
 use crate::kinematics::JointLimits;
 use crate::spline::{
@@ -51,7 +62,7 @@ impl StartPolicy {
 
 /// A joint trajectory on the wire. See the module docs.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("finishing_cell::Trajectory/v2")]
+#[type_name("finishing_cell::Trajectory/v3")]
 #[repr(C)]
 pub struct Trajectory {
     /// Header (`trajectory_id` identifies it).
@@ -76,6 +87,13 @@ pub struct Trajectory {
     pub start_time_ns: u64,
     /// Blend duration for policy 3 (s).
     pub blend_s: f64,
+    /// 1: `params` travel with this move and apply when it starts; 0: none (the parameters in
+    /// force stay).
+    pub has_params: u32,
+    /// Reserved, zero.
+    pub reserved2: u32,
+    /// The move's process parameters (when `has_params` = 1; their trial id is their header's).
+    pub params: ProcessParams,
     /// Joint names, NUL-padded UTF-8, in the order of `ctrl`.
     pub joint_names: [[u8; NAME_LEN]; MAX_DOF],
     /// Shared knot vector (`n_ctrl + degree + 1` used).
@@ -129,6 +147,10 @@ pub enum TrajectoryError {
     StartPolicy(u32),
     /// Blend duration not finite or not positive.
     BlendDuration(f64),
+    /// `has_params` is neither 0 nor 1.
+    HasParams(u32),
+    /// The attached process parameters are invalid (as a `ProcessParams` message would be).
+    Params(ParamsError),
     /// A joint name is empty or not UTF-8.
     JointName {
         /// Joint index.
@@ -166,6 +188,8 @@ impl core::fmt::Display for TrajectoryError {
                 write!(f, "trajectory start policy code {c} is unknown (0 now, 1 at time, 2 queued, 3 blend)")
             }
             Self::BlendDuration(b) => write!(f, "trajectory blend duration {b} s must be finite and positive"),
+            Self::HasParams(c) => write!(f, "trajectory has_params = {c}: must be 0 (none) or 1 (attached)"),
+            Self::Params(e) => write!(f, "trajectory params: {e}"),
             Self::JointName { index } => write!(f, "trajectory joint name {index} is empty or not UTF-8"),
             Self::DuplicateJointName { first, second } => write!(f, "trajectory joints {first} and {second} have the same name"),
         }
@@ -242,6 +266,9 @@ impl Trajectory {
         duration_s: 0.0,
         start_time_ns: 0,
         blend_s: 0.0,
+        has_params: 0,
+        reserved2: 0,
+        params: ProcessParams::ZERO,
         joint_names: [[0; NAME_LEN]; MAX_DOF],
         knots: [0.0; MAX_KNOTS],
         ctrl: [[0.0; MAX_CTRL]; MAX_DOF],
@@ -253,7 +280,8 @@ impl Trajectory {
     }
 
     /// Fills the message from a spline (dimension = joints), timing and start policy. Checks
-    /// capacities; leaves the header's seq/stamp/ids to the sender.
+    /// capacities; leaves the header's seq/stamp/ids to the sender. Removes attached
+    /// parameters (a fill is a new move: attach its own with [`attach_params`](Self::attach_params)).
     pub fn fill(
         &mut self,
         spline: &BSpline,
@@ -304,11 +332,35 @@ impl Trajectory {
         self.start_policy = start.code();
         self.start_time_ns = if let StartPolicy::AtTime { time_ns } = start { time_ns } else { 0 };
         self.blend_s = if let StartPolicy::Blend { blend_s } = start { blend_s } else { 0.0 };
+        self.attach_params(None);
         Ok(())
     }
 
+    /// Attaches the process parameters to apply when this move starts (`None`: removes
+    /// them; the parameters in force then stay). They keep their trial id; their header gets
+    /// the current format version.
+    pub fn attach_params(&mut self, params: Option<&ProcessParams>) {
+        match params {
+            Some(p) => {
+                self.params = *p;
+                self.params.header.format_version = FORMAT_VERSION;
+                self.has_params = 1;
+            }
+            None => {
+                self.params = ProcessParams::ZERO;
+                self.has_params = 0;
+            }
+        }
+    }
+
+    /// The parameters that travel with this move (valid message assumed).
+    pub fn params(&self) -> Option<&ProcessParams> {
+        (self.has_params == 1).then_some(&self.params)
+    }
+
     /// Checks everything that can be checked without the robot: version, counts, knots,
-    /// finiteness, timing, start policy, names. Cost is linear in the used size.
+    /// finiteness, timing, start policy, attached parameters (as `ProcessParams::validate`),
+    /// names. Cost is linear in the used size.
     pub fn validate(&self) -> Result<(), TrajectoryError> {
         self.header.check_version().map_err(TrajectoryError::Version)?;
         let n = self.n_joints as usize;
@@ -373,6 +425,11 @@ impl Trajectory {
                 }
             }
             c => return Err(TrajectoryError::StartPolicy(c)),
+        }
+        match self.has_params {
+            0 => {}
+            1 => self.params.validate().map_err(TrajectoryError::Params)?,
+            c => return Err(TrajectoryError::HasParams(c)),
         }
         for j in 0..n {
             match read_name(&self.joint_names[j]) {
@@ -524,9 +581,12 @@ pub struct TrajectoryFileTiming {
 ///
 /// ```json
 /// { "duration_s": 4.0, "timing": {"profile": "quintic"}, "start": "now",
+///   "params": {"mode": "impedance", "trial_id": 7, "normal_force_n": 5.0},
 ///   "joints": [ {"name": "j1", "degree": 3, "knots": [0,0,0,0,1,1,1,1],
 ///                "control_points": [0.0, 0.1, 0.2, 0.3]} ] }
 /// ```
+///
+/// `params` is optional (absent: the move carries none, as files before format v3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrajectoryFile {
@@ -537,6 +597,9 @@ pub struct TrajectoryFile {
     /// "now", "queued", or {"at_time_ns": t} / {"blend_s": b}.
     #[serde(default = "default_start")]
     pub start: serde_json_value::StartSpec,
+    /// Process parameters applied when the move starts (module docs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params: Option<ProcessParamsFile>,
     /// Joints in order.
     pub joints: Vec<TrajectoryFileJoint>,
 }
@@ -598,7 +661,7 @@ impl core::error::Error for TrajectoryFileError {}
 
 impl TrajectoryFile {
     /// The same path run backwards: q'(s) = q(1 − s) (knots mirrored, control points
-    /// reversed), with the same duration, timing and start. A symmetric time profile
+    /// reversed), with the same duration, timing, start and parameters. A symmetric time profile
     /// (linear, quintic, trapezoid) makes the reversed motion the original played backwards.
     pub fn reversed(&self) -> TrajectoryFile {
         let mut r = self.clone();
@@ -626,6 +689,7 @@ impl TrajectoryFile {
             duration_s: timing.duration_s,
             timing: TrajectoryFileTiming { profile: profile.0.into(), blend_fraction: profile.1 },
             start,
+            params: None,
             joints: names
                 .iter()
                 .enumerate()
@@ -714,7 +778,22 @@ impl TrajectoryFile {
         Ok((spline, names, timing, start))
     }
 
-    /// Fills a message from the file (capacity-checked).
+    /// The same move with `params` attached (`None`: without parameters).
+    pub fn with_params(mut self, params: Option<&ProcessParams>) -> TrajectoryFile {
+        self.params = params.map(ProcessParamsFile::from);
+        self
+    }
+
+    /// The attached parameters in wire form, validated (`Err` names `params.<field>`).
+    pub fn wire_params(&self) -> Result<Option<ProcessParams>, TrajectoryFileError> {
+        self.params
+            .as_ref()
+            .map(ProcessParamsFile::to_params)
+            .transpose()
+            .map_err(|e| TrajectoryFileError::Field { field: "params".into(), reason: e.to_string() })
+    }
+
+    /// Fills a message from the file (capacity-checked), with its parameters attached.
     pub fn to_wire(&self, out: &mut Trajectory) -> Result<(), TrajectoryFileError> {
         let start = self.to_parts()?.3;
         self.to_wire_as(out, start)
@@ -723,8 +802,11 @@ impl TrajectoryFile {
     /// [`to_wire`](Self::to_wire) with another start policy than the file's.
     pub fn to_wire_as(&self, out: &mut Trajectory, start: StartPolicy) -> Result<(), TrajectoryFileError> {
         let (spline, names, timing, _) = self.to_parts()?;
+        let params = self.wire_params()?;
         let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
-        out.fill(&spline, &refs, timing, start).map_err(TrajectoryFileError::Capacity)
+        out.fill(&spline, &refs, timing, start).map_err(TrajectoryFileError::Capacity)?;
+        out.attach_params(params.as_ref());
+        Ok(())
     }
 }
 
