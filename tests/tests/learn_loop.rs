@@ -81,8 +81,9 @@ fn ten_trials_cross_processes_and_every_measurement_is_used() {
         panic!("the design's first corners are missing: {trials:?}");
     }
     // The same ten on the offline cell, on the same patches (the spawned executor's k-th
-    // patch has seed 1 + k): the physics agrees; only message timing differs (the contact
-    // parameters arrive a few ms of wall time after the raster starts across processes).
+    // patch has seed 1 + k): the physics agrees. Every move carries its parameters, applied by
+    // the executor in the cycle the move starts, so only the simulator's sensor noise (drawn
+    // every cycle, also while the executor waited for the first move) differs.
     let cells = lab::cell_trials::CellTrials::new(planner::job::Job::load(shared::embedded::FileRef::default_job()).unwrap());
     let problem = planner::job::ProcessProblem::sanding();
     let mut agree = 0;
