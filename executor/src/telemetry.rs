@@ -207,6 +207,12 @@ pub fn run(
         .publisher_builder()
         .create()
         .map_err(|e| format!("feedback publisher: {e:?}"))?;
+    // "Something was published": planners sleep on it instead of polling (shared::ipc).
+    let notifier = ipc::open_event(&node, ns, service::NOTIFY)
+        .map_err(|e| e.to_string())?
+        .notifier_builder()
+        .create()
+        .map_err(|e| format!("notifier: {e:?}"))?;
     ready.fetch_add(1, Ordering::Release);
     let mut online = ExecutorEvent {
         header: Header::new(0, crate::rt::now_ns()),
@@ -230,8 +236,10 @@ pub fn run(
     let mut fault_text = String::new();
     loop {
         let mut idle = true;
+        let mut published = false;
         while let Some(fb) = s.measured.as_ref().and_then(|q| q.pop()) {
             idle = false;
+            published = true;
             eprintln!(
                 "{}executor: trial {} measured: Ra {:.2} µm, cleaned {:.3}, peak {:.0} °C{}{}",
                 if tty { "\r\x1b[2K" } else { "" },
@@ -309,11 +317,13 @@ pub fn run(
                 rs.path_s = smp.setpoint.s;
                 rs.time_s = smp.t;
                 let _ = state_pub.send_copy(rs);
+                published = true;
             }
             last = Some(smp);
         }
         while let Some(e) = events.pop() {
             idle = false;
+            published = true;
             let msg = event_message(&e);
             let _ = ev_pub.send_copy(msg);
             if msg.kind != event_kind::PARAMS_APPLIED {
@@ -362,6 +372,9 @@ pub fn run(
                 _ => {}
             }
         }
+        if published {
+            let _ = notifier.notify();
+        }
         if last_update.elapsed().as_millis() >= 50 {
             last_update = std::time::Instant::now();
             use iceoryx2::port::update_connections::UpdateConnections;
@@ -403,6 +416,7 @@ pub fn run(
     online.kind = event_kind::OFFLINE;
     online.header.stamp_ns = crate::rt::now_ns();
     let _ = ev_pub.send_copy(online);
+    let _ = notifier.notify();
     report.dropped = dropped.load(Ordering::Relaxed);
     // Give subscribers a moment to read the last samples before the publisher goes.
     std::thread::sleep(std::time::Duration::from_millis(50));

@@ -10,7 +10,8 @@ use executor::config::ExecutorConfig;
 use executor::offline::{Move, OfflineCell};
 use planner::job::{ProcessProblem, TrialMeasurement, TrialRecord, joint_move, plan_trial};
 use planner::learn::LearnError;
-use shared::msg::{ProcessParams, StartPolicy, Trajectory, TrajectoryFile};
+use planner::trajectory::JointTrajectory;
+use shared::msg::{ProcessParams, StartPolicy, Trajectory};
 
 use crate::grid::Trials;
 
@@ -44,10 +45,9 @@ impl CellTrials {
         let approach = joint_move(cell.q(), &plan.q_start, &vmax, e.joint_names()).map_err(|e| oracle(e.to_string()))?;
         // Each move carries its parameters (applied when it starts, as across the daemons).
         let free = ProcessParams::free();
-        let mut msgs = vec![message(&approach.with_params(Some(&free)), StartPolicy::Now, 1).map_err(oracle)?];
+        let mut msgs = vec![message(&approach.with_params(Some(free)).with_start(StartPolicy::Now), 1).map_err(oracle)?];
         for (k, s) in plan.steps.iter().enumerate() {
-            let file = s.trajectory.clone().with_params(s.params.as_ref());
-            msgs.push(message(&file, StartPolicy::Queued, 2 + k as u64).map_err(oracle)?);
+            msgs.push(message(&s.trajectory.clone().with_start(StartPolicy::Queued), 2 + k as u64).map_err(oracle)?);
         }
         let mut moves = vec![Move { name: "approach", trajectory: &msgs[0] }];
         for (s, m) in plan.steps.iter().zip(&msgs[1..]) {
@@ -79,10 +79,10 @@ impl Trials for CellTrials {
     }
 }
 
-/// A planned trajectory as the message the executor receives, with id `id`.
-fn message(file: &TrajectoryFile, start: StartPolicy, id: u64) -> Result<Box<Trajectory>, String> {
+/// A planned move as the message the executor receives, with id `id`.
+fn message(t: &JointTrajectory, id: u64) -> Result<Box<Trajectory>, String> {
     let mut msg = Trajectory::boxed();
-    file.to_wire_as(&mut msg, start).map_err(|e| e.to_string())?;
+    t.write_wire(&mut msg).map_err(|e| e.to_string())?;
     msg.header.trajectory_id = id;
     Ok(msg)
 }

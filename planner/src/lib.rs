@@ -16,6 +16,7 @@
 //!   optimality, ask/tell protocol, TP1–TP16 benchmark) — the method only;
 //! - [`link`]: the iceoryx2 side — publishing moves and parameters, the move-sequence runner,
 //!   reaching or starting an executor;
+//! - [`trajectory`]: the one joint trajectory every planner makes (file and wire at the edges);
 //! - [`path`]: workspace paths c(s) ⊂ SE(3) (eq 4.1);
 //! - [`cli`]: the command line (parsing, dispatch, exit codes) and the JSON tools.
 //!
@@ -32,3 +33,4 @@ pub mod link;
 mod logging;
 pub mod path;
 pub mod pathcon;
+pub mod trajectory;

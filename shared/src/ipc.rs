@@ -16,6 +16,10 @@
 //! | `events` | `ExecutorEvent` | executor → planner | 0 | 64 | oldest dropped |
 //! | `feedback` | `Feedback` | executor → planner | 4 | 16 | oldest dropped |
 //!
+//! And one event service, `notify` ([`service::NOTIFY`]): the executor's telemetry thread
+//! signals it whenever it has published state, events or feedback, so that a planner sleeps
+//! on an iceoryx2 listener until something arrives instead of polling.
+//!
 //! History only reaches a late subscriber when the publisher sends or calls
 //! `update_connections()` after it joined: publishers with history call it periodically.
 //!
@@ -74,6 +78,34 @@ pub mod service {
     /// Trial feedback.
     pub const FEEDBACK: (&str, Qos) =
         ("feedback", Qos { history: 4, buffer: 16, safe_overflow: true, publishers: 2, subscribers: 8 });
+    /// "The executor published something": an event service (module docs).
+    pub const NOTIFY: (&str, super::EventQos) = ("notify", super::EventQos { notifiers: 2, listeners: 8 });
+}
+
+/// An event service's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EventQos {
+    /// Notifiers allowed.
+    pub notifiers: usize,
+    /// Listeners allowed.
+    pub listeners: usize,
+}
+
+/// The cell's event-service flavour.
+pub type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+/// Opens (or creates) one of the cell's event services with its fixed settings.
+pub fn open_event(node: &Node<ipc::Service>, namespace: &str, svc: (&str, EventQos)) -> Result<EventFactory, IpcError> {
+    let (what, q) = svc;
+    let name = service_name(namespace, what)?;
+    node.service_builder(&name).event().max_notifiers(q.notifiers).max_listeners(q.listeners).open_or_create().map_err(|e| {
+        let detail = format!("{e:?}");
+        if detail.contains("Incompatible") || detail.contains("DoesNotSupport") {
+            IpcError::Incompatible { service: name.to_string(), detail }
+        } else {
+            IpcError::Other { what: format!("open event service '{name}'"), detail }
+        }
+    })
 }
 
 /// A failure of the link, with what to do about it.

@@ -265,7 +265,8 @@ pub fn run(args: Args, launcher: &ExecutorLauncher) -> Result<(), CliError> {
         }
         Command::Spheres { urdf, out } => {
             let model = RobotModel::from_urdf_file(&urdf).map_err(|e| CliError::bad(format!("{urdf}: {e}")))?;
-            let set = spheres::generate(&model, &shared::embedded::FileRef::disk(&urdf)).map_err(|e| CliError::bad(e.to_string()))?;
+            let set =
+                spheres::generate(&model, &shared::embedded::FileRef::disk(&urdf)).map_err(|e| CliError::bad(e.to_string()))?;
             let text = set.to_toml(&urdf);
             match out {
                 Some(path) => std::fs::write(&path, text).map_err(|e| CliError::failed(format!("{path}: {e}")))?,

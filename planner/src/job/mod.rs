@@ -29,7 +29,7 @@ pub use config::{
     ContactConfig, FitConfig, JobConfig, LearnConfig, OutputConfig, RasterConfig, SandingLearn, SandingTrial, ScrubbingLearn,
     ScrubbingTrial, TimingConfig,
 };
-pub use moves::{Connecting, LIFT_M, MoveError, connecting_moves, end_point, joint_move, joint_move_at, q_at, spline_move};
+pub use moves::{Connecting, LIFT_M, MoveError, connecting_moves, joint_move, joint_move_at, spline_move};
 pub use problem::{ProcessPoint, ProcessProblem, SandingPoint, ScrubbingPoint};
 pub use raster::{FitFigures, IkFigures, Planned, RunReport, TimingFigures, plan_raster};
 pub use report::{execution_summary, outcome_text, point_text, raster_summary, run_markdown, trial_line};

@@ -7,10 +7,11 @@
 
 use nalgebra::Vector3;
 use shared::ik::{EnsembleIk, IkSettings, OrientationMatch, PoseTarget, PositionMatch, RelativeTarget};
-use shared::msg::{StartPolicy, TrajectoryFile};
+use shared::msg::StartPolicy;
 use shared::spline::{BSpline, TimeProfile, TimeScaling, min_duration};
 
 use super::Job;
+use crate::trajectory::JointTrajectory;
 
 /// Height of the descent and the retreat above the part surface (m).
 pub const LIFT_M: f64 = 0.03;
@@ -40,12 +41,12 @@ fn spline_err(e: impl core::fmt::Display) -> MoveError {
 }
 
 /// A straight joint-space move from `a` to `b`, quintic in time, under half the speed limits.
-pub fn joint_move(a: &[f64], b: &[f64], vmax: &[f64], names: &[String]) -> Result<TrajectoryFile, MoveError> {
+pub fn joint_move(a: &[f64], b: &[f64], vmax: &[f64], names: &[String]) -> Result<JointTrajectory, MoveError> {
     joint_move_at(a, b, vmax, 0.5, names)
 }
 
 /// [`joint_move`] under `fraction` of the speed limits.
-pub fn joint_move_at(a: &[f64], b: &[f64], vmax: &[f64], fraction: f64, names: &[String]) -> Result<TrajectoryFile, MoveError> {
+pub fn joint_move_at(a: &[f64], b: &[f64], vmax: &[f64], fraction: f64, names: &[String]) -> Result<JointTrajectory, MoveError> {
     let n = a.len();
     let m = 6;
     let ctrl: Vec<f64> = (0..m).flat_map(|i| (0..n).map(move |j| a[j] + (b[j] - a[j]) * i as f64 / (m - 1) as f64)).collect();
@@ -53,34 +54,21 @@ pub fn joint_move_at(a: &[f64], b: &[f64], vmax: &[f64], fraction: f64, names: &
     let slow: Vec<f64> = vmax.iter().map(|v| fraction * v).collect();
     let t = min_duration(&sp, TimeProfile::Quintic, &slow, &vec![f64::INFINITY; n], 200).map_err(spline_err)?;
     let timing = TimeScaling::new(TimeProfile::Quintic, t.max(0.5)).map_err(spline_err)?;
-    Ok(TrajectoryFile::from_spline(&sp, names, timing, StartPolicy::Now))
+    Ok(JointTrajectory::new(names, sp, timing, StartPolicy::Now))
 }
 
 /// A joint-space move on a cubic B-spline with control points `ctrl` (uniform clamped knots,
 /// linear in time) lasting `duration_s`, or longer where half the speed limits `vmax` need
 /// it. Repeating the first and last point twice starts and ends at rest; four equal points
 /// in a row hold that configuration for one span.
-pub fn spline_move(ctrl: &[&[f64]], duration_s: f64, vmax: &[f64], names: &[String]) -> Result<TrajectoryFile, MoveError> {
+pub fn spline_move(ctrl: &[&[f64]], duration_s: f64, vmax: &[f64], names: &[String]) -> Result<JointTrajectory, MoveError> {
     let n = vmax.len();
     let flat: Vec<f64> = ctrl.iter().flat_map(|q| q.iter().copied()).collect();
     let sp = BSpline::new(3, n, BSpline::uniform_knots(3, ctrl.len()), flat).map_err(spline_err)?;
     let half: Vec<f64> = vmax.iter().map(|v| 0.5 * v).collect();
     let t = min_duration(&sp, TimeProfile::Linear, &half, &vec![f64::INFINITY; n], 200).map_err(spline_err)?;
     let timing = TimeScaling::new(TimeProfile::Linear, t.max(duration_s)).map_err(spline_err)?;
-    Ok(TrajectoryFile::from_spline(&sp, names, timing, StartPolicy::Queued))
-}
-
-/// The configuration of a trajectory at path parameter `s`.
-pub fn q_at(file: &TrajectoryFile, s: f64) -> Result<Vec<f64>, MoveError> {
-    let (sp, _, _, _) = file.to_parts().map_err(spline_err)?;
-    let mut q = vec![0.0; sp.dim()];
-    sp.position(s, &mut q);
-    Ok(q)
-}
-
-/// Where a planned move ends (a clamped spline ends on its last control point).
-pub fn end_point(file: &TrajectoryFile) -> Vec<f64> {
-    file.joints.iter().map(|j| j.control_points.last().copied().unwrap_or(0.0)).collect()
+    Ok(JointTrajectory::new(names, sp, timing, StartPolicy::Queued))
 }
 
 /// The moves around a path on the part: a descent from [`LIFT_M`] above its first point
@@ -92,14 +80,14 @@ pub struct Connecting {
     /// The configuration above its last point (where the retreat ends).
     pub q_above_end: Vec<f64>,
     /// From there onto the path's first point.
-    pub descend: TrajectoryFile,
+    pub descend: JointTrajectory,
     /// From the path's last point up.
-    pub retreat: TrajectoryFile,
+    pub retreat: JointTrajectory,
 }
 
 /// The descent onto `path` and the retreat from it (IK of the lifted end poses, joint moves
 /// under half the speed limits).
-pub fn connecting_moves(job: &Job, path: &TrajectoryFile) -> Result<Connecting, MoveError> {
+pub fn connecting_moves(job: &Job, path: &JointTrajectory) -> Result<Connecting, MoveError> {
     let cell = &job.cell;
     let e = &cell.ensemble;
     let names: Vec<String> = e.joint_names().to_vec();
@@ -124,8 +112,8 @@ pub fn connecting_moves(job: &Job, path: &TrajectoryFile) -> Result<Connecting, 
         ik.solve(&[target], q, &mut out).map_err(|err| MoveError::Lift(format!("{which}: {err}")))?;
         Ok(out)
     };
-    let q_start = q_at(path, 0.0)?;
-    let q_end = q_at(path, 1.0)?;
+    let q_start = path.start_q();
+    let q_end = path.end_q();
     let q_above_start = lift(&q_start, "above the first point")?;
     let q_above_end = lift(&q_end, "above the last point")?;
     let descend = joint_move(&q_above_start, &q_start, &vmax, &names)?;

@@ -12,11 +12,12 @@ use nalgebra::Vector3;
 use serde::Serialize;
 use shared::config::Cell;
 use shared::ik::{EnsembleIk, IkError, IkSettings, OrientationMatch, PoseTarget, PositionMatch, RelativeTarget};
-use shared::msg::{StartPolicy, Trajectory, TrajectoryFile};
+use shared::msg::{StartPolicy, Trajectory};
 use shared::spline::{BSpline, FitOptions, TimeScaling, fit, min_duration};
 
 use super::{Job, JobError};
 use crate::path::Path;
+use crate::trajectory::JointTrajectory;
 
 /// IK figures of a run.
 #[derive(Debug, Clone, Serialize)]
@@ -100,7 +101,7 @@ pub struct Planned {
     /// The figures.
     pub report: RunReport,
     /// The trajectory (joint names in ensemble order).
-    pub trajectory: TrajectoryFile,
+    pub trajectory: JointTrajectory,
 }
 
 /// Plans the job's raster. `progress(message)` is called as it goes (IK every few waypoints,
@@ -234,9 +235,9 @@ pub fn plan_raster(job: &Job, mut progress: impl FnMut(&str)) -> Result<Planned,
 
     // The wire message must accept it: capacity, validation and the executor's limit check.
     let names: Vec<String> = e.joint_names().to_vec();
-    let file = TrajectoryFile::from_spline(&spline, &names, timing, StartPolicy::Now);
+    let trajectory = JointTrajectory::new(&names, spline, timing, StartPolicy::Now);
     let mut msg = Trajectory::boxed();
-    file.to_wire(&mut msg).map_err(|err| JobError::Fit(err.to_string()))?;
+    trajectory.write_wire(&mut msg).map_err(|err| JobError::Fit(err.to_string()))?;
     msg.validate().map_err(|err| JobError::Fit(err.to_string()))?;
     msg.check_limits(e.limits()).map_err(|err| JobError::Fit(err.to_string()))?;
 
@@ -251,7 +252,7 @@ pub fn plan_raster(job: &Job, mut progress: impl FnMut(&str)) -> Result<Planned,
         plan_ms: t_start.elapsed().as_secs_f64() * 1e3,
         trajectory_file: String::new(),
     };
-    Ok(Planned { report, trajectory: file })
+    Ok(Planned { report, trajectory })
 }
 
 /// Tool position and axis error of the spline against the path at `samples + 1` points.

@@ -11,7 +11,7 @@ use shared::msg::ProcessParams;
 
 use super::moves::connecting_moves;
 use super::{Job, JobError, Planned, plan_raster};
-use crate::link::{ConnectError, ConnectOptions, ExecError, ExecOptions, ExecReport, Step, connect, run_moves};
+use crate::link::{Approach, ConnectError, ConnectOptions, ExecError, ExecOptions, ExecReport, Step, Until, connect, run_moves};
 
 /// How to run a job.
 #[derive(Debug, Clone)]
@@ -84,7 +84,7 @@ pub fn run_job(
         let p = p.clone();
         move |e| RunError::Io(p, e)
     };
-    crate::files::write_json(&traj_path, &planned.trajectory).map_err(io(&traj_path))?;
+    crate::files::write_json(&traj_path, &planned.trajectory.to_file()).map_err(io(&traj_path))?;
     let report_path = dir.join("report.json");
     crate::files::write_json(&report_path, &planned.report).map_err(io(&report_path))?;
     let mut files = vec![traj_path, report_path];
@@ -94,9 +94,9 @@ pub fn run_job(
     }
     let conn = connecting_moves(job, &planned.trajectory).map_err(|e| RunError::Plan(e.into()))?;
     let steps = [
-        Step { name: "descent".into(), trajectory: conn.descend, params: None },
-        Step { name: "raster".into(), trajectory: planned.trajectory.clone(), params: Some(job.config.process.params()) },
-        Step { name: "retreat".into(), trajectory: conn.retreat, params: Some(ProcessParams::free()) },
+        Step::new("descent", conn.descend),
+        Step::new("raster", planned.trajectory.clone().with_params(Some(job.config.process.params()))),
+        Step::new("retreat", conn.retreat.with_params(Some(ProcessParams::free()))),
     ];
     let namespace = opts.connect.namespace.clone().unwrap_or_else(|| job.cell.config.name.clone());
     let (mut link, child) =
@@ -106,7 +106,20 @@ pub fn run_job(
         progress: opts.progress,
         await_measurement_s: opts.await_measurement_s,
     };
-    let result = run_moves(&job.cell, &conn.q_above_start, &steps, &mut link, exec, interrupted);
+    let e = &job.cell.ensemble;
+    let approach = Approach::To(conn.q_above_start.clone(), 0.5);
+    let mut say = |m: &str| progress(m);
+    let result = run_moves(
+        &mut link,
+        e.joint_names(),
+        &job.speed_limits(),
+        &approach,
+        &steps,
+        Until::Finished,
+        exec,
+        interrupted,
+        &mut say,
+    );
     drop(link);
     if let Some(c) = child {
         c.stop();

@@ -24,7 +24,7 @@ use super::{Job, JobError};
 use crate::learn::learner::{self, Event};
 use crate::learn::store::Store;
 use crate::learn::{Experiment, LearnError, Learner, Oracle, Outcome, Settings, StopReason, plot};
-use crate::link::{ConnectError, ConnectOptions, ExecError, ExecOptions, Link, connect, run_moves};
+use crate::link::{Approach, ConnectError, ConnectOptions, ExecError, ExecOptions, Link, Until, connect, run_moves};
 
 /// Faulted trials in a row after which a session ends.
 pub const MAX_FAULTS_IN_A_ROW: usize = 3;
@@ -233,10 +233,14 @@ impl CellOracle<'_> {
             Err(e) => return Err(self.fail(SessionError::Plan(trial_id, e))),
         };
         let feed_mps = plan.job.config.timing.tool_speed_mps;
-        let report = match run_moves(&plan.job.cell, &plan.q_start, &plan.steps, self.link, self.opts, self.interrupted) {
+        let approach = Approach::To(plan.q_start.clone(), 0.5);
+        let (names, vmax) = (plan.job.cell.ensemble.joint_names(), plan.job.speed_limits());
+        let ran =
+            run_moves(self.link, names, &vmax, &approach, &plan.steps, Until::Finished, self.opts, self.interrupted, &mut |_| {});
+        let report = match ran {
             Ok(r) => r,
             Err(ExecError::Interrupted) => return Err(self.fail(SessionError::Interrupted)),
-            Err(ExecError::Fault(why)) => {
+            Err(ExecError::Fault { reason: why, .. }) => {
                 // The cell stopped the trial (tracking, force, a lost heartbeat): the point is
                 // infeasible as far as this trial tells.
                 self.faults_in_a_row += 1;
@@ -271,7 +275,7 @@ impl CellOracle<'_> {
                 "no measurement arrived within {} s after the retreat (does the executor simulate the process? `executor --sim-process {}`)",
                 self.opts.await_measurement_s, self.problem.process
             );
-            return Err(self.fail(SessionError::Trial(trial_id, ExecError::Fault(why))));
+            return Err(self.fail(SessionError::Trial(trial_id, ExecError::NoExecutor(why))));
         };
         self.faults_in_a_row = 0;
         let g = self.problem.constraints(&m);

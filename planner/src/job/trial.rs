@@ -21,12 +21,13 @@
 //! link's; the physics is the executor's.
 
 use serde::{Deserialize, Serialize};
-use shared::msg::{Feedback, ProcessParams, TrajectoryFile};
+use shared::msg::{Feedback, ProcessParams};
 
-use super::moves::{connecting_moves, end_point, spline_move};
+use super::moves::{connecting_moves, spline_move};
 use super::problem::{ProcessPoint, ProcessProblem};
 use super::{Job, JobError, plan_raster};
 use crate::link::Step;
+use crate::trajectory::JointTrajectory;
 
 /// First trial id (the ids of a run are consecutive from here).
 pub const FIRST_TRIAL: u64 = 1000;
@@ -159,7 +160,9 @@ pub fn plan_trial(base: &Job, problem: &ProcessProblem, x: &[f64], trial_id: u64
     let end = ProcessParams::free();
     let mut lifted = ProcessParams::free();
     lifted.header.trial_id = trial_id;
-    let step = |name: String, trajectory: &TrajectoryFile, params| Step { name, trajectory: trajectory.clone(), params };
+    let step = |name: String, trajectory: &JointTrajectory, params: Option<ProcessParams>| {
+        Step::new(name, trajectory.clone().with_params(params))
+    };
     let steps = match problem.process {
         shared::process::ProcessKind::Scrubbing => vec![
             step("descent".into(), &conn.descend, None),
@@ -171,7 +174,7 @@ pub fn plan_trial(base: &Job, problem: &ProcessProblem, x: &[f64], trial_id: u64
             let e = &job.cell.ensemble;
             let (names, vmax) = (e.joint_names(), job.speed_limits());
             let plan = |ctrl: &[&[f64]], s: f64| spline_move(ctrl, s, &vmax, names);
-            let (q0, q1) = (end_point(&conn.descend), end_point(&conn.retreat.reversed()));
+            let (q0, q1) = (conn.descend.end_q(), conn.retreat.start_q());
             let (q0, q1) = (&q0[..], &q1[..]);
             let (a0, a1) = (&conn.q_above_start[..], &conn.q_above_end[..]);
             let back = raster.reversed();

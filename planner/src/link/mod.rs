@@ -9,7 +9,7 @@
 mod runner;
 mod spawn;
 
-pub use runner::{ExecError, ExecOptions, ExecReport, Step, run_moves};
+pub use runner::{Approach, ExecError, ExecOptions, ExecReport, MoveTarget, SendError, Step, Until, run_moves};
 pub use spawn::{ConnectError, ConnectOptions, ExecutorChild, ExecutorLauncher, connect, ipc_settings};
 
 use iceoryx2::config::Config;
@@ -44,8 +44,10 @@ pub struct Link {
     state: Sub<RobotState>,
     events: Sub<ExecutorEvent>,
     feedback: Sub<Feedback>,
+    notified: iceoryx2::port::listener::Listener<Svc>,
     seq: u64,
     next_id: u64,
+    opened: std::time::Instant,
 }
 
 impl Link {
@@ -75,9 +77,26 @@ impl Link {
             .subscriber_builder()
             .create()
             .map_err(|e| other("feedback subscriber", format!("{e:?}")))?;
+        let notified = ipc::open_event(&node, namespace, service::NOTIFY)?
+            .listener_builder()
+            .create()
+            .map_err(|e| other("notify listener", format!("{e:?}")))?;
         // Trajectory ids unique across planner runs: pid in the high half.
         let next_id = (u64::from(std::process::id()) << 32) | 1;
-        Ok(Link { _node: node, traj_factory, traj, params, beat, state, events, feedback, seq: 0, next_id })
+        Ok(Link {
+            _node: node,
+            traj_factory,
+            traj,
+            params,
+            beat,
+            state,
+            events,
+            feedback,
+            notified,
+            seq: 0,
+            next_id,
+            opened: std::time::Instant::now(),
+        })
     }
 
     /// Executors listening for trajectories.
@@ -91,25 +110,41 @@ impl Link {
     }
 
     /// Sends a trajectory file with a start policy; returns its id.
-    pub fn send_trajectory(&mut self, file: &TrajectoryFile, start: StartPolicy) -> Result<u64, String> {
+    pub fn send_trajectory(&mut self, file: &TrajectoryFile, start: StartPolicy) -> Result<u64, SendError> {
+        let t = crate::trajectory::JointTrajectory::from_file(file).map_err(|e| SendError::Invalid(e.to_string()))?;
+        self.send_move(&t.with_start(start))
+    }
+
+    /// Sends a move; returns its id.
+    pub fn send_move(&mut self, t: &crate::trajectory::JointTrajectory) -> Result<u64, SendError> {
         let id = self.next_id;
         self.next_id += 1;
         let header = self.header();
-        let mut sample = self.traj.loan().map_err(|e| format!("loan a trajectory sample: {e:?}"))?;
+        let mut sample = self.traj.loan().map_err(|e| SendError::Transport(format!("loan a trajectory sample: {e:?}")))?;
         let msg = sample.payload_mut();
-        file.to_wire_as(msg, start).map_err(|e| e.to_string())?;
+        t.write_wire(msg).map_err(|e| SendError::Capacity(e.to_string()))?;
         msg.header = Header { trajectory_id: id, ..header };
-        msg.validate().map_err(|e| e.to_string())?;
-        sample.send().map_err(|e| format!("send trajectory: {e:?}"))?;
+        msg.validate().map_err(|e| SendError::Invalid(e.to_string()))?;
+        sample.send().map_err(|e| SendError::Transport(format!("send trajectory: {e:?}")))?;
         Ok(id)
     }
 
-    /// Sends process parameters.
-    pub fn send_params(&mut self, mut p: ProcessParams) -> Result<(), String> {
+    /// Sends process parameters (to take effect at once; a move's own go with it).
+    pub fn send_params(&mut self, mut p: ProcessParams) -> Result<(), SendError> {
         let trial = p.header.trial_id;
         p.header = Header { trial_id: trial, ..self.header() };
-        p.validate().map_err(|e| e.to_string())?;
-        self.params.send_copy(p).map(|_| ()).map_err(|e| format!("send params: {e:?}"))
+        p.validate().map_err(|e| SendError::Invalid(e.to_string()))?;
+        self.params.send_copy(p).map(|_| ()).map_err(|e| SendError::Transport(format!("send params: {e:?}")))
+    }
+
+    /// Waits up to `timeout` for the executor to signal that it published something (returns
+    /// at once when it already has), then takes what arrived.
+    pub fn wait(&mut self, timeout: std::time::Duration) -> Received {
+        // An executor that does not signal (or a failed wait) degrades to a timed poll.
+        if self.notified.timed_wait(|_| {}, timeout).is_err() {
+            std::thread::sleep(timeout.min(std::time::Duration::from_millis(2)));
+        }
+        self.poll()
     }
 
     /// Sends a heartbeat.
@@ -143,6 +178,28 @@ impl Link {
             }
         }
         r
+    }
+}
+
+impl MoveTarget for Link {
+    fn send(&mut self, t: &crate::trajectory::JointTrajectory) -> Result<u64, SendError> {
+        self.send_move(t)
+    }
+
+    fn wait(&mut self, timeout: std::time::Duration) -> Received {
+        Link::wait(self, timeout)
+    }
+
+    fn beat(&mut self) {
+        Link::beat(self);
+    }
+
+    fn connected(&self) -> bool {
+        self.executors() > 0
+    }
+
+    fn now(&self) -> std::time::Duration {
+        self.opened.elapsed()
     }
 }
 

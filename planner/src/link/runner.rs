@@ -1,36 +1,95 @@
-//! The move-sequence runner: a sequence of moves with process parameters, run on the
-//! executor behind a [`Link`] after a joint-space approach from wherever the robot is, with
-//! heartbeats, progress, validation of everything received, and recovery when the executor
-//! goes away and comes back.
+//! The move-sequence runner: one protocol for running a sequence of moves with process
+//! parameters on an executor — the raster job, every learning trial, `planner send` — over any
+//! [`MoveTarget`]: the executor behind the iceoryx2 [`Link`], or (in the lab) the offline cell
+//! stepped in process.
 //!
-//! The sequence: read the robot's state; send a joint-space approach (start policy *now*, with
-//! free-motion parameters attached) from where the robot is to the first move's start, then
-//! the moves, all queued, each with the parameters that travel with it (the executor applies
-//! them in the cycle the move starts). All moves are sent up front — as many as the
-//! executor's queue holds (its depth comes with the approach's ACCEPTED event), the rest as
-//! moves start — so nothing depends on when the planner runs. The executor's feedback for the
-//! contact moves becomes the report. If the executor stops answering (killed), the runner says
-//! so, waits for one to come back, and starts over from where that one's robot is.
+//! The sequence: wait for the executor and its state (someone else's motion runs to its end
+//! first); optionally send a joint-space approach (start policy *now*, free-motion parameters
+//! attached) from where the robot is to the first move's start; then the moves, queued, each
+//! with the parameters that travel with it (the executor applies them in the cycle the move
+//! starts). All moves are sent up front — as many as the executor's queue holds (its depth
+//! comes with the first ACCEPTED event), the rest as moves start — so nothing depends on when
+//! the planner runs. Between messages the runner waits on the target (iceoryx2 events for the
+//! link), beating every 100 ms of the target's clock. The executor's feedback for the contact
+//! moves becomes the report. If the executor stops answering (killed), the runner says so,
+//! waits for one to come back, and starts over from where that one's robot is.
+//!
+//! Owns: the protocol. Not the moves (the planners'), not the transport (the target's).
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde::Serialize;
-use shared::msg::{
-    ExecutorEvent, Feedback, Mode, ProcessParams, RobotState, StartPolicy, TrajectoryFile, event_code, event_kind,
-};
+use shared::msg::{ExecutorEvent, Feedback, Mode, ProcessParams, RobotState, StartPolicy, event_code, event_kind, flags};
 
-use super::{Link, describe};
+use super::{Received, describe};
 use crate::job::{MoveError, TrialMeasurement, joint_move};
+use crate::trajectory::JointTrajectory;
+
+/// What moves run on: an executor, reached somehow.
+pub trait MoveTarget {
+    /// Sends a move (its start policy and parameters as they are); returns its id.
+    fn send(&mut self, t: &JointTrajectory) -> Result<u64, SendError>;
+    /// Waits up to `timeout` of this target's time for messages (returns early when some
+    /// arrive), and returns what arrived, validated.
+    fn wait(&mut self, timeout: Duration) -> Received;
+    /// Tells the executor that its owner is alive.
+    fn beat(&mut self);
+    /// Whether an executor listens.
+    fn connected(&self) -> bool;
+    /// This target's clock (wall time for the link; loop time for an offline cell).
+    fn now(&self) -> Duration;
+}
+
+/// Why a move could not be sent.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SendError {
+    /// It does not fit the wire message (joints, control points).
+    Capacity(String),
+    /// It failed the message's own validation (the field).
+    Invalid(String),
+    /// The transport refused (iceoryx2's reason).
+    Transport(String),
+}
+
+impl core::fmt::Display for SendError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Capacity(e) => write!(f, "the move does not fit the message: {e}"),
+            Self::Invalid(e) => write!(f, "the move is not a valid message: {e}"),
+            Self::Transport(e) => write!(f, "sending failed: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for SendError {}
 
 /// Why a run on the executor failed.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ExecError {
     /// No executor answered in time.
     NoExecutor(String),
-    /// The executor refused a trajectory or parameters (the reason in words).
-    Rejected(String),
-    /// A fault stopped the robot.
-    Fault(String),
+    /// A move could not be sent.
+    Send(SendError),
+    /// The executor refused a move (its id, the reason code and the reason in words).
+    Rejected {
+        /// The move's name.
+        name: String,
+        /// Its id.
+        id: u64,
+        /// The executor's reason code (`shared::msg::event_code`).
+        code: u32,
+        /// In words.
+        reason: String,
+    },
+    /// A fault stopped the robot (the reason code and the reason in words).
+    Fault {
+        /// The executor's reason code.
+        code: u32,
+        /// In words.
+        reason: String,
+    },
+    /// Nothing was heard about a move within its time.
+    NoAnswer(u64),
     /// Planning a connecting move failed.
     Plan(MoveError),
     /// Interrupted by a signal.
@@ -41,8 +100,10 @@ impl core::fmt::Display for ExecError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::NoExecutor(e) => write!(f, "no executor: {e}"),
-            Self::Rejected(e) => write!(f, "executor rejected: {e}"),
-            Self::Fault(e) => write!(f, "executor fault: {e}"),
+            Self::Send(e) => write!(f, "{e}"),
+            Self::Rejected { name, id, reason, .. } => write!(f, "executor rejected the {name} ({id:#x}): {reason}"),
+            Self::Fault { reason, .. } => write!(f, "executor fault: {reason}"),
+            Self::NoAnswer(id) => write!(f, "no answer about trajectory {id:#x}"),
             Self::Plan(e) => write!(f, "{e}"),
             Self::Interrupted => write!(f, "interrupted"),
         }
@@ -51,12 +112,12 @@ impl core::fmt::Display for ExecError {
 
 impl core::error::Error for ExecError {}
 
-/// The figures of an executed job.
+/// The figures of an executed sequence.
 #[derive(Debug, Clone, Serialize)]
 pub struct ExecReport {
     /// Approach duration (s).
     pub approach_s: f64,
-    /// Raster duration as executed (s).
+    /// Duration of the contact moves as executed (s).
     pub raster_s: f64,
     /// Mean normal force in contact (N).
     pub force_mean_n: f64,
@@ -70,7 +131,7 @@ pub struct ExecReport {
     pub path_error_max_m: f64,
     /// RMS tool deviation (m).
     pub path_error_rms_m: f64,
-    /// Missed deadlines of the loop during the raster.
+    /// Missed deadlines of the loop during the contact moves.
     pub deadline_misses: u64,
     /// Executor restarts survived.
     pub reconnects: usize,
@@ -81,52 +142,84 @@ pub struct ExecReport {
     pub measurement: Option<TrialMeasurement>,
 }
 
-/// How long to wait for things.
+/// How long to wait for things, and what to say.
 #[derive(Debug, Clone, Copy)]
 pub struct ExecOptions {
     /// For an executor to appear, or to come back after it went away (s).
     pub executor_timeout_s: f64,
     /// Print progress lines.
     pub progress: bool,
-    /// After the retreat, wait this long (s) for the measurement of the trial (0: do not
+    /// After the last move, wait this long (s) for the measurement of the trial (0: do not
     /// wait; a simulated process measures within a fraction of a second).
     pub await_measurement_s: f64,
 }
 
-/// One move after the approach, with the parameters that travel with it (applied when it
-/// starts).
+/// One move of a sequence, with the parameters that travel with it (`trajectory.params`,
+/// applied when it starts).
 #[derive(Debug, Clone)]
 pub struct Step {
     /// What it is ("descent", "raster", "pass 3", ...).
     pub name: String,
-    /// The move.
-    pub trajectory: TrajectoryFile,
-    /// Parameters applied when it starts (`None`: keep the ones in force).
-    pub params: Option<ProcessParams>,
+    /// The move (its start policy is set by the runner: queued behind the one before).
+    pub trajectory: JointTrajectory,
 }
 
-/// Runs `steps` on `cell`'s executor behind `link`, after a joint-space approach from wherever
-/// the robot is to `q_start` (the first step's start). The report's contact figures aggregate the
-/// steps that start impedance parameters (duration-weighted means, maxima, sums); the
-/// measurement is the one that arrives after the last step started. `interrupted()` is polled.
+impl Step {
+    /// A step named `name`.
+    pub fn new(name: impl Into<String>, trajectory: JointTrajectory) -> Step {
+        Step { name: name.into(), trajectory }
+    }
+}
+
+/// How the sequence begins.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Approach {
+    /// A joint-space move from wherever the robot is to this configuration, at this fraction
+    /// of the speed limits (free parameters), then the steps queued behind it.
+    To(Vec<f64>, f64),
+    /// No approach: the first step goes with its own start policy, the others queued.
+    None,
+}
+
+/// When the run is over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Until {
+    /// The last move finished (and its feedback and measurement arrived).
+    Finished,
+    /// The executor accepted every move.
+    Accepted,
+}
+
+/// Beat interval (s of the target's clock).
+const BEAT_S: f64 = 0.1;
+/// Silence of the executor after which it counts as gone (s).
+const SILENCE_S: f64 = 2.0;
+
+/// Runs `steps` on the executor behind `target`, for the joints `joints` with speed limits
+/// `vmax` (the approach's), beginning as `approach` says, until `until`. The report's contact
+/// figures aggregate the steps whose parameters are a trial's contact (duration-weighted
+/// means, maxima, sums); the measurement is the one that arrives after the last step started.
+/// `interrupted()` is polled.
 pub fn run_moves(
-    cell: &shared::config::Cell,
-    q_start: &[f64],
+    target: &mut dyn MoveTarget,
+    joints: &[String],
+    vmax: &[f64],
+    approach: &Approach,
     steps: &[Step],
-    link: &mut Link,
+    until: Until,
     opts: ExecOptions,
     interrupted: &dyn Fn() -> bool,
+    say: &mut dyn FnMut(&str),
 ) -> Result<ExecReport, ExecError> {
-    let e = &cell.ensemble;
-    let names: Vec<String> = e.joint_names().to_vec();
-    let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
+    let n = joints.len();
+    let params_of = |s: &Step| s.trajectory.params;
     let mut report = ExecReport {
         approach_s: 0.0,
         raster_s: 0.0,
         force_mean_n: 0.0,
         force_max_n: 0.0,
         force_rms_error_n: 0.0,
-        force_setpoint_n: steps.iter().filter_map(|s| s.params).find(|p| p.is_trial_contact()).map_or(0.0, |p| p.normal_force_n),
+        force_setpoint_n: steps.iter().filter_map(params_of).find(|p| p.is_trial_contact()).map_or(0.0, |p| p.normal_force_n),
         path_error_max_m: 0.0,
         path_error_rms_m: 0.0,
         deadline_misses: 0,
@@ -134,104 +227,121 @@ pub fn run_moves(
         invalid_messages: 0,
         measurement: None,
     };
-    let say = |s: &str| {
+    let mut say = |s: &str| {
         if opts.progress {
-            eprintln!("  {s}");
+            say(s);
         }
     };
-    let is_contact: Vec<bool> = steps.iter().map(|s| s.params.is_some_and(|p| p.is_trial_contact())).collect();
+    let secs = |d: Duration| d.as_secs_f64();
     let mut contact_feedback: Vec<Option<Feedback>>;
     // Trajectories of an abandoned attempt: their late events are ignored.
     let mut stale: Vec<u64> = Vec::new();
     let mut start_retries = 0;
+    let mut last_beat = f64::NEG_INFINITY;
     'session: loop {
         // Wait for an executor and its state.
-        let mut deadline = Instant::now() + Duration::from_secs_f64(opts.executor_timeout_s);
+        let mut deadline = secs(target.now()) + opts.executor_timeout_s;
         let mut waiting_for_other = false;
         let mut state: Option<RobotState> = None;
-        let mut last_beat = Instant::now() - Duration::from_secs(1);
         while state.is_none() {
             if interrupted() {
                 return Err(ExecError::Interrupted);
             }
-            if Instant::now() > deadline {
+            let now = secs(target.now());
+            if now > deadline {
                 return Err(ExecError::NoExecutor(format!(
-                    "none answered within {:.0} s (start one with `executor`, or let `planner run` start it)",
+                    "none answered within {:.0} s (start one with `executor`, or let the planner start it)",
                     opts.executor_timeout_s
                 )));
             }
-            if last_beat.elapsed() >= Duration::from_millis(100) {
-                link.beat();
-                last_beat = Instant::now();
+            if now - last_beat >= BEAT_S {
+                target.beat();
+                last_beat = now;
             }
-            let r = link.poll();
+            let r = target.wait(Duration::from_millis(20));
             report.invalid_messages += r.invalid;
             if let Some(s) = r.state
-                && link.executors() > 0
-                && s.n_joints as usize == e.dof()
+                && target.connected()
+                && s.n_joints as usize == n
             {
                 // Someone else's motion (a `planner send`, or what a killed planner left
-                // queued) runs to its end or stop first: our approach starts from rest.
+                // queued) runs to its end or stop first: our first move starts from rest.
                 if matches!(Mode::from_u32(s.mode), Some(Mode::Following | Mode::Stopping)) {
                     if !waiting_for_other {
                         say("the executor is running another trajectory; waiting for it to end");
                         waiting_for_other = true;
                     }
-                    deadline = Instant::now() + Duration::from_secs_f64(opts.executor_timeout_s);
+                    deadline = secs(target.now()) + opts.executor_timeout_s;
                 } else {
                     state = Some(s);
                 }
             }
-            std::thread::sleep(Duration::from_millis(5));
         }
-        let st = state.unwrap();
+        let st = state.expect("the loop above ends with a state");
         if st.mode == Mode::Fault as u32 {
             say("the executor holds after a fault; a new trajectory clears it");
         }
-        let q_now: Vec<f64> = st.q[..e.dof()].to_vec();
-        let approach = joint_move(&q_now, q_start, &vmax, &names).map_err(ExecError::Plan)?;
-        report.approach_s = approach.duration_s + steps.first().map_or(0.0, |s| s.trajectory.duration_s);
-        // The sequence; each waits in the executor's queue until the one before it ends and
-        // carries the parameters that apply when it starts (the executor's clock, not ours).
-        // The approach goes first; its ACCEPTED event gives the queue depth, and then the
+        // The sequence: the approach (if any) from where the robot is, then the steps queued.
+        let mut moves: Vec<(&str, JointTrajectory)> = Vec::with_capacity(steps.len() + 1);
+        if let Approach::To(q_start, fraction) = approach {
+            let q_now: Vec<f64> = st.q[..n].to_vec();
+            let slow: Vec<f64> = vmax.iter().map(|v| v * fraction / 0.5).collect();
+            let mv = joint_move(&q_now, q_start, &slow, joints)
+                .map_err(ExecError::Plan)?
+                .with_start(StartPolicy::Now)
+                .with_params(Some(ProcessParams::free()));
+            report.approach_s = mv.duration_s() + steps.first().map_or(0.0, |s| s.trajectory.duration_s());
+            moves.push(("approach", mv));
+        }
+        for (k, s) in steps.iter().enumerate() {
+            let start = if k == 0 && moves.is_empty() { s.trajectory.start } else { StartPolicy::Queued };
+            moves.push((s.name.as_str(), s.trajectory.clone().with_start(start)));
+        }
+        let first_step = moves.len() - steps.len();
+        let is_contact: Vec<bool> =
+            moves.iter().map(|(_, t)| t.params.is_some_and(|p: ProcessParams| p.is_trial_contact())).collect();
+        // The first move goes alone; its ACCEPTED event gives the queue depth, and then the
         // rest go as long as fewer than `depth` wait and at most the service's buffer is
         // unacknowledged (a full buffer would block the send).
-        let free = ProcessParams::free();
-        let mut moves: Vec<(&str, TrajectoryFile, StartPolicy)> =
-            vec![("approach", approach.clone().with_params(Some(&free)), StartPolicy::Now)];
-        moves.extend(
-            steps.iter().map(|s| (s.name.as_str(), s.trajectory.clone().with_params(s.params.as_ref()), StartPolicy::Queued)),
-        );
         let window = shared::ipc::service::TRAJECTORY.1.buffer;
         let (mut depth, mut sent, mut acked, mut started) = (0usize, 0usize, 0usize, 0usize);
         let mut ids = vec![0u64; moves.len()];
-        ids[0] = link.send_trajectory(&moves[0].1, moves[0].2).map_err(ExecError::Rejected)?;
+        ids[0] = target.send(&moves[0].1).map_err(ExecError::Send)?;
         sent += 1;
         say(&format!(
-            "approach {:.1} s, then {} moves, {:.1} s",
-            approach.duration_s,
+            "{}{} moves, {:.1} s",
+            if first_step == 1 { format!("approach {:.1} s, then ", moves[0].1.duration_s()) } else { String::new() },
             steps.len(),
-            steps.iter().map(|s| s.trajectory.duration_s).sum::<f64>()
+            steps.iter().map(|s| s.trajectory.duration_s()).sum::<f64>()
         ));
-        let mut last_state = Instant::now();
-        let mut last_progress = Instant::now();
-        contact_feedback = vec![None; steps.len()];
-        let mut done_at: Option<Instant> = None;
+        // A move that nobody answers about within its time (and the executor's timeout) is
+        // given up on.
+        let total_s: f64 = moves.iter().map(|(_, t)| t.duration_s()).sum();
+        let give_up = secs(target.now()) + opts.executor_timeout_s + 2.0 * total_s + 5.0;
+        let mut last_state = secs(target.now());
+        let mut last_progress = f64::NEG_INFINITY;
+        contact_feedback = vec![None; moves.len()];
+        let mut done_at: Option<f64> = None;
         let mut last_started = false;
         loop {
             if interrupted() {
                 return Err(ExecError::Interrupted);
             }
-            if last_beat.elapsed() >= Duration::from_millis(100) {
-                link.beat();
-                last_beat = Instant::now();
+            let now = secs(target.now());
+            if now - last_beat >= BEAT_S {
+                target.beat();
+                last_beat = now;
             }
-            let r = link.poll();
+            if now > give_up {
+                return Err(ExecError::NoAnswer(ids[sent - 1]));
+            }
+            let r = target.wait(Duration::from_secs_f64((last_beat + BEAT_S - now).clamp(0.001, BEAT_S)));
             report.invalid_messages += r.invalid;
+            let now = secs(target.now());
             if let Some(s) = r.state {
-                last_state = Instant::now();
-                if opts.progress && last_progress.elapsed() >= Duration::from_millis(1000) {
-                    last_progress = Instant::now();
+                last_state = now;
+                if opts.progress && now - last_progress >= 1.0 {
+                    last_progress = now;
                     let what = ids.iter().position(|&i| i == s.header.trajectory_id).map_or("holding", |k| moves[k].0);
                     say(&format!("{what} {:>3.0} % | force {:5.1} N", s.path_s * 100.0, -s.wrench[2]));
                 }
@@ -250,6 +360,7 @@ pub fn run_moves(
                 if ev.kind == event_kind::REJECTED
                     && ev.code == event_code::START_MISMATCH
                     && ev.header.trajectory_id == ids[0]
+                    && first_step == 1
                     && start_retries < 3
                 {
                     start_retries += 1;
@@ -258,55 +369,57 @@ pub fn run_moves(
                     std::thread::sleep(Duration::from_millis(200));
                     continue 'session;
                 }
-                handle_event(ev, &names)?;
-                let Some(k) = ids.iter().position(|&i| i != 0 && i == ev.header.trajectory_id) else { continue };
+                let k = ids.iter().position(|&i| i != 0 && i == ev.header.trajectory_id);
+                check_event(ev, k.map(|k| moves[k].0), joints)?;
+                let Some(k) = k else { continue };
                 match ev.kind {
                     event_kind::ACCEPTED => {
                         acked += 1;
                         depth = ev.limit as usize;
+                        if until == Until::Accepted && acked == moves.len() {
+                            say(&format!("{} accepted", moves[k].0));
+                            return Ok(report);
+                        }
                     }
                     event_kind::STARTED => {
                         started += 1;
                         say(&format!("{} started", moves[k].0));
                         last_started |= k == moves.len() - 1;
                     }
-                    event_kind::FINISHED if k == moves.len() - 1 => done_at = Some(Instant::now()),
+                    event_kind::FINISHED if k == moves.len() - 1 => done_at = Some(now),
                     _ => {}
                 }
             }
             // Room in the queue (fewer than `depth` waiting behind the running move) and in
             // the service's buffer: send the next moves.
             while sent < moves.len() && depth > 0 && sent - acked < window && sent < started.max(1) + depth {
-                ids[sent] = link.send_trajectory(&moves[sent].1, moves[sent].2).map_err(ExecError::Rejected)?;
+                ids[sent] = target.send(&moves[sent].1).map_err(ExecError::Send)?;
                 sent += 1;
             }
             for fb in r.feedback {
-                if fb.flags & shared::msg::flags::MEASUREMENT != 0 {
+                if fb.flags & flags::MEASUREMENT != 0 {
                     // The patch is measured once the last move has ended the trial; an earlier
                     // one is another run's.
                     if last_started {
                         report.measurement = Some(TrialMeasurement::from_feedback(&fb));
                     }
                 } else if let Some(k) = ids.iter().position(|&i| i != 0 && i == fb.header.trajectory_id)
-                    && k >= 1
-                    && is_contact[k - 1]
+                    && is_contact[k]
                 {
-                    contact_feedback[k - 1] = Some(fb);
+                    contact_feedback[k] = Some(fb);
                 }
             }
             if let Some(d) = done_at
-                && (contact_feedback.iter().zip(&is_contact).all(|(f, c)| f.is_some() || !c)
-                    || d.elapsed() > Duration::from_secs(1))
-                && (report.measurement.is_some() || d.elapsed().as_secs_f64() >= opts.await_measurement_s)
+                && (contact_feedback.iter().zip(&is_contact).all(|(f, c)| f.is_some() || !c) || now - d > 1.0)
+                && (report.measurement.is_some() || now - d >= opts.await_measurement_s)
             {
                 break 'session;
             }
-            if last_state.elapsed() > Duration::from_secs(2) {
+            if now - last_state > SILENCE_S {
                 say("the executor stopped answering (killed?); waiting for one to come back");
                 report.reconnects += 1;
                 continue 'session;
             }
-            std::thread::sleep(Duration::from_millis(2));
         }
     }
     // Contact figures over the contact moves, weighted by their durations.
@@ -325,12 +438,16 @@ pub fn run_moves(
     Ok(report)
 }
 
-fn handle_event(ev: &ExecutorEvent, names: &[String]) -> Result<(), ExecError> {
+/// A rejection of one of ours, or any fault, ends the run.
+fn check_event(ev: &ExecutorEvent, ours: Option<&str>, joints: &[String]) -> Result<(), ExecError> {
     match ev.kind {
-        event_kind::REJECTED => {
-            Err(ExecError::Rejected(format!("trajectory {:#x}: {}", ev.header.trajectory_id, describe(ev, names))))
-        }
-        event_kind::FAULT => Err(ExecError::Fault(describe(ev, names))),
+        event_kind::REJECTED if ours.is_some() => Err(ExecError::Rejected {
+            name: ours.unwrap_or("move").to_string(),
+            id: ev.header.trajectory_id,
+            code: ev.code,
+            reason: describe(ev, joints),
+        }),
+        event_kind::FAULT => Err(ExecError::Fault { code: ev.code, reason: describe(ev, joints) }),
         _ => Ok(()),
     }
 }
