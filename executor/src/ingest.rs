@@ -2,8 +2,8 @@
 //! arrives, and hands the loop only what is safe to use.
 //!
 //! A trajectory is validated (`Trajectory::validate`: counts, knots, finite values, timing,
-//! start policy), mapped onto the driver's joints by name, checked against the joint position
-//! and speed limits (`Trajectory::check_limits`, the bound the planner times with), and
+//! start policy), mapped onto the driver's joints by name, checked against the joint position,
+//! speed and acceleration limits (`Prepared::check_limits`, the bounds the planner times with), and
 //! converted into a preallocated [`Prepared`] buffer — all off the real-time thread. A
 //! rejection is published at once as an event with its reason; the loop never sees it.
 //! Parameters are validated the same way. Every half second it also looks for dead planner
@@ -118,7 +118,7 @@ pub fn run(
             }
             // Limits on the installed (power) form: exact per span, and cheap.
             if let Err(v) = buf.check_limits(&ordered_limits[..n]) {
-                reject(&ev_pub, id, event_code::LIMIT, v.joint as u32, v.value, v.limit);
+                reject(&ev_pub, id, v.event_code(), v.joint as u32, v.value, v.limit);
                 eprintln!("executor: trajectory {id} rejected: joint '{}': {v}", msg.joint_name(v.joint));
                 free.push(buf);
                 continue;

@@ -97,31 +97,37 @@ impl Prepared {
         Ok(())
     }
 
-    /// Checks joint position and speed limits (`limits` in the trajectory's joint order):
-    /// control-point hulls first, then exactly per span where a hull touches a limit —
-    /// positions at span ends and interior extrema, speeds as in
-    /// `shared::spline::speed_bounds` (the bound the planner times with). No allocation.
+    /// Checks joint position, speed and acceleration limits (`limits` in the trajectory's
+    /// joint order): control-point hulls first, then exactly per span where a hull touches a
+    /// limit — positions at span ends and interior extrema, speeds and accelerations by the
+    /// bounds the planner times with (`shared::spline::speed_bounds`, `accel_bounds`).
+    /// No allocation.
     pub fn check_limits(&self, limits: &[JointLimits]) -> Result<(), shared::msg::LimitViolation> {
         use shared::msg::{LimitKind, LimitViolation};
+        use shared::spline::Quantity;
         let n = self.n;
-        let (mut lo, mut hi, mut v) = ([0.0; MAX_DOF], [0.0; MAX_DOF], [0.0; MAX_DOF]);
+        let (mut lo, mut hi, mut v, mut a) = ([0.0; MAX_DOF], [0.0; MAX_DOF], [0.0; MAX_DOF], [0.0; MAX_DOF]);
         for j in 0..n {
             // Rounding slack well below any tolerance that matters (1e-12 rad, 1e-9 relative).
             lo[j] = limits[j].lower - 1e-12;
             hi[j] = limits[j].upper + 1e-12;
             v[j] = limits[j].velocity * (1.0 + 1e-9);
+            a[j] = limits[j].acceleration * (1.0 + 1e-9);
         }
-        self.spline.check_within(self.timing.profile, self.timing.duration_s, &lo[..n], &hi[..n], &v[..n]).map_err(
-            |(j, speed, value, _)| {
-                let l = &limits[j];
-                if speed {
-                    LimitViolation { joint: j, kind: LimitKind::Velocity, value, limit: l.velocity }
-                } else {
+        let (profile, duration) = (self.timing.profile, self.timing.duration_s);
+        self.spline.check_within(profile, duration, &lo[..n], &hi[..n], &v[..n], &a[..n]).map_err(|(j, what, value, _)| {
+            let l = &limits[j];
+            match what {
+                Quantity::Speed => LimitViolation { joint: j, kind: LimitKind::Velocity, value, limit: l.velocity },
+                Quantity::Acceleration => {
+                    LimitViolation { joint: j, kind: LimitKind::Acceleration, value, limit: l.acceleration }
+                }
+                Quantity::Position => {
                     let limit = if value < l.lower { l.lower } else { l.upper };
                     LimitViolation { joint: j, kind: LimitKind::Position, value, limit }
                 }
-            },
-        )
+            }
+        })
     }
 
     /// Fills the endpoint values from the spline (call after `spline` is set).

@@ -265,7 +265,7 @@ pub fn sample_trajectory(joints: usize, n_ctrl: usize, limits: &[JointLimits]) -
     }
     let sp = BSpline::new(3, joints, BSpline::uniform_knots(3, n_ctrl), ctrl).expect("valid spline");
     let vmax: Vec<f64> = (0..joints).map(|j| limits[j % limits.len()].velocity).collect();
-    let t = min_duration(&sp, TimeProfile::Quintic, &vmax, &vec![f64::INFINITY; joints], 100).expect("timing");
+    let t = min_duration(&sp, TimeProfile::Quintic, &vmax, &vec![f64::INFINITY; joints]).expect("timing");
     let names = (0..joints).map(|j| format!("j{j}")).collect();
     (sp, names, TimeScaling::new(TimeProfile::Quintic, t * 1.01).expect("timing"))
 }

@@ -224,7 +224,7 @@ fn installed_limit_check_is_exact_and_agrees_with_the_planners_timing() {
     let sp = BSpline::new(3, 2, BSpline::uniform_knots(3, 14), ctrl).unwrap();
     let vmax = [1.0, 0.7];
     for profile in [TimeProfile::Linear, TimeProfile::Quintic, TimeProfile::Trapezoid { blend_fraction: 0.15 }] {
-        let t = min_duration(&sp, profile, &vmax, &[f64::INFINITY; 2], 100).unwrap();
+        let t = min_duration(&sp, profile, &vmax, &[f64::INFINITY; 2]).unwrap();
         let load = |duration: f64| {
             let mut msg = Trajectory::boxed();
             msg.fill(&sp, &["j0", "j1"], TimeScaling::new(profile, duration).unwrap(), StartPolicy::Now).unwrap();
@@ -261,5 +261,53 @@ fn installed_limit_check_is_exact_and_agrees_with_the_planners_timing() {
             p.check_limits(&[lim(-5.0, peak - 1e-6, 10.0), lim(-5.0, 5.0, 10.0)]).is_err(),
             "{profile:?}: a limit just below the true peak"
         );
+    }
+}
+
+#[test]
+fn installed_check_refuses_what_breaks_an_acceleration_limit_and_accepts_the_planners_timing() {
+    use shared::msg::{ExecutorEvent, LimitKind};
+    use shared::spline::{Quantity, min_duration_detail};
+    let ctrl: Vec<f64> = (0..14)
+        .flat_map(|i| {
+            let u = i as f64 * 0.7;
+            [0.8 * u.sin(), 0.5 * (1.3 * u).cos()]
+        })
+        .collect();
+    let sp = BSpline::new(3, 2, BSpline::uniform_knots(3, 14), ctrl).unwrap();
+    let amax = [3.0, 2.0];
+    let names = ["j0".to_string(), "j1".to_string()];
+    let lim = |a: f64| JointLimits { lower: -5.0, upper: 5.0, velocity: f64::INFINITY, acceleration: a, effort: f64::INFINITY };
+    let limits = [lim(amax[0]), lim(amax[1])];
+    for profile in [TimeProfile::Linear, TimeProfile::Quintic, TimeProfile::Trapezoid { blend_fraction: 0.15 }] {
+        let md = min_duration_detail(&sp, profile, &[f64::INFINITY; 2], &amax).unwrap();
+        assert!(matches!(md.set_by, Some((_, Quantity::Acceleration))), "{profile:?}: {md:?}");
+        let load = |duration: f64| {
+            let mut msg = Trajectory::boxed();
+            msg.fill(&sp, &["j0", "j1"], TimeScaling::new(profile, duration).unwrap(), StartPolicy::Now).unwrap();
+            let mut p = Prepared::with_capacity(64);
+            p.load(&msg, &names).unwrap();
+            (msg, p)
+        };
+        let (msg, p) = load(md.duration_s);
+        p.check_limits(&limits).unwrap_or_else(|e| panic!("{profile:?}: timed by the planner yet rejected: {e}"));
+        msg.check_limits(&limits).unwrap();
+        let (msg, p) = load(md.duration_s * 0.99);
+        for v in [p.check_limits(&limits).unwrap_err(), msg.check_limits(&limits).unwrap_err()] {
+            assert_eq!(v.kind, LimitKind::Acceleration, "{profile:?}: {v}");
+            assert_eq!(v.limit, amax[v.joint]);
+            assert!(v.value > v.limit * 1.0001, "{profile:?}: {v}");
+            let ev = ExecutorEvent {
+                code: v.event_code(),
+                joint: v.joint as u32,
+                value: v.value,
+                limit: v.limit,
+                ..Default::default()
+            };
+            let text = ev.describe(&names);
+            assert!(text.contains(&format!("'{}'", names[v.joint])) && text.contains("acceleration limit"), "{text}");
+        }
+        // Without acceleration limits the same trajectory passes, as before.
+        assert!(p.check_limits(&[lim(f64::INFINITY), lim(f64::INFINITY)]).is_ok());
     }
 }

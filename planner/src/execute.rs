@@ -144,8 +144,8 @@ pub fn joint_move_at(a: &[f64], b: &[f64], vmax: &[f64], fraction: f64, names: &
     let ctrl: Vec<f64> = (0..m).flat_map(|i| (0..n).map(move |j| a[j] + (b[j] - a[j]) * i as f64 / (m - 1) as f64)).collect();
     let sp = BSpline::new(3, n, BSpline::uniform_knots(3, m), ctrl).map_err(|e| ExecError::Plan(e.to_string()))?;
     let half: Vec<f64> = vmax.iter().map(|v| fraction * v).collect();
-    let t = min_duration(&sp, TimeProfile::Quintic, &half, &vec![f64::INFINITY; n], 200)
-        .map_err(|e| ExecError::Plan(e.to_string()))?;
+    let t =
+        min_duration(&sp, TimeProfile::Quintic, &half, &vec![f64::INFINITY; n]).map_err(|e| ExecError::Plan(e.to_string()))?;
     let timing = TimeScaling::new(TimeProfile::Quintic, t.max(0.5)).map_err(|e| ExecError::Plan(e.to_string()))?;
     Ok(TrajectoryFile::from_spline(&sp, names, timing, StartPolicy::Now))
 }
@@ -227,8 +227,7 @@ pub fn spline_move(ctrl: &[&[f64]], duration_s: f64, vmax: &[f64], names: &[Stri
     let flat: Vec<f64> = ctrl.iter().flat_map(|q| q.iter().copied()).collect();
     let sp = BSpline::new(3, n, BSpline::uniform_knots(3, ctrl.len()), flat).map_err(|e| ExecError::Plan(e.to_string()))?;
     let half: Vec<f64> = vmax.iter().map(|v| 0.5 * v).collect();
-    let t = min_duration(&sp, TimeProfile::Linear, &half, &vec![f64::INFINITY; n], 200)
-        .map_err(|e| ExecError::Plan(e.to_string()))?;
+    let t = min_duration(&sp, TimeProfile::Linear, &half, &vec![f64::INFINITY; n]).map_err(|e| ExecError::Plan(e.to_string()))?;
     let timing = TimeScaling::new(TimeProfile::Linear, t.max(duration_s)).map_err(|e| ExecError::Plan(e.to_string()))?;
     Ok(TrajectoryFile::from_spline(&sp, names, timing, StartPolicy::Queued))
 }

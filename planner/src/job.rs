@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use shared::config::Cell;
 use shared::ik::{EnsembleIk, IkError, IkSettings, OrientationMatch, PoseTarget, PositionMatch, RelativeTarget};
 use shared::msg::{StartPolicy, Trajectory, TrajectoryFile};
-use shared::spline::{BSpline, FitOptions, TimeProfile, TimeScaling, fit, min_duration};
+use shared::spline::{BSpline, FitOptions, Quantity, TimeProfile, TimeScaling, fit, min_duration_detail};
 
 use crate::path::Path;
 use shared::embedded::FileRef;
@@ -229,10 +229,11 @@ pub struct TimingFigures {
     pub duration_s: f64,
     /// Duration the feed speed asks for (s).
     pub feed_duration_s: f64,
-    /// Shortest duration the joint speed limits allow (s).
+    /// Shortest duration the joint speed and acceleration limits allow (s).
     pub limit_duration_s: f64,
-    /// Which one decides: "feed speed" or "joint speed limits".
-    pub limited_by: &'static str,
+    /// Which one decides: "feed speed", or "joint speed limits" / "joint acceleration
+    /// limits" with the joint that sets the duration.
+    pub limited_by: String,
     /// Cruise tool speed of the result (m/s).
     pub cruise_speed_mps: f64,
 }
@@ -385,8 +386,9 @@ pub fn plan_raster(job: &Job, mut progress: impl FnMut(&str)) -> Result<Planned,
     // Timing: the feed speed at cruise, unless the joints cannot keep up.
     let profile = job.profile()?;
     let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
-    let amax = vec![f64::INFINITY; n];
-    let t_limits = min_duration(&spline, profile, &vmax, &amax, 1000).map_err(|err| JobError::Fit(err.to_string()))?;
+    let amax: Vec<f64> = e.limits().iter().map(|l| l.acceleration).collect();
+    let limit = min_duration_detail(&spline, profile, &vmax, &amax).map_err(|err| JobError::Fit(err.to_string()))?;
+    let t_limits = limit.duration_s;
     let t_feed = path.length() * profile.peak_rate() / cfg.timing.tool_speed_mps;
     let duration = t_feed.max(t_limits);
     let timing = TimeScaling::new(profile, duration).map_err(|err| JobError::Config(err.to_string()))?;
@@ -394,7 +396,12 @@ pub fn plan_raster(job: &Job, mut progress: impl FnMut(&str)) -> Result<Planned,
         duration_s: duration,
         feed_duration_s: t_feed,
         limit_duration_s: t_limits,
-        limited_by: if t_feed >= t_limits { "feed speed" } else { "joint speed limits" },
+        limited_by: match limit.set_by {
+            _ if t_feed >= t_limits => "feed speed".into(),
+            Some((j, Quantity::Acceleration)) => format!("joint acceleration limits ({})", e.joint_names()[j]),
+            Some((j, _)) => format!("joint speed limits ({})", e.joint_names()[j]),
+            None => "joint speed limits".into(),
+        },
         cruise_speed_mps: path.length() * profile.peak_rate() / duration,
     };
 

@@ -12,6 +12,7 @@
 //! base = "iiwa_link_0"
 //! tip = "iiwa_link_ee"
 //! home = [0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0]
+//! max_joint_acceleration = 5.0  # optional: rad/s² (m/s²) for every joint, or one per joint
 //!
 //! [[members]]
 //! name = "spindle"
@@ -23,6 +24,11 @@
 //!
 //! Members are mounted in the order listed; a mount frame must belong to an earlier member
 //! (or be `world`). `mount.xyz` (m) and `mount.rpy` (rad) place the member's base in it.
+//!
+//! `max_joint_acceleration` bounds the member's joint accelerations: one number for all its
+//! chain's joints, or a list base to tip; it tightens a URDF 1.2 `<limit acceleration>` where
+//! both exist. Without either a joint's acceleration is unbounded (∞). The planner times
+//! trajectories under these bounds and the executor refuses a trajectory that breaks them.
 
 use serde::Deserialize;
 
@@ -72,6 +78,20 @@ pub struct MemberConfig {
     /// Home configuration (default: zeros clamped into the limits).
     #[serde(default)]
     pub home: Option<Vec<f64>>,
+    /// Joint acceleration bounds (rad/s² or m/s²): one for every joint, or one per joint base
+    /// to tip (default: the URDF's, usually none).
+    #[serde(default)]
+    pub max_joint_acceleration: Option<AccelerationLimits>,
+}
+
+/// A member's `max_joint_acceleration`: one bound for all joints, or one per joint.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum AccelerationLimits {
+    /// The same bound for every joint of the chain.
+    All(f64),
+    /// One bound per joint, base to tip.
+    PerJoint(Vec<f64>),
 }
 
 /// A whole cell.
@@ -154,8 +174,29 @@ impl CellConfig {
         for (i, m) in self.members.iter().enumerate() {
             let f = |name: &str| format!("members[{i}].{name}");
             let text = read_urdf(&m.urdf).map_err(|e| err(f("urdf"), format!("'{}': {e}", m.urdf)))?;
-            let model = RobotModel::from_urdf_str(&text).map_err(|e| err(f("urdf"), format!("'{}': {e}", m.urdf)))?;
-            let chain = model.chain(&m.base, &m.tip).map_err(|e| err(f("base/tip"), e.to_string()))?;
+            let mut model = RobotModel::from_urdf_str(&text).map_err(|e| err(f("urdf"), format!("'{}': {e}", m.urdf)))?;
+            let mut chain = model.chain(&m.base, &m.tip).map_err(|e| err(f("base/tip"), e.to_string()))?;
+            if let Some(acc) = &m.max_joint_acceleration {
+                let values = match acc {
+                    AccelerationLimits::All(a) => vec![*a; chain.dof()],
+                    AccelerationLimits::PerJoint(v) if v.len() == chain.dof() => v.clone(),
+                    AccelerationLimits::PerJoint(v) => {
+                        return Err(err(f("max_joint_acceleration"), format!("{} values for {} joints", v.len(), chain.dof())));
+                    }
+                };
+                let names: Vec<String> = chain.joints().iter().map(|j| j.name.clone()).collect();
+                for (k, (a, name)) in values.iter().zip(&names).enumerate() {
+                    if !(a.is_finite() && *a > 0.0) {
+                        let field = match acc {
+                            AccelerationLimits::All(_) => f("max_joint_acceleration"),
+                            AccelerationLimits::PerJoint(_) => format!("members[{i}].max_joint_acceleration[{k}]"),
+                        };
+                        return Err(err(field, format!("{a} (joint '{name}') must be a positive number of rad/s² or m/s²")));
+                    }
+                    model.tighten_acceleration(name, *a);
+                }
+                chain = model.chain(&m.base, &m.tip).map_err(|e| err(f("base/tip"), e.to_string()))?;
+            }
             for (k, v) in m.mount.xyz.iter().chain(&m.mount.rpy).enumerate() {
                 if !v.is_finite() {
                     return Err(err(f(if k < 3 { "mount.xyz" } else { "mount.rpy" }), format!("{v} is not finite")));
@@ -200,4 +241,45 @@ impl CellConfig {
 
 fn mount_hint(e: ModelError) -> String {
     format!("{e}; a member can only be mounted on a frame of a member listed before it")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ur5_cell(extra: &str) -> Result<Cell, ConfigError> {
+        let text = format!(
+            "name = \"c\"\ntool = \"ur5/tool0\"\npart = \"ur5/base_link\"\n[[members]]\nname = \"ur5\"\nurdf = \"ur5.urdf\"\nbase = \"base_link\"\ntip = \"tool0\"\n{extra}\n"
+        );
+        let cfg = CellConfig::from_toml(&text, "test.toml")?;
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/");
+        cfg.build(|p| std::fs::read_to_string(format!("{dir}{p}")).map_err(|e| e.to_string()))
+    }
+
+    #[test]
+    fn acceleration_limits_come_from_the_cell_file() {
+        // None by default: the URDF has none.
+        assert!(ur5_cell("").unwrap().ensemble.limits().iter().all(|l| l.acceleration == f64::INFINITY));
+        let all = ur5_cell("max_joint_acceleration = 4.5").unwrap();
+        assert!(all.ensemble.limits().iter().all(|l| l.acceleration == 4.5));
+        let each = ur5_cell("max_joint_acceleration = [1, 2, 3, 4, 5, 6]").unwrap();
+        let got: Vec<f64> = each.ensemble.limits().iter().map(|l| l.acceleration).collect();
+        assert_eq!(got, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        // Speeds and positions are the URDF's, untouched.
+        assert_eq!(each.ensemble.limits()[0].velocity, ur5_cell("").unwrap().ensemble.limits()[0].velocity);
+    }
+
+    #[test]
+    fn bad_acceleration_limits_name_the_field_and_value() {
+        let e = ur5_cell("max_joint_acceleration = [1, 2, 3]").unwrap_err();
+        assert_eq!(e.field, "members[0].max_joint_acceleration");
+        assert!(e.reason.contains("3 values for 6 joints"), "{e}");
+        let e = ur5_cell("max_joint_acceleration = [1, 2, -3, 4, 5, 6]").unwrap_err();
+        assert_eq!(e.field, "members[0].max_joint_acceleration[2]");
+        assert!(e.reason.contains("-3") && e.reason.contains("must be a positive"), "{e}");
+        let e = ur5_cell("max_joint_acceleration = 0.0").unwrap_err();
+        assert_eq!(e.field, "members[0].max_joint_acceleration");
+        let e = ur5_cell("max_joint_acceleration = \"fast\"").unwrap_err();
+        assert!(e.reason.contains("max_joint_acceleration"), "{e}");
+    }
 }

@@ -103,7 +103,7 @@ fn validation_names_each_defect() {
 fn limit_check_catches_position_and_speed() {
     let sp = spline(2, 12);
     let vmax = [1.0, 1.5];
-    let t_min = min_duration(&sp, TimeProfile::Quintic, &vmax, &[f64::INFINITY; 2], 100).unwrap();
+    let t_min = min_duration(&sp, TimeProfile::Quintic, &vmax, &[f64::INFINITY; 2]).unwrap();
     let mut msg = Trajectory::boxed();
     msg.fill(&sp, &["a", "b"], TimeScaling::new(TimeProfile::Quintic, t_min).unwrap(), StartPolicy::Now).unwrap();
     let lim =

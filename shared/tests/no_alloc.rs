@@ -116,7 +116,12 @@ fn trajectory_sampling_and_checks_do_not_allocate() {
     let mut msg = Trajectory::boxed();
     msg.fill(&sp, &["a", "b", "c", "d", "e", "f", "g"], TimeScaling::new(TimeProfile::Quintic, 4.0).unwrap(), StartPolicy::Now)
         .unwrap();
-    let limits: Vec<_> = load("iiwa7.urdf").chain("iiwa_link_0", "iiwa_link_ee").unwrap().limits().copied().collect();
+    let mut limits: Vec<_> = load("iiwa7.urdf").chain("iiwa_link_0", "iiwa_link_ee").unwrap().limits().copied().collect();
+    // Acceleration limits from generous (hull tier) to tight (exact per span, rejected).
+    for (l, a) in limits.iter_mut().zip([1e6, 300.0, 100.0, 30.0, 10.0, f64::INFINITY, 3.0]) {
+        l.acceleration = a;
+    }
+    let amax: Vec<f64> = limits.iter().map(|l| l.acceleration).collect();
     let mut pp = PiecewisePoly::with_capacity(512, 21);
     let mut table = shared::spline::ControlTable::with_capacity(512, 21);
     let mut cursor = shared::spline::SpanCursor::new();
@@ -129,7 +134,8 @@ fn trajectory_sampling_and_checks_do_not_allocate() {
         pp.rebuild(msg.degree as usize, &msg.knots[..n_ctrl + 4], n_ctrl, 7, |i, j| msg.ctrl[j][i]).unwrap();
         table.load(3, &msg.knots[..n_ctrl + 4], n_ctrl, 7, |j| &msg.ctrl[j][..n_ctrl]).unwrap();
         // Limits that send some joints through every tier.
-        std::hint::black_box(table.check_within(TimeProfile::Quintic, 4.0, &lo, &hi, &vmax)).ok();
+        std::hint::black_box(table.check_within(TimeProfile::Quintic, 4.0, &lo, &hi, &vmax, &amax)).ok();
+        std::hint::black_box(table.check_within(TimeProfile::Quintic, 4.0, &lo, &hi, &[9.0; 7], &amax)).ok();
         for k in 0..4000 {
             let t = k as f64 * 0.001;
             msg.evaluate_t(t, 3, &mut out);

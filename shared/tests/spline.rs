@@ -4,7 +4,7 @@
 
 use proptest::prelude::*;
 use shared::spline::{
-    BSpline, FitOptions, MAX_DEGREE, MAX_ORDER, MultiSegment, TimeProfile, TimeScaling, basis_derivs, find_span, fit,
+    BSpline, FitOptions, MAX_DEGREE, MAX_ORDER, MultiSegment, Quantity, TimeProfile, TimeScaling, basis_derivs, find_span, fit,
     fit_segments, min_duration,
 };
 
@@ -228,7 +228,7 @@ fn min_duration_meets_the_limits_and_is_tight_for_acceleration() {
     let vmax = [1.0, 0.8];
     let amax = [3.0, 2.0];
     for profile in [TimeProfile::Linear, TimeProfile::Quintic] {
-        let t = min_duration(&sp, profile, &vmax, &amax, 2000).unwrap();
+        let t = min_duration(&sp, profile, &vmax, &amax).unwrap();
         let ts = TimeScaling::new(profile, t).unwrap();
         let mut peak_v = [0.0f64; 2];
         let mut peak_a = [0.0f64; 2];
@@ -242,7 +242,7 @@ fn min_duration_meets_the_limits_and_is_tight_for_acceleration() {
         }
         for j in 0..2 {
             assert!(peak_v[j] <= vmax[j] * (1.0 + 1e-9), "{profile:?}: velocity {} > {}", peak_v[j], vmax[j]);
-            assert!(peak_a[j] <= amax[j] * 1.001, "{profile:?}: acceleration {} > {}", peak_a[j], amax[j]);
+            assert!(peak_a[j] <= amax[j] * (1.0 + 1e-9), "{profile:?}: acceleration {} > {}", peak_a[j], amax[j]);
         }
         // One limit is active: 2 % faster breaks something.
         let ts = TimeScaling::new(profile, t * 0.98).unwrap();
@@ -360,7 +360,7 @@ proptest! {
         let upper = [mx[0] + margin[2], mx[1] + margin[3]];
         let vmax = [speed[0] * (1.0 + margin[4]) / 2.0, speed[1] * (1.0 + margin[5]) / 2.0];
         let eager = pp.check_within(profile, 2.0, &lower, &upper, &vmax);
-        let lazy = table(&sp).check_within(profile, 2.0, &lower, &upper, &vmax);
+        let lazy = table(&sp).check_within(profile, 2.0, &lower, &upper, &vmax, &[f64::INFINITY; 2]);
         prop_assert_eq!(eager.is_ok(), lazy.is_ok(), "eager {:?} vs lazy {:?}", eager, lazy);
     }
 
@@ -382,18 +382,332 @@ proptest! {
             worst_v = worst_v.max(out[1].abs() * ds[1]);
         }
         let tight = sp.degree() <= 3 && !quintic;
-        match t.check_within(profile, 1.5, &[-lim], &[lim], &[vmax]) {
+        match t.check_within(profile, 1.5, &[-lim], &[lim], &[vmax], &[f64::INFINITY]) {
             Ok(()) => {
                 prop_assert!(worst_q <= lim * (1.0 + 1e-9) && worst_v <= vmax * (1.0 + 1e-9), "accepted |q| {worst_q} (lim {lim}), speed {worst_v} (max {vmax})");
             }
-            Err((_, true, value, limit)) => {
+            Err((_, Quantity::Acceleration, ..)) => prop_assert!(false, "no acceleration limit was given"),
+            Err((_, Quantity::Speed, value, limit)) => {
                 prop_assert!(value > vmax && limit == vmax);
                 if tight { prop_assert!(worst_v > vmax * (1.0 - 1e-3), "rejected speed {value}, sampled {worst_v}, max {vmax}"); }
             }
-            Err((_, false, value, limit)) => {
+            Err((_, Quantity::Position, value, limit)) => {
                 prop_assert!(value.abs() > lim && limit.abs() == lim);
                 if sp.degree() <= 3 { prop_assert!(worst_q > lim * (1.0 - 1e-6), "rejected |q| {value}, sampled {worst_q}, lim {lim}"); }
             }
         }
     }
+}
+
+/// Peak |q̈_j| at `n + 1` evenly spaced times over the scaling's duration.
+fn dense_accel_peak(sp: &BSpline, ts: &TimeScaling, n: usize) -> Vec<f64> {
+    let d = sp.dim();
+    let mut peak = vec![0.0f64; d];
+    let mut out = vec![0.0; 3 * d];
+    for k in 0..=n {
+        ts.joint_state(sp, ts.duration_s * k as f64 / n as f64, 2, &mut out);
+        for j in 0..d {
+            peak[j] = peak[j].max(out[2 * d + j].abs());
+        }
+    }
+    peak
+}
+
+/// The knot-as-time bug: `min_duration` used to add the knots (values of s) to the samples of
+/// τ. Under the quintic and trapezoid profiles a cubic's |q''| peaks at knots, which lie at
+/// τ = σ⁻¹(knot), not at τ = knot, so the timed motion broke the acceleration limit between
+/// samples.
+#[test]
+fn min_duration_meets_the_acceleration_limit_where_the_knots_really_are() {
+    let n = 61;
+    let ctrl: Vec<f64> = (0..n).map(|i| 0.4 * (i as f64 * 1.7).sin() + 0.02 * i as f64).collect();
+    let sp = BSpline::new(3, 1, BSpline::uniform_knots(3, n), ctrl).unwrap();
+    for profile in [TimeProfile::Quintic, TimeProfile::Trapezoid { blend_fraction: 0.3 }] {
+        let t = min_duration(&sp, profile, &[f64::INFINITY], &[4.0]).unwrap();
+        let peak = dense_accel_peak(&sp, &TimeScaling::new(profile, t).unwrap(), 20_000)[0];
+        assert!(peak <= 4.0 * (1.0 + 1e-9), "{profile:?}: {t} s reaches {peak} rad/s² against 4.0");
+    }
+}
+
+/// Splines whose velocity is continuous (interior knots of multiplicity ≤ p − 1, p ≥ 2), of
+/// any shape (random knots), or long uniform cubics with many narrow spans.
+fn c1_spline_strategy(dim: usize) -> impl Strategy<Value = BSpline> {
+    let random = (2usize..=7, prop::collection::vec(0.01f64..0.99, 0..12), prop::collection::vec(0usize..3, 12)).prop_flat_map(
+        move |(p, mut u, reps)| {
+            u.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            u.dedup();
+            let mut k = vec![0.0; p + 1];
+            for (i, v) in u.iter().enumerate() {
+                for _ in 0..=reps[i].min(p - 2) {
+                    k.push(*v);
+                }
+            }
+            k.extend(std::iter::repeat_n(1.0, p + 1));
+            let n = k.len() - p - 1;
+            prop::collection::vec(-2.0f64..2.0, n * dim).prop_map(move |c| BSpline::new(p, dim, k.clone(), c).unwrap())
+        },
+    );
+    let long = (4usize..90).prop_flat_map(move |n| {
+        prop::collection::vec(-1.0f64..1.0, n * dim)
+            .prop_map(move |c| BSpline::new(3, dim, BSpline::uniform_knots(3, n), c).unwrap())
+    });
+    prop_oneof![random, long]
+}
+
+fn profile_strategy() -> impl Strategy<Value = TimeProfile> {
+    prop_oneof![
+        Just(TimeProfile::Linear),
+        Just(TimeProfile::Quintic),
+        (0.02f64..=0.5).prop_map(|f| TimeProfile::Trapezoid { blend_fraction: f }),
+    ]
+}
+
+/// τ where σ(τ) = s, by bisection on the profile's own σ (independent of the library's
+/// inverse).
+fn tau_by_bisection(profile: TimeProfile, s: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if profile.eval(mid)[0] < s { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Points of τ a scan visits: `n + 1` evenly spaced; 64 across every knot span's τ-range
+/// (narrow spans of high degree have narrow peaks); and just before and after every interior
+/// knot's τ (a cubic's |q''| peaks at knots; q'' may jump there) and the trapezoid's phase
+/// changes (σ'' jumps there).
+fn scan_taus(sp: &BSpline, profile: TimeProfile, n: usize) -> Vec<f64> {
+    let mut taus: Vec<f64> = (0..=n).map(|k| k as f64 / n as f64).collect();
+    let mut knots: Vec<f64> = sp.knots().to_vec();
+    knots.dedup();
+    let at: Vec<f64> = knots.iter().map(|&u| tau_by_bisection(profile, u)).collect();
+    for w in at.windows(2) {
+        taus.extend((1..64).map(|k| w[0] + (w[1] - w[0]) * k as f64 / 64.0));
+    }
+    let mut edges: Vec<f64> = at[1..at.len() - 1].to_vec();
+    if let TimeProfile::Trapezoid { blend_fraction: f } = profile {
+        edges.extend([f, 1.0 - f]);
+    }
+    for t in edges {
+        taus.extend([t - 1e-12, t, t + 1e-12]);
+    }
+    taus
+}
+
+/// Peak |q̈_j| · T² (a quantity of τ alone: q̈ = g''(τ)/T²) over [`scan_taus`], refined around
+/// the scan's best points by golden-section search (on one side of the trapezoid's phase
+/// changes, where σ'' jumps), through the B-spline and the chain rule.
+fn refined_accel_peak(sp: &BSpline, profile: TimeProfile, n: usize) -> Vec<f64> {
+    let d = sp.dim();
+    let ts = TimeScaling::new(profile, 1.0).unwrap();
+    let mut out = vec![0.0; 3 * d];
+    let mut at = |tau: f64, j: usize| {
+        ts.joint_state(sp, tau.clamp(0.0, 1.0), 2, &mut out);
+        out[2 * d + j].abs()
+    };
+    let mut breaks = vec![0.0, 1.0];
+    if let TimeProfile::Trapezoid { blend_fraction: f } = profile {
+        breaks.extend([f, 1.0 - f]);
+    }
+    let mut taus = scan_taus(sp, profile, n);
+    taus.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    (0..d)
+        .map(|j| {
+            let vals: Vec<f64> = taus.iter().map(|&t| at(t, j)).collect();
+            let mut best = vals.iter().copied().fold(0.0, f64::max);
+            let mut order: Vec<usize> = (0..taus.len()).collect();
+            order.sort_by(|&a, &b| vals[b].partial_cmp(&vals[a]).unwrap());
+            // Between the neighbours of each of the best points.
+            for &k in order.iter().take(16) {
+                let c = taus[k];
+                let (mut lo, mut hi) = (taus[k.saturating_sub(1)], taus[(k + 1).min(taus.len() - 1)]);
+                for &b in &breaks {
+                    if b > lo && b < hi {
+                        if c < b { hi = b - 1e-15 } else { lo = b + 1e-15 }
+                    }
+                }
+                let g = 0.5 * (5f64.sqrt() - 1.0);
+                let (mut x1, mut x2) = (hi - g * (hi - lo), lo + g * (hi - lo));
+                let (mut f1, mut f2) = (at(x1, j), at(x2, j));
+                for _ in 0..80 {
+                    if f1 > f2 {
+                        hi = x2;
+                        (x2, f2) = (x1, f1);
+                        x1 = hi - g * (hi - lo);
+                        f1 = at(x1, j);
+                    } else {
+                        lo = x1;
+                        (x1, f1) = (x2, f2);
+                        x2 = lo + g * (hi - lo);
+                        f2 = at(x2, j);
+                    }
+                }
+                best = best.max(f1).max(f2);
+            }
+            best
+        })
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+    /// The acceleration bound against an independent reference (B-spline evaluation, chain
+    /// rule, a dense grid in τ with the knots' times, refined by golden-section search): never
+    /// below it, and not above it by more than 1e-9 relative (measured over 400 cases: from
+    /// −8e-13 to +3.1e-12).
+    #[test]
+    fn acceleration_bound_is_exact(sp in c1_spline_strategy(2), profile in profile_strategy()) {
+        let bound = shared::spline::accel_bounds(&sp, profile);
+        let reference = refined_accel_peak(&sp, profile, 4000);
+        for j in 0..2 {
+            let (b, r) = (bound[j], reference[j]);
+            prop_assert!(b >= r * (1.0 - 1e-9) - 1e-12, "joint {j}: bound {b} below the reference {r}");
+            prop_assert!(b <= r * (1.0 + 1e-9) + 1e-12, "joint {j}: bound {b} not tight vs the reference {r} ({:.2e})", b / r - 1.0);
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// The duration from `min_duration` keeps every limit at 20 000 points of a dense scan
+    /// (to 1e-9 relative), for random splines, profiles and limits; and the planner's wire
+    /// check and the executor's check accept the trajectory.
+    #[test]
+    fn min_duration_keeps_speed_and_acceleration_limits(
+        sp in c1_spline_strategy(2),
+        profile in profile_strategy(),
+        vmax in prop::collection::vec(prop_oneof![Just(f64::INFINITY), 0.1f64..10.0], 2),
+        amax in prop::collection::vec(prop_oneof![Just(f64::INFINITY), 0.1f64..50.0], 2),
+    ) {
+        let t = min_duration(&sp, profile, &vmax, &amax).unwrap();
+        prop_assume!(t > 0.0);
+        let ts = TimeScaling::new(profile, t).unwrap();
+        let mut out = [0.0; 6];
+        for k in 0..=20_000 {
+            ts.joint_state(&sp, t * k as f64 / 20_000.0, 2, &mut out);
+            for j in 0..2 {
+                prop_assert!(out[2 + j].abs() <= vmax[j] * (1.0 + 1e-9), "joint {j}: speed {} > {}", out[2 + j], vmax[j]);
+                prop_assert!(out[4 + j].abs() <= amax[j] * (1.0 + 1e-9), "joint {j}: acceleration {} > {} at {} s of {t}", out[4 + j], amax[j], t * k as f64 / 20_000.0);
+            }
+        }
+        let slack = |v: &[f64]| [v[0] * (1.0 + 1e-9), v[1] * (1.0 + 1e-9)];
+        let r = table(&sp).check_within(profile, t, &[-1e9; 2], &[1e9; 2], &slack(&vmax), &slack(&amax));
+        prop_assert!(r.is_ok(), "the executor's check refuses what min_duration timed: {r:?}");
+    }
+
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// The duration is within a factor 1.001 of the true minimum under acceleration limits
+    /// alone, found by bisection on T against a dense scan (20 000 points and the knots'
+    /// times). Measured: at most 9e-5 above it, all of it what the scan misses between its
+    /// points (the bound itself is within 3e-12 of the refined peak above).
+    #[test]
+    fn min_duration_is_close_to_the_dense_minimum(
+        sp in c1_spline_strategy(1),
+        profile in profile_strategy(),
+        amax in 0.1f64..50.0,
+    ) {
+        let t = min_duration(&sp, profile, &[f64::INFINITY], &[amax]).unwrap();
+        prop_assume!(t > 0.0);
+        let taus = scan_taus(&sp, profile, 20_000);
+        let mut out = [0.0; 3];
+        let mut ok = |tt: f64| {
+            let ts = TimeScaling::new(profile, tt).unwrap();
+            taus.iter().all(|&tau| {
+                ts.joint_state(&sp, tau.clamp(0.0, 1.0) * tt, 2, &mut out);
+                out[2].abs() <= amax
+            })
+        };
+        prop_assert!(ok(t * (1.0 + 1e-9)));
+        let (mut lo, mut hi) = (t / 2.0, t * (1.0 + 1e-9));
+        prop_assume!(!ok(lo));
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if ok(mid) { hi = mid } else { lo = mid }
+        }
+        prop_assert!(t <= hi * 1.001, "{t} s vs the dense minimum {hi} s ({:.2e})", t / hi - 1.0);
+    }
+}
+
+fn joint_limits(velocity: f64, acceleration: f64) -> shared::kinematics::JointLimits {
+    shared::kinematics::JointLimits { lower: -1e9, upper: 1e9, velocity, acceleration, effort: f64::INFINITY }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// Planner and executor agree on accelerations: what `min_duration` times, the wire
+    /// message's check and the executor's `ControlTable` check accept; 1 % faster than that
+    /// acceleration-limited minimum both refuse, naming a joint that breaks its limit, its
+    /// peak and the limit — and the independent reference (refined scan) breaks it there.
+    #[test]
+    fn acceleration_checks_accept_the_planners_timing_and_refuse_one_percent_faster(
+        sp in c1_spline_strategy(2),
+        profile in profile_strategy(),
+        amax in prop::collection::vec(0.1f64..50.0, 2),
+        vfactor in prop_oneof![Just(f64::INFINITY), 1.01f64..3.0],
+    ) {
+        let speed = shared::spline::speed_bounds(&sp, profile);
+        // Speed limits that leave the acceleration in charge (or none).
+        let t_acc = min_duration(&sp, profile, &[f64::INFINITY; 2], &amax).unwrap();
+        prop_assume!(t_acc > 1e-6);
+        let vmax: Vec<f64> = speed.iter().map(|v| if vfactor.is_finite() { (v / t_acc * vfactor).max(1e-9) } else { f64::INFINITY }).collect();
+        let md = shared::spline::min_duration_detail(&sp, profile, &vmax, &amax).unwrap();
+        prop_assert!(matches!(md.set_by, Some((_, Quantity::Acceleration))), "{:?}", md);
+        prop_assert!((md.duration_s - t_acc).abs() <= 1e-12 * t_acc);
+        let limits = [joint_limits(vmax[0], amax[0]), joint_limits(vmax[1], amax[1])];
+        let check = |t: f64| {
+            let mut msg = shared::msg::Trajectory::boxed();
+            msg.fill(&sp, &["a", "b"], TimeScaling::new(profile, t).unwrap(), shared::msg::StartPolicy::Now).unwrap();
+            let wire = msg.check_limits(&limits);
+            let slack = |v: &[f64]| [v[0] * (1.0 + 1e-9), v[1] * (1.0 + 1e-9)];
+            let exec = table(&sp).check_within(profile, t, &[-1e9; 2], &[1e9; 2], &slack(&vmax), &slack(&amax));
+            (wire, exec)
+        };
+        let (wire, exec) = check(t_acc);
+        prop_assert!(wire.is_ok() && exec.is_ok(), "timed by min_duration, refused: wire {wire:?}, executor {exec:?}");
+        let fast = 0.99 * t_acc;
+        let (wire, exec) = check(fast);
+        let peak: Vec<f64> = refined_accel_peak(&sp, profile, 4000).iter().map(|a| a / (fast * fast)).collect();
+        let w = wire.expect_err("the wire check accepted 1 % too fast");
+        prop_assert_eq!(w.kind, shared::msg::LimitKind::Acceleration);
+        prop_assert_eq!(w.limit, amax[w.joint]);
+        prop_assert!(w.value > amax[w.joint] && w.value >= peak[w.joint] * (1.0 - 1e-9), "{w:?} vs dense {peak:?}");
+        let (j, what, value, limit) = exec.expect_err("the executor's check accepted 1 % too fast");
+        prop_assert_eq!(what, Quantity::Acceleration);
+        prop_assert_eq!(limit, amax[j] * (1.0 + 1e-9));
+        // The reported value is the exact peak of the first span that breaks the limit.
+        prop_assert!(value > limit && value <= w.value.max(peak[j]) * (1.0 + 1e-9), "executor {value} vs wire {w:?}, dense {peak:?}");
+        let fastest = 0.99f64.powi(-2);
+        prop_assert!(peak.iter().zip(&amax).any(|(p, a)| *p > a * fastest * (1.0 - 1e-9)), "reference {peak:?} vs {amax:?}");
+    }
+}
+
+/// A velocity jump (a cubic's triple knot at a corner) is an infinite acceleration: no
+/// duration meets a finite limit, both checks refuse it, and without a limit nothing changes.
+#[test]
+fn a_velocity_jump_breaks_any_acceleration_limit() {
+    let knots = vec![0.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 1.0, 1.0, 1.0, 1.0];
+    let ctrl = vec![0.0, 0.1, 0.2, 0.3, 0.2, 0.1, 0.0];
+    let sp = BSpline::new(3, 1, knots, ctrl).unwrap();
+    let e = min_duration(&sp, TimeProfile::Quintic, &[1.0], &[100.0]).unwrap_err();
+    assert!(e.to_string().contains("velocity jumps"), "{e}");
+    let t = min_duration(&sp, TimeProfile::Quintic, &[1.0], &[f64::INFINITY]).unwrap();
+    let r = table(&sp).check_within(TimeProfile::Quintic, t * 10.0, &[-1.0], &[1.0], &[1.0], &[100.0]);
+    assert!(matches!(r, Err((0, Quantity::Acceleration, v, _)) if v == f64::INFINITY), "{r:?}");
+    assert!(table(&sp).check_within(TimeProfile::Quintic, t, &[-1.0], &[1.0], &[1.0 + 1e-9], &[f64::INFINITY]).is_ok());
+    let mut msg = shared::msg::Trajectory::boxed();
+    msg.fill(&sp, &["a"], TimeScaling::new(TimeProfile::Quintic, t * 10.0).unwrap(), shared::msg::StartPolicy::Now).unwrap();
+    let v = msg.check_limits(&[joint_limits(1.0, 100.0)]).unwrap_err();
+    assert_eq!((v.kind, v.value), (shared::msg::LimitKind::Acceleration, f64::INFINITY));
+    assert_eq!(v.event_code(), shared::msg::event_code::ACCELERATION_LIMIT);
 }

@@ -59,7 +59,7 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 use shared::ik::{EnsembleIk, IkError, IkSettings, RelativeTarget};
 use shared::msg::{StartPolicy, Trajectory, TrajectoryFile};
-use shared::spline::{BSpline, FitOptions, TimeProfile, TimeScaling, fit, min_duration};
+use shared::spline::{BSpline, FitOptions, Quantity, TimeProfile, TimeScaling, fit, min_duration, min_duration_detail};
 
 use refine::{LmSettings, Objective, RefineReport, Refiner, Samples};
 use scenario::{PathConstraint, ProcessConfig, Scenario, ScenarioError};
@@ -240,9 +240,10 @@ pub struct TimingFigures {
     pub duration_s: f64,
     /// What the feed asks for (s).
     pub feed_duration_s: f64,
-    /// The shortest the joint speed limits allow (s).
+    /// The shortest the joint speed and acceleration limits allow (s).
     pub limit_duration_s: f64,
-    /// "feed speed" or "joint speed limits".
+    /// "feed speed", or "joint speed limits" / "joint acceleration limits" with the joint
+    /// that sets the duration.
     pub limited_by: String,
     /// Cruise feed along the first path (m/s).
     pub cruise_speed_mps: f64,
@@ -715,7 +716,7 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
         .collect();
     let profile = time_profile(&sc.config.process)
         .map_err(|r| PlanError::Scenario(ScenarioError { field: "process.profile".into(), reason: r }))?;
-    let seed_limit = min_duration(&spline, profile, &vmax, &amax, 1000).map_err(|e| PlanError::Internal(e.to_string()))?;
+    let seed_limit = min_duration(&spline, profile, &vmax, &amax).map_err(|e| PlanError::Internal(e.to_string()))?;
     progress(&format!(
         "seed: {n_ctrl} control points, tool up to {:.3} mm / {:.4} rad off the path",
         seed_val.max_position_error_m * 1e3,
@@ -932,7 +933,13 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
 
     // 6. Time scaling.
     let t = Instant::now();
-    let t_limits = min_duration(&spline, profile, &vmax, &amax, 1000).map_err(|e| PlanError::Internal(e.to_string()))?;
+    let limit = min_duration_detail(&spline, profile, &vmax, &amax).map_err(|e| PlanError::Internal(e.to_string()))?;
+    let t_limits = limit.duration_s;
+    let limits_name = match limit.set_by {
+        Some((j, Quantity::Acceleration)) => format!("joint acceleration limits ({})", e.joint_names()[j]),
+        Some((j, _)) => format!("joint speed limits ({})", e.joint_names()[j]),
+        None => "joint speed limits".to_string(),
+    };
     let pr = &sc.config.process;
     let length = sc.paths[0].curve.length();
     let t_feed = length * profile.peak_rate() / pr.tool_speed_mps;
@@ -942,7 +949,7 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
         return Err(PlanError::NotMet {
             constraint: format!("process.min_tool_speed_mps = {}", pr.min_tool_speed_mps),
             detail: format!(
-                "the joint speed limits allow a cruise feed of {cruise:.4} m/s at most ({t_limits:.2} s for {length:.3} m)"
+                "the {limits_name} allow a cruise feed of {cruise:.4} m/s at most ({t_limits:.2} s for {length:.3} m)"
             ),
         });
     }
@@ -959,7 +966,7 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
         duration_s: duration,
         feed_duration_s: t_feed,
         limit_duration_s: t_limits,
-        limited_by: if t_feed >= t_limits { "feed speed".into() } else { "joint speed limits".into() },
+        limited_by: if t_feed >= t_limits { "feed speed".into() } else { limits_name },
         cruise_speed_mps: cruise,
         seed_limit_duration_s: seed_limit,
     };

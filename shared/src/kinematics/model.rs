@@ -309,6 +309,19 @@ impl RobotModel {
         &self.joints
     }
 
+    /// Lowers joint `name`'s acceleration bound to `limit` (rad/s² or m/s²) where that is
+    /// tighter than the URDF's; `false` if the model has no such joint. For cell files, which
+    /// can set the bounds URDFs rarely carry.
+    pub fn tighten_acceleration(&mut self, name: &str, limit: f64) -> bool {
+        match self.joints.iter_mut().find(|j| j.name == name) {
+            Some(j) => {
+                j.limits.acceleration = j.limits.acceleration.min(limit);
+                true
+            }
+            None => false,
+        }
+    }
+
     /// Index of a link by name, with a helpful error.
     pub fn link_index(&self, name: &str) -> Result<usize, ModelError> {
         self.link_by_name

@@ -57,6 +57,9 @@ pub mod code {
     pub const START_TIME_PASSED: u32 = 9;
     /// Stopping or faulted.
     pub const NOT_READY: u32 = 10;
+    /// A joint acceleration limit would be broken (`joint`, `value` = peak, `limit`; the
+    /// value is ∞ where the velocity jumps).
+    pub const ACCELERATION_LIMIT: u32 = 11;
     /// Fault: tracking error (`joint`, `value`).
     pub const PATH_DEVIATION: u32 = 20;
     /// Fault: goal missed (`joint`, `value`).
@@ -171,6 +174,9 @@ impl ExecutorEvent {
             code::BLEND_TOO_FAST => format!("{joint}: the blend would reach {value:.3}, limit {limit:.3}"),
             code::START_TIME_PASSED => "the start time has passed".into(),
             code::NOT_READY => "the executor is stopping".into(),
+            code::ACCELERATION_LIMIT => {
+                format!("{joint} would accelerate at {value:.4}, above its acceleration limit {limit:.4}")
+            }
             code::PATH_DEVIATION => format!("{joint} lagged its command by {value:.4}"),
             code::GOAL_MISSED => format!("{joint} missed its goal by {value:.4}"),
             code::FORCE_LIMIT => format!("force {value:.1} N above the limit"),

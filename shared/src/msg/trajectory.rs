@@ -15,8 +15,8 @@ use serde::{Deserialize, Serialize};
 use super::{FORMAT_VERSION, Header, MAX_CTRL, MAX_DOF, MAX_KNOTS, NAME_LEN, read_name, write_name};
 use crate::kinematics::JointLimits;
 use crate::spline::{
-    BSpline, MAX_DEGREE, MAX_ORDER, SplineError, TimeProfile, TimeScaling, apply_chain_rule, basis_derivs, find_span,
-    speed_bounds_with,
+    BSpline, MAX_DEGREE, MAX_ORDER, SplineError, TimeProfile, TimeScaling, accel_bounds_with, apply_chain_rule, basis_derivs,
+    find_span, speed_bounds_with,
 };
 
 /// When a trajectory starts.
@@ -200,6 +200,8 @@ pub enum LimitKind {
     Position,
     /// Velocity.
     Velocity,
+    /// Acceleration.
+    Acceleration,
 }
 
 /// A joint limit a trajectory would break, with the offending bound value.
@@ -207,12 +209,23 @@ pub enum LimitKind {
 pub struct LimitViolation {
     /// Joint index.
     pub joint: usize,
-    /// Position or velocity.
+    /// Position, velocity or acceleration.
     pub kind: LimitKind,
-    /// The trajectory's extreme (control-polygon bound).
+    /// The trajectory's extreme (control-polygon bound for positions, the exact per-span
+    /// bound for speeds and accelerations; ∞ for an acceleration where the velocity jumps).
     pub value: f64,
     /// The limit it exceeds.
     pub limit: f64,
+}
+
+impl LimitViolation {
+    /// The executor's reason code for it ([`crate::msg::event_code`]).
+    pub fn event_code(&self) -> u32 {
+        match self.kind {
+            LimitKind::Position | LimitKind::Velocity => crate::msg::event_code::LIMIT,
+            LimitKind::Acceleration => crate::msg::event_code::ACCELERATION_LIMIT,
+        }
+    }
 }
 
 impl core::fmt::Display for LimitViolation {
@@ -450,8 +463,9 @@ impl Trajectory {
     }
 
     /// Checks joint position limits through the control polygon (convex hull: never misses a
-    /// violation) and velocity limits through [`crate::spline::speed_bounds_with`] (the same
-    /// bound the planner times trajectories with). `limits` in the message's joint order.
+    /// violation), velocity limits through [`crate::spline::speed_bounds_with`] and
+    /// acceleration limits (where finite) through [`crate::spline::accel_bounds_with`] — the
+    /// bounds the planner times trajectories with. `limits` in the message's joint order.
     /// No allocation.
     pub fn check_limits(&self, limits: &[JointLimits]) -> Result<(), LimitViolation> {
         let n = self.n_joints as usize;
@@ -468,13 +482,25 @@ impl Trajectory {
                 }
             }
         }
+        let knots = &self.knots[..nc + p + 1];
         let mut bounds = [0.0; MAX_DOF];
-        speed_bounds_with(p, &self.knots[..nc + p + 1], nc, n, |i, j| self.ctrl[j][i], ts.profile, &mut bounds);
+        speed_bounds_with(p, knots, nc, n, |i, j| self.ctrl[j][i], ts.profile, &mut bounds);
         for (j, lim) in limits.iter().enumerate().take(n) {
             let v = bounds[j] / ts.duration_s;
             // Relative slack for the rounding of T = bound / limit on the planner side.
             if v > lim.velocity * (1.0 + 1e-9) {
                 return Err(LimitViolation { joint: j, kind: LimitKind::Velocity, value: v, limit: lim.velocity });
+            }
+        }
+        if limits.iter().take(n).any(|l| l.acceleration.is_finite()) {
+            accel_bounds_with(p, knots, nc, n, |i, j| self.ctrl[j][i], ts.profile, &mut bounds);
+            let t2 = ts.duration_s * ts.duration_s;
+            for (j, lim) in limits.iter().enumerate().take(n) {
+                let a = bounds[j] / t2;
+                // The same slack, for T = √(bound / limit).
+                if a > lim.acceleration * (1.0 + 1e-9) {
+                    return Err(LimitViolation { joint: j, kind: LimitKind::Acceleration, value: a, limit: lim.acceleration });
+                }
             }
         }
         Ok(())

@@ -9,8 +9,10 @@
 //!   form one span at a time as sampling reaches it; hull-first limit checks.
 //! - [`fit`], [`fit_segments`]: least-squares fits through samples (eq 4.24).
 //! - [`TimeScaling`]: s(t) over a duration T, the chain rule to joint velocities, and
-//!   [`min_duration`] under velocity and acceleration limits.
+//!   [`min_duration`] under velocity and acceleration limits ([`speed_bounds`],
+//!   [`accel_bounds`]: the bounds planner and executor both use).
 
+mod accel;
 mod basis;
 mod bspline;
 mod fit;
@@ -19,13 +21,17 @@ mod poly;
 mod table;
 mod timing;
 
+pub use accel::accel_bounds_with;
 pub use basis::{BasisDerivs, MAX_DEGREE, MAX_ORDER, basis_derivs, basis_derivs_n, find_span};
 pub use bspline::BSpline;
 pub use fit::{FitOptions, FitReport, fit, fit_segments, fit_with_knots};
 pub use multi::MultiSegment;
 pub use poly::PiecewisePoly;
 pub use table::{ControlTable, SpanCursor};
-pub use timing::{TimeProfile, TimeScaling, apply_chain_rule, min_duration, speed_bounds, speed_bounds_with};
+pub use timing::{
+    MinDuration, Quantity, TimeProfile, TimeScaling, accel_bounds, apply_chain_rule, min_duration, min_duration_detail,
+    speed_bounds, speed_bounds_with,
+};
 
 /// What is wrong with a spline, a fit or a time scaling.
 #[derive(Debug, Clone, PartialEq)]

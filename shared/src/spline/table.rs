@@ -22,6 +22,13 @@
 //!
 //! A curve well inside its limits is decided by tier 1 in one pass over the control points.
 //!
+//! Accelerations `|q̈| = |q''σ'² + q'σ''| / T²` (only for coordinates with a finite limit) go
+//! the same way: (1) the hulls of q' (`D_i`) and q'' (`E_i`) times the profile's peak σ'² and
+//! |σ''|; (2) per span the hulls of the points active on it times max σ'² and max |σ''| over
+//! the span's τ-range `[σ⁻¹(u_k), σ⁻¹(u_{k+1})]`; (3) the power form's extremes of q', q''
+//! times the same, then the exact bound of `crate::spline::accel_bounds_with` (the one the
+//! planner times with). A knot of multiplicity ≥ p where the slope jumps is refused (value ∞).
+//!
 //! ```
 //! use shared::spline::{BSpline, ControlTable, SpanCursor};
 //! let sp = BSpline::new(3, 2, BSpline::uniform_knots(3, 6), (0..12).map(|k| k as f64 * 0.1).collect()).unwrap();
@@ -34,13 +41,11 @@
 //! assert!((a[0] - b[0]).abs() < 1e-12 && (a[3] - b[3]).abs() < 1e-12);
 //! ```
 
-use super::basis::{MAX_DEGREE, basis_derivs_n, find_span};
+use super::accel::{ACCEL_REL_TOL, Taylor, profile_extremes_on, slope_jumps, span_accel_cheap, span_accel_peak, span_taylor};
+use super::basis::{MAX_DEGREE, find_span};
 use super::poly::{horner, span_extremes, span_slope_max};
-use super::{SplineError, TimeProfile};
+use super::{Quantity, SplineError, TimeProfile};
 use crate::math::MAX_DOF;
-
-/// Taylor matrix of a span: `m[k][r] = N^(k)_{span−p+r}(u_span) / k!`.
-type Taylor = [[f64; MAX_DEGREE + 1]; MAX_DEGREE + 1];
 
 /// Knots and control points of a clamped B-spline. See the module docs.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -169,15 +174,7 @@ impl ControlTable {
     }
 
     fn taylor(&self, span: usize, m: &mut Taylor) {
-        let p = self.degree;
-        basis_derivs_n(span, self.knots[span], p, &self.knots, p, m);
-        let mut fact = 1.0;
-        for (k, row) in m.iter_mut().enumerate().take(p + 1).skip(1) {
-            fact *= k as f64;
-            for v in row.iter_mut().take(p + 1) {
-                *v /= fact;
-            }
-        }
+        span_taylor(span, self.degree, &self.knots, m);
     }
 
     /// Power-form coefficients of coordinate `j` on `span` into `out[..p + 1]`.
@@ -232,10 +229,10 @@ impl ControlTable {
         }
     }
 
-    /// Checks every coordinate against `[lower_j, upper_j]` and the speed bound `vmax_j`
-    /// under `profile` over `duration_s`; returns the first violation found as
-    /// `(coordinate, is_speed, value, limit)`, with the exact extreme of the span where it
-    /// occurs. Tiers as in the module docs. No allocation.
+    /// Checks every coordinate against `[lower_j, upper_j]`, the speed bound `vmax_j` and the
+    /// acceleration bound `amax_j` (∞: none) under `profile` over `duration_s`; returns the
+    /// first violation found as `(coordinate, quantity, value, limit)`, with the exact extreme
+    /// of the span where it occurs. Tiers as in the module docs. No allocation.
     pub fn check_within(
         &self,
         profile: TimeProfile,
@@ -243,20 +240,25 @@ impl ControlTable {
         lower: &[f64],
         upper: &[f64],
         vmax: &[f64],
-    ) -> Result<(), (usize, bool, f64, f64)> {
+        amax: &[f64],
+    ) -> Result<(), (usize, Quantity, f64, f64)> {
+        self.check_speed(profile, duration_s, vmax)?;
+        self.check_position(lower, upper)?;
+        self.check_acceleration(profile, duration_s, amax)
+    }
+
+    /// Speeds: tiers 1–3 of the module docs.
+    fn check_speed(&self, profile: TimeProfile, duration_s: f64, vmax: &[f64]) -> Result<(), (usize, Quantity, f64, f64)> {
         let (p, n, d) = (self.degree, self.n_ctrl, self.dim);
         let peak = profile.peak_rate() / duration_s;
         // Tier 1, one pass per coordinate. Comparisons folded with a non-short-circuit `&`
         // vectorize; a NaN fails them.
-        let mut in_range = [true; MAX_DOF];
         let mut slow = [true; MAX_DOF];
         for j in 0..d {
             let c = &self.ctrl[j * n..(j + 1) * n];
-            let (lo, hi) = (lower[j], upper[j]);
-            in_range[j] = all_within(c, lo, hi);
             slow[j] = all_slow(c, &self.dscale[..n - 1], vmax[j] / peak);
         }
-        if in_range[..d].iter().zip(&slow[..d]).all(|(&a, &b)| a & b) {
+        if slow[..d].iter().all(|&b| b) {
             return Ok(());
         }
         // Tiers 2 and 3 over blocks of derivative points i (active on spans k = i+1..=i+p).
@@ -304,31 +306,165 @@ impl ControlTable {
                         let rk = profile.peak_rate_on(a, b) / duration_s;
                         let slope = exact.slope_max(k, j);
                         if slope * rk > vm {
-                            return Err((j, true, slope * rk, vm));
+                            return Err((j, Quantity::Speed, slope * rk, vm));
                         }
                     }
                 }
             }
         }
-        // Positions, for coordinates whose control points leave the range: span hulls, then
-        // the exact extremes where a hull crosses a limit.
-        for j in (0..d).filter(|&j| !in_range[j]) {
+        Ok(())
+    }
+
+    /// Positions: the control points, then for coordinates whose control points leave the
+    /// range the span hulls, then the exact extremes where a hull crosses a limit.
+    fn check_position(&self, lower: &[f64], upper: &[f64]) -> Result<(), (usize, Quantity, f64, f64)> {
+        let (p, n, d) = (self.degree, self.n_ctrl, self.dim);
+        let mut exact = ExactSpan::new(self);
+        for j in 0..d {
             let c = &self.ctrl[j * n..(j + 1) * n];
             let (lo, hi) = (lower[j], upper[j]);
+            if all_within(c, lo, hi) {
+                continue;
+            }
             for k in p..n {
                 if self.knots[k + 1] <= self.knots[k] || all_within(&c[k - p..=k], lo, hi) {
                     continue;
                 }
                 let (mn, mx) = exact.value_range(k, j);
                 if mn < lo {
-                    return Err((j, false, mn, lo));
+                    return Err((j, Quantity::Position, mn, lo));
                 }
                 if mx > hi {
-                    return Err((j, false, mx, hi));
+                    return Err((j, Quantity::Position, mx, hi));
                 }
             }
         }
         Ok(())
+    }
+
+    /// Accelerations `|q̈_j| = |g_j''(τ)| / T²` (`crate::spline::accel_bounds_with`), for
+    /// coordinates with a finite limit. Tier 1: the hulls of q' (`D_i`) and q'' (`E_i`, the
+    /// derivative's derivative points) times the profile's peak σ'² and |σ''|, valid when q'
+    /// is continuous (no interior knot of multiplicity ≥ p). Then per span the exact bound the
+    /// planner times with, its Bernstein enclosure first; a velocity jump at a knot fails.
+    fn check_acceleration(&self, profile: TimeProfile, duration_s: f64, amax: &[f64]) -> Result<(), (usize, Quantity, f64, f64)> {
+        let (p, n, d) = (self.degree, self.n_ctrl, self.dim);
+        let t2 = duration_s * duration_s;
+        let (r1, r2) = (profile.peak_rate(), profile.peak_accel());
+        let mut exact = ExactSpan::new(self);
+        // Joints left for the exact tier, their limits on |g''| = |q̈|·T², and the slope
+        // from the left at the current span's start (for the velocity-jump test).
+        let mut open = [false; MAX_DOF];
+        let mut lim = [0.0; MAX_DOF];
+        for j in (0..d).filter(|&j| amax[j].is_finite()) {
+            lim[j] = amax[j] * t2;
+            open[j] = p < 2 || {
+                let (q1, q2) = self.slope_hulls(j);
+                !(q2 * r1 * r1 + q1 * r2 <= lim[j])
+            };
+        }
+        if !open[..d].iter().any(|&o| o) {
+            return Ok(());
+        }
+        // Per span, shared by the joints: its τ-range and the profile's max σ'² and |σ''| there,
+        // and the factors of the second-derivative points E_i = (D_{i+1} − D_i)·escale_i.
+        const BLOCK: usize = 64;
+        let mut tau = [0.0; BLOCK + 1];
+        let mut rates = [(0.0, 0.0); BLOCK];
+        let mut escale = [0.0; BLOCK + MAX_DEGREE];
+        let (mut dpt, mut ept) = ([0.0; BLOCK + MAX_DEGREE], [0.0; BLOCK + MAX_DEGREE]);
+        let mut k0 = p;
+        tau[0] = profile.tau_at_s(self.knots[p]);
+        while k0 < n {
+            let len = BLOCK.min(n - k0);
+            for r in 0..len {
+                tau[r + 1] = profile.tau_at_s(self.knots[k0 + r + 1]);
+                let (r1, r2) = profile_extremes_on(profile, tau[r], tau[r + 1]);
+                rates[r] = (r1 * r1, r2);
+            }
+            // Points i = k0 − p + m, m < len + p − 1, active on the block's spans.
+            let i0 = k0 - p;
+            let m_len = len + p - 1;
+            for (m, e) in escale.iter_mut().enumerate().take(m_len.saturating_sub(1)) {
+                let i = i0 + m;
+                *e = (p - 1) as f64 / (self.knots[i + p + 1] - self.knots[i + 2]);
+            }
+            for j in (0..d).filter(|&j| open[j]) {
+                let c = &self.ctrl[j * n..(j + 1) * n];
+                // |D_i| and |E_i| (∞ for a NaN, so that a comparison with them fails).
+                let mut d_prev = 0.0;
+                for m in 0..m_len {
+                    let di = (c[i0 + m + 1] - c[i0 + m]) * self.dscale[i0 + m];
+                    if m > 0 {
+                        let e = ((di - d_prev) * escale[m - 1]).abs();
+                        ept[m - 1] = if e.is_nan() { f64::INFINITY } else { e };
+                    }
+                    d_prev = di;
+                    dpt[m] = if di.is_nan() { f64::INFINITY } else { di.abs() };
+                }
+                for r in 0..len {
+                    let k = k0 + r;
+                    let (a, b) = (self.knots[k], self.knots[k + 1]);
+                    if b <= a {
+                        continue;
+                    }
+                    // A knot of multiplicity ≥ p at the span start may carry a velocity jump.
+                    if k > p && self.knots[k + 1 - p] == a {
+                        let prev = (p..k).rev().find(|&i| self.knots[i + 1] > self.knots[i]).expect("a span before");
+                        let (pc, ph) = exact.coefficients(prev, j);
+                        let left = (1..=p).rev().fold(0.0, |acc, i| acc * ph + i as f64 * pc[i]);
+                        if slope_jumps(left, exact.coefficients(k, j).0[1]) {
+                            return Err((j, Quantity::Acceleration, f64::INFINITY, amax[j]));
+                        }
+                    }
+                    // Tier 2: the hulls of q' and q'' active on the span (D_{k−p..k−1},
+                    // E_{k−p..k−2}) with the span's rates; a NaN or ∞ fails.
+                    let (r1sq, r2) = rates[r];
+                    let (mut q1, mut q2) = (dpt[r], 0.0);
+                    for m in r + 1..r + p {
+                        q1 = if dpt[m] > q1 { dpt[m] } else { q1 };
+                        q2 = if ept[m - 1] > q2 { ept[m - 1] } else { q2 };
+                    }
+                    if q2 * r1sq + q1 * r2 <= lim[j] {
+                        continue;
+                    }
+                    // Tier 3: the power form's cheap bound, then the exact one.
+                    let (cf, h) = exact.coefficients(k, j);
+                    let cf = &cf[..=p];
+                    let (ta, tb) = (tau[r], tau[r + 1]);
+                    if span_accel_cheap(profile, ta, tb, cf, h) <= lim[j] {
+                        continue;
+                    }
+                    if span_accel_peak(profile, a, ta, tb, cf, lim[j] / (1.0 + ACCEL_REL_TOL)) > lim[j] {
+                        let peak = span_accel_peak(profile, a, ta, tb, cf, 0.0);
+                        return Err((j, Quantity::Acceleration, peak / t2, amax[j]));
+                    }
+                }
+            }
+            tau[0] = tau[len];
+            k0 += len;
+        }
+        Ok(())
+    }
+
+    /// `(max_i |D_i|, max_i |E_i|)` of coordinate `j`: hulls of dθ/ds and d²θ/ds² (∞ if a
+    /// knot interval they divide by is empty, or a value is not finite). Needs p ≥ 2.
+    fn slope_hulls(&self, j: usize) -> (f64, f64) {
+        let (p, n) = (self.degree, self.n_ctrl);
+        let c = &self.ctrl[j * n..(j + 1) * n];
+        let (mut q1, mut q2, mut finite) = (0.0f64, 0.0f64, true);
+        let mut prev = (c[1] - c[0]) * self.dscale[0];
+        q1 = q1.max(prev.abs());
+        finite &= prev.is_finite();
+        for i in 1..n - 1 {
+            let di = (c[i + 1] - c[i]) * self.dscale[i];
+            let e = (p - 1) as f64 * (di - prev) / (self.knots[i + p] - self.knots[i + 1]);
+            finite &= di.is_finite() & e.is_finite();
+            q1 = q1.max(di.abs());
+            q2 = q2.max(e.abs());
+            prev = di;
+        }
+        if finite { (q1, q2) } else { (f64::INFINITY, f64::INFINITY) }
     }
 }
 

@@ -13,8 +13,17 @@
 //! degree ≤ 2 on the span and its maximum is found exactly (ends and vertex); above degree 3
 //! the derivative's control polygon bounds it (convex hull). The planner's [`min_duration`]
 //! and the executor's limit check use this same function, so a trajectory timed by one is
-//! accepted by the other. Accelerations are checked on a dense grid.
+//! accepted by the other.
+//!
+//! # Acceleration bounds
+//! `q̈ = g''(τ) / T²` with `g = q ∘ σ`: [`accel_bounds`] gives `A_j ≥ max |g_j''|`, exact per
+//! knot span and profile phase to 1e-12 relative (composition of the power forms and a
+//! Bernstein branch and bound; the math is in the `accel` module), so `|q̈_j| ≤ a_j` for every
+//! `T ≥ √(A_j / a_j)`. The knots are values of s and lie at τ = σ⁻¹(u), which is where the
+//! span pieces start and end. Planner ([`min_duration`]) and executor (the wire message's
+//! check and [`super::ControlTable::check_within`]) use the same bound.
 
+use super::accel::accel_bounds_with;
 use super::basis::{BasisDerivs, MAX_DEGREE, MAX_ORDER, basis_derivs};
 use super::{BSpline, SplineError};
 
@@ -150,6 +159,96 @@ impl TimeProfile {
         }
     }
 
+    /// max |σ''| over τ: 0 (linear), 10/√3 at τ = (3 ∓ √3)/6 (quintic), `1/(f(1 − f))`
+    /// (trapezoid).
+    pub fn peak_accel(&self) -> f64 {
+        match *self {
+            TimeProfile::Linear => 0.0,
+            TimeProfile::Quintic => 10.0 / 3f64.sqrt(),
+            TimeProfile::Trapezoid { blend_fraction: f } => 1.0 / (f * (1.0 - f)),
+        }
+    }
+
+    /// τ = σ⁻¹(s) (s clamped to [0, 1]): where in normalised time the path is at s. Closed
+    /// form for linear and trapezoid; for the quintic Newton's method inside a bracket read
+    /// from a table of σ⁻¹, on the half nearer to s (σ(1 − τ) = 1 − σ(τ)), to machine
+    /// precision.
+    pub fn tau_at_s(&self, s: f64) -> f64 {
+        let s = s.clamp(0.0, 1.0);
+        match *self {
+            TimeProfile::Linear => s,
+            TimeProfile::Trapezoid { blend_fraction: f } => {
+                let vc = 1.0 / (1.0 - f);
+                let a = vc / f;
+                let sf = 0.5 * a * f * f;
+                if s < sf {
+                    (2.0 * s / a).sqrt()
+                } else if s <= 1.0 - sf {
+                    f + (s - sf) / vc
+                } else {
+                    1.0 - (2.0 * (1.0 - s) / a).sqrt()
+                }
+            }
+            TimeProfile::Quintic => {
+                let u = if s <= 0.5 { s } else { 1.0 - s };
+                // A bracket from the table, then Newton's method inside it.
+                let tab = quintic_tau_table();
+                let x = u * (2 * QUINTIC_TAU_N) as f64;
+                let k = (x as usize).min(QUINTIC_TAU_N - 1);
+                let (mut lo, mut hi) = (tab[k], tab[k + 1]);
+                let mut t = lo + (hi - lo) * (x - k as f64);
+                for _ in 0..40 {
+                    let [v, d, _, _] = self.eval(t);
+                    // Converged to the rounding of σ, or the bracket to adjacent doubles.
+                    if (v - u).abs() <= 4.0 * f64::EPSILON * u || hi - lo <= 2.0 * f64::EPSILON * t {
+                        break;
+                    }
+                    if v < u {
+                        lo = t;
+                    } else {
+                        hi = t;
+                    }
+                    let next = if d > 0.0 { t - (v - u) / d } else { 0.5 * (lo + hi) };
+                    t = if next <= lo || next >= hi { 0.5 * (lo + hi) } else { next };
+                }
+                if s <= 0.5 { t } else { 1.0 - t }
+            }
+        }
+    }
+
+    /// The τ where σ changes its polynomial piece (the trapezoid's f and 1 − f), and how many.
+    pub(crate) fn phase_breaks(&self) -> ([f64; 2], usize) {
+        match *self {
+            TimeProfile::Trapezoid { blend_fraction: f } => ([f, 1.0 - f], 2),
+            _ => ([0.0; 2], 0),
+        }
+    }
+
+    /// `σ(t0 + x) − σ(t0)` as a polynomial in x (coefficients, degree) on the phase holding
+    /// `inside` (a τ of the piece that starts at t0; the phase ends matter only for the
+    /// trapezoid).
+    pub(crate) fn local_poly(&self, t0: f64, inside: f64) -> ([f64; 6], usize) {
+        match *self {
+            TimeProfile::Linear => ([0.0, 1.0, 0.0, 0.0, 0.0, 0.0], 1),
+            TimeProfile::Quintic => {
+                let [_, d1, d2, d3] = self.eval(t0);
+                let d4 = -360.0 + 720.0 * t0;
+                ([0.0, d1, d2 / 2.0, d3 / 6.0, d4 / 24.0, 720.0 / 120.0], 5)
+            }
+            TimeProfile::Trapezoid { blend_fraction: f } => {
+                let vc = 1.0 / (1.0 - f);
+                let a = vc / f;
+                if inside < f {
+                    ([0.0, a * t0, 0.5 * a, 0.0, 0.0, 0.0], 2)
+                } else if inside <= 1.0 - f {
+                    ([0.0, vc, 0.0, 0.0, 0.0, 0.0], 1)
+                } else {
+                    ([0.0, a * (1.0 - t0), -0.5 * a, 0.0, 0.0, 0.0], 2)
+                }
+            }
+        }
+    }
+
     fn validate(&self) -> Result<(), SplineError> {
         if let TimeProfile::Trapezoid { blend_fraction } = *self
             && !(blend_fraction > 0.0 && blend_fraction <= 0.5)
@@ -221,6 +320,38 @@ pub fn apply_chain_rule(ds: &[f64; 4], dim: usize, order: usize, out: &mut [f64]
 /// Intervals of the quintic rate table.
 const QUINTIC_TABLE_N: usize = 4096;
 
+/// Intervals of the quintic's σ⁻¹ table.
+const QUINTIC_TAU_N: usize = 1024;
+
+/// `σ⁻¹(u)` of the quintic for u = k / (2n), k = 0..=n (u ∈ [0, ½]), by bisection (σ is
+/// increasing): brackets for [`TimeProfile::tau_at_s`]. A static array: no allocation.
+fn quintic_tau_table() -> &'static [f64] {
+    static TABLE: std::sync::OnceLock<[f64; QUINTIC_TAU_N + 1]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = [0.0; QUINTIC_TAU_N + 1];
+        for (k, v) in t.iter_mut().enumerate() {
+            let u = k as f64 / (2 * QUINTIC_TAU_N) as f64;
+            let (mut lo, mut hi) = (0.0f64, 0.5f64);
+            for _ in 0..64 {
+                let mid = 0.5 * (lo + hi);
+                if TimeProfile::Quintic.eval(mid)[0] < u {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            *v = if k == 0 {
+                0.0
+            } else if k == QUINTIC_TAU_N {
+                0.5
+            } else {
+                0.5 * (lo + hi)
+            };
+        }
+        t
+    })
+}
+
 /// `σ'(σ⁻¹(u))` of the quintic for u = k / (2n), k = 0..=n (u ∈ [0, ½]; symmetric above).
 /// Lives in a static array, so the first use (possibly inside the RT loop) does not allocate.
 fn quintic_rate_table() -> &'static [f64] {
@@ -250,9 +381,9 @@ pub fn speed_bounds_with(
     let out = &mut out[..dim];
     out.fill(0.0);
     let mut ders: BasisDerivs = [[0.0; MAX_DEGREE + 1]; MAX_ORDER + 1];
-    // (q', q'') of joint j at s, using the polynomial piece of `span`.
-    let deriv = |span: usize, s: f64, order: usize, j: usize, ders: &mut BasisDerivs| -> (f64, f64) {
-        basis_derivs(span, s, p, knots, order, ders);
+    let (mut at_a, mut at_b) = (ders, ders);
+    // (q', q'') of joint j from basis derivatives of `span`.
+    let combine = |span: usize, order: usize, j: usize, ders: &BasisDerivs| -> (f64, f64) {
         let (mut d1, mut d2) = (0.0, 0.0);
         for r in 0..=p {
             let c = ctrl(span - p + r, j);
@@ -263,22 +394,28 @@ pub fn speed_bounds_with(
         }
         (d1, d2)
     };
+    let order = if p >= 2 { 2 } else { 1 };
     for span in p..n_ctrl {
         let (a, b) = (knots[span], knots[span + 1]);
         if b <= a {
             continue;
         }
         let rate = profile_peak_on(profile, a, b);
+        if p <= 3 {
+            // The span's basis at both ends, shared by all joints.
+            basis_derivs(span, a, p, knots, order, &mut at_a);
+            basis_derivs(span, b, p, knots, order, &mut at_b);
+        }
         for j in 0..dim {
             let m = if p <= 3 {
-                let order = if p >= 2 { 2 } else { 1 };
-                let (va, ca) = deriv(span, a, order, j, &mut ders);
-                let (vb, cb) = deriv(span, b, order, j, &mut ders);
+                let (va, ca) = combine(span, order, j, &at_a);
+                let (vb, cb) = combine(span, order, j, &at_b);
                 let mut m = va.abs().max(vb.abs());
                 // p = 3: q'' is linear on the span; q' peaks inside where q'' = 0.
                 if p == 3 && ca * cb < 0.0 {
                     let sv = a + (b - a) * ca / (ca - cb);
-                    m = m.max(deriv(span, sv, 1, j, &mut ders).0.abs());
+                    basis_derivs(span, sv, p, knots, 1, &mut ders);
+                    m = m.max(combine(span, 1, j, &ders).0.abs());
                 }
                 m
             } else {
@@ -309,16 +446,42 @@ pub fn speed_bounds(spline: &BSpline, profile: TimeProfile) -> Vec<f64> {
     out
 }
 
+/// What a limit check or a duration is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// Joint position.
+    Position,
+    /// Joint speed.
+    Speed,
+    /// Joint acceleration.
+    Acceleration,
+}
+
+/// The shortest duration and what sets it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MinDuration {
+    /// Shortest T (s) that keeps every joint within its speed and acceleration limits.
+    pub duration_s: f64,
+    /// The joint and limit (speed or acceleration) that set it; `None` when no joint moves
+    /// under a finite limit (T = 0).
+    pub set_by: Option<(usize, Quantity)>,
+}
+
 /// The shortest duration T for which the spline, timed by `profile`, keeps every joint j
-/// within `vel_limit[j]` (through [`speed_bounds`]: guaranteed everywhere) and `acc_limit[j]`
-/// (checked at `samples` points of τ plus every knot; use ∞ for none).
-pub fn min_duration(
+/// within `vel_limit[j]` and `acc_limit[j]` everywhere (use ∞ for none): the largest of
+/// `V_j / v_j` ([`speed_bounds`]) and `√(A_j / a_j)` ([`accel_bounds`], exact per span).
+/// A velocity jump under a finite acceleration limit is an error (no T meets it).
+pub fn min_duration(spline: &BSpline, profile: TimeProfile, vel_limit: &[f64], acc_limit: &[f64]) -> Result<f64, SplineError> {
+    min_duration_detail(spline, profile, vel_limit, acc_limit).map(|m| m.duration_s)
+}
+
+/// [`min_duration`] with the joint and limit that set it.
+pub fn min_duration_detail(
     spline: &BSpline,
     profile: TimeProfile,
     vel_limit: &[f64],
     acc_limit: &[f64],
-    samples: usize,
-) -> Result<f64, SplineError> {
+) -> Result<MinDuration, SplineError> {
     profile.validate()?;
     let d = spline.dim();
     if vel_limit.len() != d || acc_limit.len() != d {
@@ -331,25 +494,37 @@ pub fn min_duration(
             reason: format!("joint {j}: limits must be positive (velocity {}, acceleration {})", vel_limit[j], acc_limit[j]),
         });
     }
-    let bound = speed_bounds(spline, profile);
-    let mut t_min = 0.0f64;
+    let vb = speed_bounds(spline, profile);
+    let ab = if acc_limit.iter().any(|a| a.is_finite()) { accel_bounds(spline, profile) } else { vec![0.0; d] };
+    let mut best = MinDuration { duration_s: 0.0, set_by: None };
     for j in 0..d {
-        t_min = t_min.max(bound[j] / vel_limit[j]);
-    }
-    if acc_limit.iter().any(|a| a.is_finite()) {
-        let mut taus: Vec<f64> = (0..=samples.max(2)).map(|k| k as f64 / samples.max(2) as f64).collect();
-        taus.extend(spline.knots().iter().copied());
-        let mut out = vec![0.0; 3 * d];
-        for tau in taus {
-            let [s, s1, s2, _] = profile.eval(tau);
-            spline.evaluate(s, 2, &mut out);
-            for j in 0..d {
-                if acc_limit[j].is_finite() {
-                    let acc = out[2 * d + j] * s1 * s1 + out[d + j] * s2;
-                    t_min = t_min.max((acc.abs() / acc_limit[j]).sqrt());
-                }
+        let tv = vb[j] / vel_limit[j];
+        if tv > best.duration_s {
+            best = MinDuration { duration_s: tv, set_by: Some((j, Quantity::Speed)) };
+        }
+        if acc_limit[j].is_finite() {
+            if ab[j].is_infinite() {
+                return Err(SplineError::Timing {
+                    reason: format!(
+                        "joint {j}: the velocity jumps at a knot (multiplicity ≥ degree), so no duration meets its acceleration limit {}",
+                        acc_limit[j]
+                    ),
+                });
+            }
+            let ta = (ab[j] / acc_limit[j]).sqrt();
+            if ta > best.duration_s {
+                best = MinDuration { duration_s: ta, set_by: Some((j, Quantity::Acceleration)) };
             }
         }
     }
-    Ok(t_min)
+    Ok(best)
+}
+
+/// [`accel_bounds_with`] for a [`BSpline`]: upper bounds on `|q̈_j| · T²`, within 1e-12
+/// (relative) of the true peak.
+pub fn accel_bounds(spline: &BSpline, profile: TimeProfile) -> Vec<f64> {
+    let d = spline.dim();
+    let mut out = vec![0.0; d];
+    accel_bounds_with(spline.degree(), spline.knots(), spline.n_ctrl(), d, |i, j| spline.ctrl()[i * d + j], profile, &mut out);
+    out
 }
