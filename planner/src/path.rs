@@ -106,6 +106,15 @@ impl Path {
         self.length
     }
 
+    /// The s of every join between pieces (a raster's line ends and turn ends), interior
+    /// only: where the curvature jumps, so where a spline through the path strays most.
+    pub fn breakpoints(&self) -> Vec<f64> {
+        if self.length <= 0.0 {
+            return Vec::new();
+        }
+        self.cumulative[1..self.cumulative.len() - 1].iter().map(|c| c / self.length).collect()
+    }
+
     /// The pose at arc-length fraction s ∈ [0, 1].
     pub fn pose_at(&self, s: f64) -> Pose {
         let d = s.clamp(0.0, 1.0) * self.length;
@@ -158,5 +167,20 @@ mod tests {
         let end = p.pose_at(1.0).translation.vector;
         assert!((end - nalgebra::Vector3::new(0.1, 0.05, 0.0)).norm() < 1e-12, "{end:?}");
         assert!(Path::raster(0.2, 0.0, 2, 0.0).is_err());
+    }
+
+    #[test]
+    fn raster_breakpoints_are_its_line_ends() {
+        let p = Path::raster(0.2, 0.1, 3, 0.0).unwrap();
+        let b = p.breakpoints();
+        assert_eq!(b.len(), 4, "{b:?}");
+        // Each line end is where x = ±0.1 and the path turns (or ends a turn).
+        let (line, turn) = (0.2 / p.length(), core::f64::consts::PI * 0.025 / p.length());
+        for (k, want) in [line, line + turn, 2.0 * line + turn, 2.0 * line + 2.0 * turn].iter().enumerate() {
+            assert!((b[k] - want).abs() < 1e-12, "breakpoint {k}: {} vs {want}", b[k]);
+            let x = p.pose_at(b[k]).translation.vector.x;
+            assert!((x.abs() - 0.1).abs() < 1e-12, "breakpoint {k} at x = {x}");
+        }
+        assert!(Path::raster(0.2, 0.0, 1, 0.0).unwrap().breakpoints().is_empty());
     }
 }

@@ -187,6 +187,18 @@ impl Curve {
         }
     }
 
+    /// The s of every corner, join or break of the curve, interior only (s ∈ (0, 1)),
+    /// ascending: a raster's line ends and turns, a waypoint path's vertices. Arcs, sines and
+    /// fixed poses are smooth: none. A spline through the curve strays most there, between
+    /// evenly spaced samples, so validation checks them too.
+    pub fn breakpoints(&self) -> Vec<f64> {
+        match self {
+            Curve::Raster(p) => p.breakpoints(),
+            Curve::Waypoints { at, .. } if at.len() > 2 => at[1..at.len() - 1].to_vec(),
+            Curve::Waypoints { .. } | Curve::Arc { .. } | Curve::Sine { .. } | Curve::Fixed(_) => Vec::new(),
+        }
+    }
+
     /// Whether the curve ends where it starts (pose within 1 µm / 1 µrad).
     pub fn is_closed(&self) -> bool {
         let (a, b) = (self.pose_at(0.0), self.pose_at(1.0));
@@ -237,6 +249,9 @@ mod tests {
             pose_from_xyz_rpy([0.3, 0.1, 0.0], [0.0, 0.0, 1.0]),
         ]);
         assert!((c.length() - 0.4).abs() < 1e-12);
+        // The corner is the one breakpoint, at 0.3 m of 0.4 m.
+        let b = c.breakpoints();
+        assert!(b.len() == 1 && (b[0] - 0.75).abs() < 1e-12, "{b:?}");
         let p = c.pose_at(0.375);
         assert!((p.translation.vector - Vector3::new(0.15, 0.0, 0.0)).norm() < 1e-12);
         assert!((p.rotation.angle() - 0.5).abs() < 1e-12);

@@ -707,7 +707,7 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
     let seed_val = validate::check(e, &sc.paths, &spline, dense(m), cfg.position_tolerance_m, cfg.orientation_tolerance_rad);
     times.validate_ms += ms(t);
     let vmax = obj1.vmax.clone();
-    let mut fk_calls = ik_fig.fk_calls + seed_val.samples;
+    let mut fk_calls = ik_fig.fk_calls + seed_val.samples + seed_val.extra_samples;
     // Acceleration bounds: the URDF's, tightened by the scenario's where it gives one.
     let amax: Vec<f64> = e
         .limits()
@@ -756,7 +756,7 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanE
         let t = Instant::now();
         let val =
             validate::check(e, &sc.paths, &spline, dense(s_opt.len()), cfg.position_tolerance_m, cfg.orientation_tolerance_rad);
-        fk_calls += val.samples;
+        fk_calls += val.samples + val.extra_samples;
         times.validate_ms += ms(t);
         let last = st3.or(st2).or(st1).expect("a stage ran");
         let iterations: usize = [st1, st2, st3].iter().flatten().map(|r| r.iterations).sum();
