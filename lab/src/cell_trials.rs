@@ -41,8 +41,7 @@ impl CellTrials {
         cfg.sim.process = problem.process.name().to_string();
         let mut cell = OfflineCell::new(&plan.job.cell, &cfg).map_err(|e| oracle(e.to_string()))?;
         let e = &plan.job.cell.ensemble;
-        let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
-        let approach = joint_move(cell.q(), &plan.q_start, &vmax, e.joint_names()).map_err(|e| oracle(e.to_string()))?;
+        let approach = joint_move(cell.q(), &plan.q_start, e.limits(), e.joint_names()).map_err(|e| oracle(e.to_string()))?;
         // Each move carries its parameters (applied when it starts, as across the daemons).
         let free = ProcessParams::free();
         let mut msgs = vec![message(&approach.with_params(Some(free)).with_start(StartPolicy::Now), 1).map_err(oracle)?];

@@ -54,13 +54,8 @@ pub fn send(
         Approach::None
     };
     let names = traj.joints.clone();
-    // The speed limits of the trajectory's joints, from the cell (for the approach).
-    let vmax: Vec<f64> = names
-        .iter()
-        .map(|n| {
-            cell.ensemble.joint_names().iter().position(|m| m == n).map_or(f64::INFINITY, |i| cell.ensemble.limits()[i].velocity)
-        })
-        .collect();
+    // The cell's limits time the approach (which needs the cell's joints, checked above).
+    let limits = cell.ensemble.limits().to_vec();
     let namespace = link_args.namespace.clone().unwrap_or_else(|| cell.config.name.clone());
     let ipc = crate::link::ipc_settings(link_args.ipc_config.as_deref()).map_err(|e| CliError::bad(e.to_string()))?;
     let mut link = Link::connect(&ipc, &namespace, "planner-send").map_err(|e| CliError::bad(e.to_string()))?;
@@ -70,7 +65,7 @@ pub fn send(
     let until = if no_wait { Until::Accepted } else { Until::Finished };
     let flag = std::sync::Arc::clone(&interrupted);
     let is_interrupted = move || flag.load(Ordering::Relaxed);
-    run_moves(&mut link, &names, &vmax, &approach, &steps, until, opts, &is_interrupted, &mut |m| println!("{m}"))?;
+    run_moves(&mut link, &names, &limits, &approach, &steps, until, opts, &is_interrupted, &mut |m| println!("{m}"))?;
     println!("trajectory {} ({} joints, {duration:.2} s)", if no_wait { "accepted" } else { "finished" }, names.len());
     Ok(())
 }

@@ -7,6 +7,7 @@
 
 use nalgebra::Vector3;
 use shared::ik::{EnsembleIk, IkSettings, OrientationMatch, PoseTarget, PositionMatch, RelativeTarget};
+use shared::kinematics::JointLimits;
 use shared::msg::StartPolicy;
 use shared::spline::{BSpline, TimeProfile, TimeScaling, min_duration};
 
@@ -40,33 +41,50 @@ fn spline_err(e: impl core::fmt::Display) -> MoveError {
     MoveError::Spline(e.to_string())
 }
 
-/// A straight joint-space move from `a` to `b`, quintic in time, under half the speed limits.
-pub fn joint_move(a: &[f64], b: &[f64], vmax: &[f64], names: &[String]) -> Result<JointTrajectory, MoveError> {
-    joint_move_at(a, b, vmax, 0.5, names)
+/// The speed and acceleration bounds of a move at `fraction` of the joint limits.
+fn scaled(limits: &[JointLimits], fraction: f64) -> (Vec<f64>, Vec<f64>) {
+    (limits.iter().map(|l| fraction * l.velocity).collect(), limits.iter().map(|l| fraction * l.acceleration).collect())
 }
 
-/// [`joint_move`] under `fraction` of the speed limits.
-pub fn joint_move_at(a: &[f64], b: &[f64], vmax: &[f64], fraction: f64, names: &[String]) -> Result<JointTrajectory, MoveError> {
+/// A straight joint-space move from `a` to `b`, quintic in time, under half the speed and
+/// acceleration limits.
+pub fn joint_move(a: &[f64], b: &[f64], limits: &[JointLimits], names: &[String]) -> Result<JointTrajectory, MoveError> {
+    joint_move_at(a, b, limits, 0.5, names)
+}
+
+/// [`joint_move`] under `fraction` of the limits.
+pub fn joint_move_at(
+    a: &[f64],
+    b: &[f64],
+    limits: &[JointLimits],
+    fraction: f64,
+    names: &[String],
+) -> Result<JointTrajectory, MoveError> {
     let n = a.len();
     let m = 6;
     let ctrl: Vec<f64> = (0..m).flat_map(|i| (0..n).map(move |j| a[j] + (b[j] - a[j]) * i as f64 / (m - 1) as f64)).collect();
     let sp = BSpline::new(3, n, BSpline::uniform_knots(3, m), ctrl).map_err(spline_err)?;
-    let slow: Vec<f64> = vmax.iter().map(|v| fraction * v).collect();
-    let t = min_duration(&sp, TimeProfile::Quintic, &slow, &vec![f64::INFINITY; n], 200).map_err(spline_err)?;
+    let (v, acc) = scaled(limits, fraction);
+    let t = min_duration(&sp, TimeProfile::Quintic, &v, &acc).map_err(spline_err)?;
     let timing = TimeScaling::new(TimeProfile::Quintic, t.max(0.5)).map_err(spline_err)?;
     Ok(JointTrajectory::new(names, sp, timing, StartPolicy::Now))
 }
 
 /// A joint-space move on a cubic B-spline with control points `ctrl` (uniform clamped knots,
-/// linear in time) lasting `duration_s`, or longer where half the speed limits `vmax` need
-/// it. Repeating the first and last point twice starts and ends at rest; four equal points
-/// in a row hold that configuration for one span.
-pub fn spline_move(ctrl: &[&[f64]], duration_s: f64, vmax: &[f64], names: &[String]) -> Result<JointTrajectory, MoveError> {
-    let n = vmax.len();
+/// linear in time) lasting `duration_s`, or longer where half the joint limits need it.
+/// Repeating the first and last point twice starts and ends at rest; four equal points in a
+/// row hold that configuration for one span.
+pub fn spline_move(
+    ctrl: &[&[f64]],
+    duration_s: f64,
+    limits: &[JointLimits],
+    names: &[String],
+) -> Result<JointTrajectory, MoveError> {
+    let n = limits.len();
     let flat: Vec<f64> = ctrl.iter().flat_map(|q| q.iter().copied()).collect();
     let sp = BSpline::new(3, n, BSpline::uniform_knots(3, ctrl.len()), flat).map_err(spline_err)?;
-    let half: Vec<f64> = vmax.iter().map(|v| 0.5 * v).collect();
-    let t = min_duration(&sp, TimeProfile::Linear, &half, &vec![f64::INFINITY; n], 200).map_err(spline_err)?;
+    let (v, acc) = scaled(limits, 0.5);
+    let t = min_duration(&sp, TimeProfile::Linear, &v, &acc).map_err(spline_err)?;
     let timing = TimeScaling::new(TimeProfile::Linear, t.max(duration_s)).map_err(spline_err)?;
     Ok(JointTrajectory::new(names, sp, timing, StartPolicy::Queued))
 }
@@ -91,7 +109,7 @@ pub fn connecting_moves(job: &Job, path: &JointTrajectory) -> Result<Connecting,
     let cell = &job.cell;
     let e = &cell.ensemble;
     let names: Vec<String> = e.joint_names().to_vec();
-    let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
+    let limits = e.limits();
     let lift = |q: &[f64], which: &str| -> Result<Vec<f64>, MoveError> {
         let mut scratch = e.scratch();
         e.update(q, &mut scratch).map_err(|err| MoveError::Lift(format!("{which}: {err}")))?;
@@ -116,7 +134,7 @@ pub fn connecting_moves(job: &Job, path: &JointTrajectory) -> Result<Connecting,
     let q_end = path.end_q();
     let q_above_start = lift(&q_start, "above the first point")?;
     let q_above_end = lift(&q_end, "above the last point")?;
-    let descend = joint_move(&q_above_start, &q_start, &vmax, &names)?;
-    let retreat = joint_move(&q_end, &q_above_end, &vmax, &names)?;
+    let descend = joint_move(&q_above_start, &q_start, limits, &names)?;
+    let retreat = joint_move(&q_end, &q_above_end, limits, &names)?;
     Ok(Connecting { q_above_start, q_above_end, descend, retreat })
 }

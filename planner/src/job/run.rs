@@ -112,7 +112,7 @@ pub fn run_job(
     let result = run_moves(
         &mut link,
         e.joint_names(),
-        &job.speed_limits(),
+        job.cell.ensemble.limits(),
         &approach,
         &steps,
         Until::Finished,

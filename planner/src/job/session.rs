@@ -234,9 +234,18 @@ impl CellOracle<'_> {
         };
         let feed_mps = plan.job.config.timing.tool_speed_mps;
         let approach = Approach::To(plan.q_start.clone(), 0.5);
-        let (names, vmax) = (plan.job.cell.ensemble.joint_names(), plan.job.speed_limits());
-        let ran =
-            run_moves(self.link, names, &vmax, &approach, &plan.steps, Until::Finished, self.opts, self.interrupted, &mut |_| {});
+        let (names, limits) = (plan.job.cell.ensemble.joint_names(), plan.job.cell.ensemble.limits());
+        let ran = run_moves(
+            self.link,
+            names,
+            limits,
+            &approach,
+            &plan.steps,
+            Until::Finished,
+            self.opts,
+            self.interrupted,
+            &mut |_| {},
+        );
         let report = match ran {
             Ok(r) => r,
             Err(ExecError::Interrupted) => return Err(self.fail(SessionError::Interrupted)),

@@ -172,8 +172,8 @@ pub fn plan_trial(base: &Job, problem: &ProcessProblem, x: &[f64], trial_id: u64
         shared::process::ProcessKind::Sanding => {
             let t = &job.config.learn.sanding.trial;
             let e = &job.cell.ensemble;
-            let (names, vmax) = (e.joint_names(), job.speed_limits());
-            let plan = |ctrl: &[&[f64]], s: f64| spline_move(ctrl, s, &vmax, names);
+            let (names, limits) = (e.joint_names(), e.limits());
+            let plan = |ctrl: &[&[f64]], s: f64| spline_move(ctrl, s, limits, names);
             let (q0, q1) = (conn.descend.end_q(), conn.retreat.start_q());
             let (q0, q1) = (&q0[..], &q1[..]);
             let (a0, a1) = (&conn.q_above_start[..], &conn.q_above_end[..]);

@@ -22,7 +22,9 @@ use serde::Serialize;
 use shared::msg::{ExecutorEvent, Feedback, Mode, ProcessParams, RobotState, StartPolicy, event_code, event_kind, flags};
 
 use super::{Received, describe};
-use crate::job::{MoveError, TrialMeasurement, joint_move};
+use shared::kinematics::JointLimits;
+
+use crate::job::{MoveError, TrialMeasurement, joint_move_at};
 use crate::trajectory::JointTrajectory;
 
 /// What moves run on: an executor, reached somehow.
@@ -195,15 +197,16 @@ const BEAT_S: f64 = 0.1;
 /// Silence of the executor after which it counts as gone (s).
 const SILENCE_S: f64 = 2.0;
 
-/// Runs `steps` on the executor behind `target`, for the joints `joints` with speed limits
-/// `vmax` (the approach's), beginning as `approach` says, until `until`. The report's contact
+/// Runs `steps` on the executor behind `target`, for the joints `joints` with their `limits`
+/// (the approach's), beginning as `approach` says, until `until`. The report's contact
 /// figures aggregate the steps whose parameters are a trial's contact (duration-weighted
 /// means, maxima, sums); the measurement is the one that arrives after the last step started.
 /// `interrupted()` is polled.
+#[allow(clippy::too_many_arguments)] // the sequence, where it runs, how it begins and ends, and the caller's hooks
 pub fn run_moves(
     target: &mut dyn MoveTarget,
     joints: &[String],
-    vmax: &[f64],
+    limits: &[JointLimits],
     approach: &Approach,
     steps: &[Step],
     until: Until,
@@ -285,8 +288,7 @@ pub fn run_moves(
         let mut moves: Vec<(&str, JointTrajectory)> = Vec::with_capacity(steps.len() + 1);
         if let Approach::To(q_start, fraction) = approach {
             let q_now: Vec<f64> = st.q[..n].to_vec();
-            let slow: Vec<f64> = vmax.iter().map(|v| v * fraction / 0.5).collect();
-            let mv = joint_move(&q_now, q_start, &slow, joints)
+            let mv = joint_move_at(&q_now, q_start, limits, *fraction, joints)
                 .map_err(ExecError::Plan)?
                 .with_start(StartPolicy::Now)
                 .with_params(Some(ProcessParams::free()));
