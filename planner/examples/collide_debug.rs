@@ -14,7 +14,7 @@ fn main() {
         println!("no collision pairs to check");
         return;
     };
-    let p = plan(&sc, &mut |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let p = plan(&sc, &mut |_| {}).unwrap_or_else(|e| panic!("{e}")).planned().unwrap_or_else(|e| panic!("{e}"));
     let e = &sc.cell.ensemble;
     println!("{} bodies, {} pairs", model.bodies.len(), model.pairs.len());
     let mut q = vec![0.0; e.dof()];

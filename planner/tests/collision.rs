@@ -501,7 +501,7 @@ fn a_plan_around_mesh_obstacles_is_clear_by_an_independent_check() {
         let b = w.bodies.iter().find(|b| b.name == o).unwrap();
         assert!(b.elements[0].geometry.as_mesh().is_some(), "{o}");
     }
-    let p = plan(&sc, &mut |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let p = plan(&sc, &mut |_| {}).unwrap_or_else(|e| panic!("{e}")).planned().unwrap_or_else(|e| panic!("{e}"));
     let r = reference(&sc, &file);
     let e = &sc.cell.ensemble;
     let (mut s_scr, mut q) = (e.scratch(), vec![0.0; e.dof()]);
@@ -533,7 +533,18 @@ fn an_unavoidable_mesh_obstacle_is_named_in_the_failure() {
     let text = text[..text.find("[[obstacles]]").unwrap()].to_string()
         + "\n[[obstacles]]\nname = \"rock\"\nxyz = [1.8, 0.0, 0.15]\nshape = { kind = \"mesh\", file = \"../meshes/pillar.obj\", scale = [0.5, 0.5, 0.5] }\n\n[solver]\ntime_limit_s = 5.0\n";
     let sc = Scenario::from_toml(FileRef::disk(&file), &text).unwrap_or_else(|e| panic!("{e}"));
-    let Err(e) = plan(&sc, &mut |_| {}) else { panic!("planned through the rock on the path") };
-    let e = e.to_string();
+    // Not an error: an outcome, infeasible, naming the pair and where.
+    let outcome = plan(&sc, &mut |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let e = match outcome {
+        planner::pathcon::PlanOutcome::Infeasible(i) => {
+            assert!(
+                matches!(&i.constraint, planner::pathcon::Constraint::Collision { pair } if pair.contains("obstacle/rock")),
+                "{i:?}"
+            );
+            i.to_string()
+        }
+        planner::pathcon::PlanOutcome::TimedOut(t) => t.to_string(),
+        planner::pathcon::PlanOutcome::Planned(_) => panic!("planned through the rock on the path"),
+    };
     assert!(e.contains("obstacle/rock"), "{e}");
 }

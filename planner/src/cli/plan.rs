@@ -119,20 +119,23 @@ pub fn run_plan(a: &PlanArgs<'_>) -> Result<(Plan, PathBuf), CliError> {
             eprintln!("[plan] {m}");
         }
     };
-    let p = plan(&sc, &mut progress).map_err(|e| {
+    // Bad input and bugs are errors; a plan that cannot meet a constraint or runs out of time
+    // is a failed plan (exit code 1).
+    let outcome = plan(&sc, &mut progress).map_err(|e| {
         let text = format!("{}: {e}", sc.config.name);
         match e {
             crate::pathcon::PlanError::Scenario(_) => CliError::bad(text),
-            _ => CliError::failed(text),
+            crate::pathcon::PlanError::Internal(_) => CliError::failed(text),
         }
     })?;
+    let p = outcome.planned().map_err(|e| CliError::failed(format!("{}: {e}", sc.config.name)))?;
     let out = a.out.map(PathBuf::from).unwrap_or_else(|| PathBuf::from(format!("out/{}.traj.json", sc.config.name)));
     let report_path = a.report.map(PathBuf::from).unwrap_or_else(|| {
         let stem =
             out.file_name().and_then(|s| s.to_str()).unwrap_or("trajectory").trim_end_matches(".json").trim_end_matches(".traj");
         out.with_file_name(format!("{stem}.report.json"))
     });
-    let traj = serde_json::to_string_pretty(&p.trajectory).map_err(|e| CliError::bad(e.to_string()))?;
+    let traj = serde_json::to_string_pretty(&p.trajectory.to_file()).map_err(|e| CliError::bad(e.to_string()))?;
     write_atomic(&out, &traj)?;
     let baselines = a.baselines.then(|| baseline::run(&sc, &p, Duration::from_secs_f64(sc.config.solver.time_limit_s)));
     let rf =
@@ -219,7 +222,7 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path, spheres: bool) -
         let mut last: Option<Plan> = None;
         let mut error = None;
         for _ in 0..runs {
-            match plan(&sc, &mut |_| {}) {
+            match plan(&sc, &mut |_| {}).map_err(|e| e.to_string()).and_then(|o| o.planned().map_err(|e| e.to_string())) {
                 Ok(p) => {
                     solve_ms.push(p.report.stage_ms.total_ms);
                     stages[0].push(p.report.stage_ms.ik_ms);
@@ -229,7 +232,7 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path, spheres: bool) -
                     last = Some(p);
                 }
                 Err(e) => {
-                    error = Some(e.to_string());
+                    error = Some(e);
                     break;
                 }
             }

@@ -52,16 +52,19 @@ pub mod curve;
 pub mod refine;
 pub mod scenario;
 pub mod signal;
+mod stages;
 pub mod validate;
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use serde::Serialize;
 use shared::ik::{EnsembleIk, IkError, IkSettings, RelativeTarget};
-use shared::msg::{StartPolicy, Trajectory, TrajectoryFile};
-use shared::spline::{BSpline, FitOptions, Quantity, TimeProfile, TimeScaling, fit, min_duration, min_duration_detail};
+use shared::spline::{BSpline, FitOptions, TimeProfile, TimeScaling, fit};
 
-use refine::{LmSettings, Objective, RefineReport, Refiner, Samples};
+use refine::{Objective, RefineReport};
+use stages::{PlanState, Stop};
+
+use crate::trajectory::JointTrajectory;
 use scenario::{PathConstraint, ProcessConfig, Scenario, ScenarioError};
 use validate::Validation;
 
@@ -95,34 +98,138 @@ pub struct Unreachable {
     pub orientation_error_rad: f64,
 }
 
-/// Why planning ended without a trajectory.
+/// What planning came to (Clarabel's `SolverStatus` is the model): a trajectory, or the
+/// constraint that cannot be met and where, or the time limit. Callers that plan in loops
+/// (setup search, assignment) take infeasibility as data.
+#[derive(Debug, Clone)]
+pub enum PlanOutcome {
+    /// A trajectory that meets every constraint.
+    Planned(Box<Plan>),
+    /// A constraint cannot be met.
+    Infeasible(Infeasible),
+    /// The time limit ran out.
+    TimedOut(TimedOut),
+}
+
+/// Which constraint cannot be met.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Constraint {
+    /// Samples of the path have no IK solution continuing from their neighbour's.
+    Reach,
+    /// The tool cannot follow the path within its tolerance (eq 4.12–4.16).
+    PathTolerance,
+    /// Bodies cannot be kept apart along the path (the closest pair).
+    Collision {
+        /// The pair, `body – body`.
+        pair: String,
+    },
+    /// The motion cannot end where it began (eq 4.20).
+    Cyclic,
+    /// The non-holonomic base would slide sideways (eq 4.19).
+    NonholonomicSlip,
+    /// The joint limits do not allow the minimum feed.
+    MinFeed,
+    /// The cell does not fit the trajectory message.
+    Capacity,
+}
+
+impl core::fmt::Display for Constraint {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Reach => f.write_str("reachability"),
+            Self::PathTolerance => f.write_str("path tolerance"),
+            Self::Collision { pair } if pair.is_empty() => f.write_str("collision avoidance"),
+            Self::Collision { pair } => write!(f, "collision avoidance ({pair})"),
+            Self::Cyclic => f.write_str("cyclic motion (eq 4.20)"),
+            Self::NonholonomicSlip => f.write_str("non-holonomic base (eq 4.19)"),
+            Self::MinFeed => f.write_str("minimum feed"),
+            Self::Capacity => f.write_str("message capacity"),
+        }
+    }
+}
+
+/// A plan that cannot meet a constraint: which, where, and what was reached.
+#[derive(Debug, Clone, Serialize)]
+pub struct Infeasible {
+    /// The constraint.
+    pub constraint: Constraint,
+    /// Where it fails (values of s), when known.
+    pub samples: Vec<f64>,
+    /// For [`Constraint::Reach`]: every sample without a solution.
+    pub unreachable: Vec<Unreachable>,
+    /// What was reached, in words.
+    pub detail: String,
+}
+
+impl core::fmt::Display for Infeasible {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        if self.constraint == Constraint::Reach {
+            return f.write_str(&self.detail);
+        }
+        write!(f, "constraint not met: {}", self.constraint)?;
+        if !self.detail.is_empty() {
+            write!(f, ": {}", self.detail)?;
+        }
+        Ok(())
+    }
+}
+
+/// A plan that ran out of time.
+#[derive(Debug, Clone, Serialize)]
+pub struct TimedOut {
+    /// The stage.
+    pub stage: &'static str,
+    /// The limit (s).
+    pub limit_s: f64,
+    /// The best result so far.
+    pub detail: String,
+}
+
+impl core::fmt::Display for TimedOut {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "time limit of {} s reached during {}: {}", self.limit_s, self.stage, self.detail)
+    }
+}
+
+impl PlanOutcome {
+    /// The plan, or what prevented it as an error-like value (for callers that only want a
+    /// trajectory).
+    pub fn planned(self) -> Result<Plan, NotPlanned> {
+        match self {
+            PlanOutcome::Planned(p) => Ok(*p),
+            PlanOutcome::Infeasible(i) => Err(NotPlanned::Infeasible(i)),
+            PlanOutcome::TimedOut(t) => Err(NotPlanned::TimedOut(t)),
+        }
+    }
+}
+
+/// Why there is no plan: the two outcomes that are not a plan.
+#[derive(Debug, Clone)]
+pub enum NotPlanned {
+    /// A constraint cannot be met.
+    Infeasible(Infeasible),
+    /// Out of time.
+    TimedOut(TimedOut),
+}
+
+impl core::fmt::Display for NotPlanned {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Infeasible(i) => write!(f, "{i}"),
+            Self::TimedOut(t) => write!(f, "{t}"),
+        }
+    }
+}
+
+impl core::error::Error for NotPlanned {}
+
+/// Why planning could not even be attempted to the end: bad input or a bug. Infeasibility and
+/// time limits are outcomes ([`PlanOutcome`]), not errors.
 #[derive(Debug, Clone)]
 pub enum PlanError {
     /// The scenario is malformed (names the field).
     Scenario(ScenarioError),
-    /// Samples of the path have no IK solution continuing from their neighbour's.
-    Unreachable {
-        /// Samples tried.
-        samples: usize,
-        /// The failures (all of them).
-        failed: Vec<Unreachable>,
-    },
-    /// A constraint still fails after every refinement round or at the time limit.
-    NotMet {
-        /// The constraint.
-        constraint: String,
-        /// What was reached.
-        detail: String,
-    },
-    /// The time limit ran out in a stage.
-    TimeLimit {
-        /// The stage.
-        stage: &'static str,
-        /// The limit (s).
-        limit_s: f64,
-        /// Best result so far, if any.
-        detail: String,
-    },
     /// Something the planner should have caught earlier.
     Internal(String),
 }
@@ -131,27 +238,6 @@ impl core::fmt::Display for PlanError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::Scenario(e) => write!(f, "scenario: {e}"),
-            Self::Unreachable { samples, failed } => {
-                write!(f, "{} of {samples} path samples are unreachable:", failed.len())?;
-                for u in failed.iter().take(8) {
-                    write!(
-                        f,
-                        " #{} (s = {:.4}: {:.1} mm, {:.3} rad off);",
-                        u.index,
-                        u.s,
-                        u.position_error_m * 1e3,
-                        u.orientation_error_rad
-                    )?;
-                }
-                if failed.len() > 8 {
-                    write!(f, " … and {} more", failed.len() - 8)?;
-                }
-                Ok(())
-            }
-            Self::NotMet { constraint, detail } => write!(f, "constraint not met: {constraint}: {detail}"),
-            Self::TimeLimit { stage, limit_s, detail } => {
-                write!(f, "time limit of {limit_s} s reached during {stage}: {detail}")
-            }
             Self::Internal(e) => write!(f, "internal: {e}"),
         }
     }
@@ -310,8 +396,8 @@ pub struct Plan {
     pub spline: BSpline,
     /// The time law.
     pub timing: TimeScaling,
-    /// As written to a file and sent to the executor.
-    pub trajectory: TrajectoryFile,
+    /// The trajectory (the file written and the move sent are made from it).
+    pub trajectory: JointTrajectory,
     /// The initial samples (s) and their IK solutions (sample-major), for the baselines.
     pub ik_samples: (Vec<f64>, Vec<f64>),
     /// The optimiser's final samples.
@@ -389,12 +475,7 @@ fn targets_at(paths: &[PathConstraint], s: f64, out: &mut Vec<RelativeTarget>) {
 
 /// IK at every `s`, seeded from the neighbour. Returns the solutions and figures, or every
 /// sample that failed.
-pub fn ik_along(
-    sc: &Scenario,
-    s: &[f64],
-    deadline: Instant,
-    progress: &mut dyn FnMut(&str),
-) -> Result<(Vec<f64>, IkFigures), PlanError> {
+fn ik_along(sc: &Scenario, s: &[f64], deadline: Instant, progress: &mut dyn FnMut(&str)) -> Result<(Vec<f64>, IkFigures), Stop> {
     let e = &sc.cell.ensemble;
     let n = e.dof();
     let m = s.len();
@@ -402,6 +483,7 @@ pub fn ik_along(
     let follow = IkSettings { max_restarts: 0, max_iterations: 100, ..IkSettings::default() };
     let mut ik_first = EnsembleIk::new(e, first).map_err(|e| PlanError::Internal(e.to_string()))?;
     let mut ik = EnsembleIk::new(e, follow).map_err(|e| PlanError::Internal(e.to_string()))?;
+
     let mut qs = vec![0.0; m * n];
     let mut seed = sc.start.clone();
     let mut fig = IkFigures { samples: m, ..Default::default() };
@@ -410,11 +492,11 @@ pub fn ik_along(
     let mut last_good: Option<usize> = None;
     for k in 0..m {
         if Instant::now() >= deadline {
-            return Err(PlanError::TimeLimit {
+            return Err(Stop::TimedOut(TimedOut {
                 stage: "IK at the samples",
                 limit_s: sc.config.solver.time_limit_s,
                 detail: format!("{k} of {m} samples solved, {} unreachable so far", failed.len()),
-            });
+            }));
         }
         targets_at(&sc.paths, s[k], &mut targets);
         let (done, rest) = qs.split_at_mut(k * n);
@@ -477,14 +559,32 @@ pub fn ik_along(
                     orientation_error_rad: rep.orientation_error_rad,
                 });
             }
-            Err(other) => return Err(PlanError::Internal(other.to_string())),
+            Err(other) => return Err(PlanError::Internal(other.to_string()).into()),
         }
         if k % 50 == 0 || k + 1 == m {
             progress(&format!("IK {}/{m} samples ({} unreachable)", k + 1, failed.len()));
         }
     }
     if !failed.is_empty() {
-        return Err(PlanError::Unreachable { samples: m, failed });
+        let mut detail = format!("{} of {m} path samples are unreachable:", failed.len());
+        for u in failed.iter().take(8) {
+            detail.push_str(&format!(
+                " #{} (s = {:.4}: {:.1} mm, {:.3} rad off);",
+                u.index,
+                u.s,
+                u.position_error_m * 1e3,
+                u.orientation_error_rad
+            ));
+        }
+        if failed.len() > 8 {
+            detail.push_str(&format!(" … and {} more", failed.len() - 8));
+        }
+        return Err(Stop::Infeasible(Infeasible {
+            constraint: Constraint::Reach,
+            samples: failed.iter().map(|u| u.s).collect(),
+            unreachable: failed,
+            detail,
+        }));
     }
     Ok((qs, fig))
 }
@@ -630,376 +730,20 @@ fn wire_capacity(n: usize) -> usize {
     if n > shared::msg::MAX_DOF { 0 } else { shared::msg::MAX_CTRL }
 }
 
-/// Plans `sc`; `progress` gets a line per step.
-pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<Plan, PlanError> {
-    let t0 = Instant::now();
-    let cfg = &sc.config.solver;
-    let deadline = t0 + Duration::from_secs_f64(cfg.time_limit_s);
-    let e = &sc.cell.ensemble;
-    let n = e.dof();
-    let mut times = StageTimes::default();
-    let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
-
-    // 1. Resolution (eq 4.22).
-    let t = Instant::now();
-    let (peaks, m) = resolution(&sc.paths, cfg.samples_per_peak, cfg.max_sample_spacing_m);
-    let s0: Vec<f64> = (0..m).map(|k| k as f64 / (m - 1) as f64).collect();
-    times.resolution_ms = ms(t);
-    progress(&format!("resolution: {peaks} curvature peaks → {m} samples"));
-
-    // 2. IK along the path.
-    let t = Instant::now();
-    let (mut q_ik, mut ik_fig) = ik_along(sc, &s0, deadline, progress)?;
-    times.ik_ms = ms(t);
-
-    // 2b. IK with collision (Algorithm 3, step 4): where the IK solutions put bodies in
-    // contact, all samples are re-solved at once with pose and collision rows, over the
-    // piecewise-linear joint path through them (one control point per sample).
-    if let Some(model) = &sc.collision {
-        let t = Instant::now();
-        let mut knots = vec![0.0];
-        knots.extend_from_slice(&s0);
-        knots.push(1.0);
-        let touching = contacts_at(model, e, &q_ik, m);
-        if touching > 0 {
-            let mut lin = BSpline::new(1, n, knots, q_ik.clone()).map_err(|e| PlanError::Internal(e.to_string()))?;
-            let samples = Samples::new(&sc.paths, s0.clone());
-            let mut r = Refiner::new(e, &sc.paths, objective(sc, false), 1, lin.knots(), &samples).with_collision(model);
-            let rep = r.run(
-                &mut lin,
-                &samples,
-                LmSettings { max_iterations: 60, rel_tolerance: 1e-4, pose_tolerance_m: 0.0, deadline },
-            );
-            ik_fig.fk_calls += rep.fk_calls;
-            let after = contacts_at(model, e, lin.ctrl(), m);
-            progress(&format!(
-                "IK with collision: {touching} of {m} samples in contact → {after} ({} LM iterations, pose within {:.3} mm)",
-                rep.iterations,
-                rep.max_position_error_m * 1e3
-            ));
-            ik_fig.samples_in_contact = [touching, after];
-            q_ik.copy_from_slice(lin.ctrl());
-        }
-        times.collision_ms += ms(t);
+/// Plans `sc`; `progress` gets a line per step. The outcome says whether a trajectory was
+/// found, or which constraint cannot be met where, or that the time limit ran out; an error
+/// is bad input or a bug.
+pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<PlanOutcome, PlanError> {
+    let mut run = || -> Result<Plan, Stop> {
+        let mut st = PlanState::sample_and_solve(sc, progress)?;
+        st.size_and_seed()?;
+        let validation = st.refine()?;
+        st.time_and_finish(validation)
+    };
+    match run() {
+        Ok(p) => Ok(PlanOutcome::Planned(Box::new(p))),
+        Err(Stop::Infeasible(i)) => Ok(PlanOutcome::Infeasible(i)),
+        Err(Stop::TimedOut(t)) => Ok(PlanOutcome::TimedOut(t)),
+        Err(Stop::Error(e)) => Err(e),
     }
-
-    // 3. Spline size (eq 4.23).
-    let t = Instant::now();
-    let (n_seg, n_cp) = estimate_sizes(&q_ik, m, n);
-    let cap = wire_capacity(n).min(cfg.max_ctrl);
-    if cap < DEGREE + 1 {
-        return Err(PlanError::Internal(format!("{n} joints do not fit the trajectory message")));
-    }
-    let mut n_ctrl = (n_seg * (n_cp - DEGREE) + DEGREE).clamp(DEGREE + 1, cap.min(m));
-    times.estimate_ms = ms(t);
-    progress(&format!("estimate: N_seg {n_seg}, N_cp {n_cp} → {n_ctrl} control points per joint"));
-
-    // 4. Seed fit (eq 4.24), clamped into the limits.
-    let t = Instant::now();
-    let obj1 = objective(sc, false);
-    let (mut spline, _) = fit(&s0, &q_ik, n, DEGREE, n_ctrl, FitOptions { fix_endpoints: true, smoothing: 0.0 })
-        .map_err(|e| PlanError::Internal(e.to_string()))?;
-    clamp_ctrl(&mut spline, &obj1);
-    let n_ctrl_seed = n_ctrl;
-    times.fit_ms = ms(t);
-    let dense = |samples: usize| (samples - 1) * cfg.check_density;
-    let t = Instant::now();
-    let seed_val = validate::check(e, &sc.paths, &spline, dense(m), cfg.position_tolerance_m, cfg.orientation_tolerance_rad);
-    times.validate_ms += ms(t);
-    let vmax = obj1.vmax.clone();
-    let mut fk_calls = ik_fig.fk_calls + seed_val.samples + seed_val.extra_samples;
-    // Acceleration bounds: the URDF's, tightened by the scenario's where it gives one.
-    let amax: Vec<f64> = e
-        .limits()
-        .iter()
-        .map(|l| l.acceleration.min(sc.config.process.max_joint_acceleration.unwrap_or(f64::INFINITY)))
-        .collect();
-    let profile = time_profile(&sc.config.process)
-        .map_err(|r| PlanError::Scenario(ScenarioError { field: "process.profile".into(), reason: r }))?;
-    let seed_limit = min_duration(&spline, profile, &vmax, &amax).map_err(|e| PlanError::Internal(e.to_string()))?;
-    progress(&format!(
-        "seed: {n_ctrl} control points, tool up to {:.3} mm / {:.4} rad off the path",
-        seed_val.max_position_error_m * 1e3,
-        seed_val.max_orientation_error_rad
-    ));
-
-    // 5. Successive refinement rounds.
-    let cyclic = sc.config.process.cyclic;
-    let mut s_opt = s0.clone();
-    let mut rounds: Vec<Round> = Vec::new();
-    let lm = |tol: f64| LmSettings { max_iterations: 40, rel_tolerance: 1e-3, pose_tolerance_m: tol, deadline };
-    let mut collision_active = false;
-    let mut last_clearance = None;
-    let validation = loop {
-        let samples = Samples::new(&sc.paths, s_opt.clone());
-        let t = Instant::now();
-        // Stage 1 (pose + time), stage 2 (+ cyclic); once collisions were found, stage 3 only
-        // (everything, warm-started from the previous round).
-        let (st1, st2, st3) = if collision_active {
-            let model = sc.collision.as_ref().expect("collision stage without a model");
-            let mut r3 = Refiner::new(e, &sc.paths, objective(sc, true), DEGREE, spline.knots(), &samples).with_collision(model);
-            let rep = r3.run(&mut spline, &samples, lm(cfg.position_tolerance_m * 0.1));
-            (None, None, Some(rep))
-        } else {
-            let mut r1 = Refiner::new(e, &sc.paths, obj1.clone(), DEGREE, spline.knots(), &samples);
-            let st1 = r1.run(&mut spline, &samples, lm(cfg.position_tolerance_m * 0.1));
-            let st2 = (cyclic || sc.nonholonomic.is_some()).then(|| {
-                let mut r2 = Refiner::new(e, &sc.paths, objective(sc, true), DEGREE, spline.knots(), &samples);
-                r2.run(&mut spline, &samples, lm(cfg.position_tolerance_m * 0.1))
-            });
-            (Some(st1), st2, None)
-        };
-        for r in [st1, st2, st3].iter().flatten() {
-            fk_calls += r.fk_calls;
-        }
-        times.refine_ms += ms(t);
-        let t = Instant::now();
-        let val =
-            validate::check(e, &sc.paths, &spline, dense(s_opt.len()), cfg.position_tolerance_m, cfg.orientation_tolerance_rad);
-        fk_calls += val.samples + val.extra_samples;
-        times.validate_ms += ms(t);
-        let last = st3.or(st2).or(st1).expect("a stage ran");
-        let iterations: usize = [st1, st2, st3].iter().flatten().map(|r| r.iterations).sum();
-        progress(&format!(
-            "round {}: {n_ctrl} control points, {} samples, {iterations} LM iterations{}: at the samples {:.3} mm, along the path {:.3} mm / {:.4} rad",
-            rounds.len() + 1,
-            s_opt.len(),
-            if collision_active { " (with collision)" } else { "" },
-            last.max_position_error_m * 1e3,
-            val.max_position_error_m * 1e3,
-            val.max_orientation_error_rad
-        ));
-        rounds.push(Round {
-            n_ctrl,
-            samples: s_opt.len(),
-            stage1: st1,
-            stage2: st2,
-            stage3: st3,
-            max_position_error_m: val.max_position_error_m,
-            max_orientation_error_rad: val.max_orientation_error_rad,
-        });
-        let cyclic_ok = !cyclic || {
-            let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
-            spline.position(0.0, &mut a);
-            spline.position(1.0, &mut b);
-            a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6)
-        };
-        let slip = sc.nonholonomic.map(|j| lateral_slip(&spline, j, dense(s_opt.len())));
-        let slip_ok = slip.is_none_or(|v| v <= sc.config.process.max_lateral_slip_m);
-        if let Some(v) = slip {
-            progress(&format!("non-holonomic base: {:.2} mm sideways slip over the path", v * 1e3));
-        }
-        let cyclic_ok = cyclic_ok && slip_ok;
-        let mut collision_bad = Vec::new();
-        if val.ok && cyclic_ok {
-            let Some(model) = &sc.collision else { break val };
-            let t = Instant::now();
-            let (clr, bad) = model.check(e, &spline, dense(s_opt.len()));
-            fk_calls += dense(s_opt.len()) + 1;
-            times.collision_ms += ms(t);
-            progress(&format!(
-                "collision: closest {:.1} mm ({} at s = {:.3}), {} samples in contact",
-                clr.min_m * 1e3,
-                clr.pair,
-                clr.s,
-                clr.colliding_samples
-            ));
-            let clear = clr.min_m > 0.0;
-            last_clearance = Some(clr);
-            if clear {
-                break val;
-            }
-            collision_active = true;
-            collision_bad = bad;
-        }
-        // With collision rows on, a pose that cannot be met is collision avoidance and the
-        // path contradicting each other: say which bodies were in the way.
-        let obstruction = match (&last_clearance, collision_active) {
-            (Some(c), true) => format!(
-                " while avoiding collisions — the path is obstructed: {} touched at s = {:.3} before stage 3",
-                c.pair, c.s
-            ),
-            _ => String::new(),
-        };
-        let best = format!(
-            "best along the path {:.3} mm / {:.4} rad (tolerance {:.3} mm / {:.4} rad) with {n_ctrl} control points{obstruction}",
-            val.max_position_error_m * 1e3,
-            val.max_orientation_error_rad,
-            cfg.position_tolerance_m * 1e3,
-            cfg.orientation_tolerance_rad
-        );
-        if last.timed_out || Instant::now() >= deadline {
-            return Err(PlanError::TimeLimit { stage: "refinement", limit_s: cfg.time_limit_s, detail: best });
-        }
-        if let Some(b) = &val.limit_breach {
-            return Err(PlanError::Internal(format!("joint {} left its limits at s = {} ({})", b.joint, b.s, b.value)));
-        }
-        if rounds.len() >= MAX_ROUNDS {
-            let what = if !val.ok {
-                "path tolerance".to_string()
-            } else if !slip_ok {
-                format!(
-                    "non-holonomic base (eq 4.19): {:.1} mm sideways slip, process.max_lateral_slip_m = {}",
-                    slip.unwrap_or(0.0) * 1e3,
-                    sc.config.process.max_lateral_slip_m
-                )
-            } else if !cyclic_ok {
-                "cyclic motion (eq 4.20)".to_string()
-            } else {
-                let c = last_clearance.as_ref().map_or(String::new(), |c| {
-                    format!(" ({} touch at s = {:.3}, {} dense samples in contact)", c.pair, c.s, c.colliding_samples)
-                });
-                format!("collision avoidance{c}")
-            };
-            return Err(PlanError::NotMet { constraint: what, detail: format!("after {MAX_ROUNDS} rounds: {best}") });
-        }
-        // Not met at the samples themselves: the spline lacks freedom; grow it (and keep at
-        // least two samples per control point). Met at the samples but not between them:
-        // sample where it fails.
-        let at_samples = last.max_position_error_m > 0.5 * cfg.position_tolerance_m
-            || last.max_orientation_error_rad > 0.5 * cfg.orientation_tolerance_rad;
-        if !collision_bad.is_empty() {
-            // Adaptive collision checking: a contact region the optimiser's samples miss gets
-            // samples at its contact points and halfway to the neighbouring samples.
-            let mut extra = Vec::new();
-            for &b in &collision_bad {
-                let i = s_opt.partition_point(|&v| v < b);
-                let near = |j: usize| s_opt.get(j).is_some_and(|v| (v - b).abs() < 1e-9);
-                if near(i) || (i > 0 && near(i - 1)) {
-                    continue;
-                }
-                extra.push(b);
-                if i > 0 && i < s_opt.len() {
-                    extra.push(0.5 * (s_opt[i - 1] + b));
-                    extra.push(0.5 * (b + s_opt[i]));
-                }
-            }
-            if extra.is_empty() {
-                // Every contact is at a sample already: the optimiser needs more freedom.
-                if n_ctrl >= cap {
-                    return Err(PlanError::NotMet {
-                        constraint: "collision avoidance".into(),
-                        detail: format!("contact remains with {n_ctrl} control points (the most that fit)"),
-                    });
-                }
-                n_ctrl = ((n_ctrl as f64 * 1.5).ceil() as usize).min(cap);
-                spline = regrow(&spline, n_ctrl)?;
-                clamp_ctrl(&mut spline, &obj1);
-            }
-            s_opt = merge_samples(&s_opt, &extra);
-        } else if at_samples || val.bad_s.is_empty() {
-            if n_ctrl >= cap {
-                return Err(PlanError::NotMet {
-                    constraint: "path tolerance".into(),
-                    detail: format!("{best}: no more control points fit (solver.max_ctrl or the message capacity {cap})"),
-                });
-            }
-            // Cubic splines converge like h³–h⁴: aim at half the tolerance in one step.
-            let ratio = (last.max_position_error_m / (0.5 * cfg.position_tolerance_m))
-                .max(last.max_orientation_error_rad / (0.5 * cfg.orientation_tolerance_rad));
-            let factor = ratio.powf(1.0 / 3.0).clamp(1.25, 2.5);
-            n_ctrl = ((n_ctrl as f64 * factor).ceil() as usize).min(cap);
-            spline = regrow(&spline, n_ctrl)?;
-            clamp_ctrl(&mut spline, &obj1);
-            let want = 2 * n_ctrl + 1;
-            if s_opt.len() < want {
-                let even: Vec<f64> = (0..want).map(|k| k as f64 / (want - 1) as f64).collect();
-                s_opt = merge_samples(&s_opt, &even);
-            }
-        } else {
-            // Midpoints of the intervals holding the bad spots, and the spots themselves.
-            let mut extra = Vec::new();
-            for &b in &val.bad_s {
-                extra.push(b);
-                let i = s_opt.partition_point(|&v| v < b);
-                if i > 0 && i < s_opt.len() {
-                    extra.push(0.5 * (s_opt[i - 1] + b));
-                    extra.push(0.5 * (b + s_opt[i]));
-                }
-            }
-            s_opt = merge_samples(&s_opt, &extra);
-        }
-    };
-
-    // The last dense check is the final one (exact primitives, parry3d).
-    let collision = sc.collision.as_ref().map(|model| CollisionFigures {
-        bodies: model.bodies.len(),
-        spheres: model.spheres(),
-        pairs: model.pairs.len(),
-        margin_m: model.margin_m,
-        exact: last_clearance.clone().unwrap_or_default(),
-        unattached: model.unattached.clone(),
-    });
-
-    // 6. Time scaling.
-    let t = Instant::now();
-    let limit = min_duration_detail(&spline, profile, &vmax, &amax).map_err(|e| PlanError::Internal(e.to_string()))?;
-    let t_limits = limit.duration_s;
-    let limits_name = match limit.set_by {
-        Some((j, Quantity::Acceleration)) => format!("joint acceleration limits ({})", e.joint_names()[j]),
-        Some((j, _)) => format!("joint speed limits ({})", e.joint_names()[j]),
-        None => "joint speed limits".to_string(),
-    };
-    let pr = &sc.config.process;
-    let length = sc.paths[0].curve.length();
-    let t_feed = length * profile.peak_rate() / pr.tool_speed_mps;
-    let duration = t_feed.max(t_limits).max(1e-3);
-    let cruise = length * profile.peak_rate() / duration;
-    if pr.min_tool_speed_mps > 0.0 && length > 0.0 && cruise < pr.min_tool_speed_mps {
-        return Err(PlanError::NotMet {
-            constraint: format!("process.min_tool_speed_mps = {}", pr.min_tool_speed_mps),
-            detail: format!(
-                "the {limits_name} allow a cruise feed of {cruise:.4} m/s at most ({t_limits:.2} s for {length:.3} m)"
-            ),
-        });
-    }
-    let timing = TimeScaling::new(profile, duration).map_err(|e| PlanError::Internal(e.to_string()))?;
-    let names: Vec<String> = e.joint_names().to_vec();
-    let trajectory = TrajectoryFile::from_spline(&spline, &names, timing, StartPolicy::Now);
-    let mut msg = Trajectory::boxed();
-    trajectory.to_wire(&mut msg).map_err(|e| PlanError::Internal(e.to_string()))?;
-    msg.validate().map_err(|e| PlanError::Internal(e.to_string()))?;
-    msg.check_limits(e.limits()).map_err(|e| PlanError::Internal(e.to_string()))?;
-    times.timing_ms = ms(t);
-    times.total_ms = ms(t0);
-    let timing_fig = TimingFigures {
-        duration_s: duration,
-        feed_duration_s: t_feed,
-        limit_duration_s: t_limits,
-        limited_by: if t_feed >= t_limits { "feed speed".into() } else { limits_name },
-        cruise_speed_mps: cruise,
-        seed_limit_duration_s: seed_limit,
-    };
-    progress(&format!(
-        "done in {:.0} ms: {:.2} s trajectory ({}), tool within {:.3} mm",
-        times.total_ms,
-        duration,
-        timing_fig.limited_by,
-        validation.max_position_error_m * 1e3
-    ));
-    let report = PlanReport {
-        scenario: sc.config.name.clone(),
-        file: sc.file.display(),
-        cell: sc.cell.config.name.clone(),
-        joints: n,
-        paths: sc.paths.len(),
-        path_length_m: length,
-        curvature_peaks: peaks,
-        samples_initial: m,
-        samples_final: s_opt.len(),
-        n_seg_estimate: n_seg,
-        n_cp_estimate: n_cp,
-        n_ctrl_seed,
-        n_ctrl,
-        ik: ik_fig,
-        seed: seed_val,
-        rounds,
-        validation,
-        timing: timing_fig,
-        min_clearance_m: collision.as_ref().map(|c| c.exact.min_m),
-        collision,
-        fk_calls,
-        stage_ms: times,
-    };
-    Ok(Plan { report, spline, timing, trajectory, ik_samples: (s0, q_ik), samples: s_opt })
 }

@@ -44,7 +44,7 @@ pub struct LimitBreach {
 }
 
 /// The result of a dense check.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct Validation {
     /// Evenly spaced points checked (`dense + 1`).
     pub samples: usize,

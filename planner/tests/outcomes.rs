@@ -1,0 +1,70 @@
+//! Planning outcomes are data: a plan, an infeasible constraint with where it fails, or a time
+//! limit — and errors only for bad input. Setup search and assignment plan in loops and take
+//! infeasibility as an answer.
+
+use planner::pathcon::{Constraint, PlanError, PlanOutcome, plan, scenario::Scenario};
+use shared::embedded::FileRef;
+
+fn scenario(extra: &str) -> Result<Scenario, String> {
+    let cell = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/cell.toml");
+    let text = format!("name = \"t\"\ncell = \"{cell}\"\n{extra}");
+    Scenario::from_toml(FileRef::disk("/tmp/outcomes.toml"), &text).map_err(|e| e.to_string())
+}
+
+const RASTER: &str =
+    "[[paths]]\norientation = \"axis\"\nshape = { kind = \"raster\", width_m = 0.06, height_m = 0.02, passes = 2 }\n";
+
+#[test]
+fn a_reachable_path_is_planned() {
+    let sc = scenario(RASTER).unwrap();
+    let PlanOutcome::Planned(p) = plan(&sc, &mut |_| {}).unwrap() else { panic!("not planned") };
+    assert!(p.report.validation.ok && p.report.validation.max_position_error_m <= 1e-3);
+    assert_eq!(p.trajectory.joints.len(), 13);
+}
+
+#[test]
+fn unreachable_samples_are_an_outcome_that_lists_them() {
+    let far = "[[paths]]\norientation = \"axis\"\nshape = { kind = \"waypoints\", poses = [[0.0, 0.0, 3.0, 3.14159, 0.0, 0.0], [0.1, 0.0, 3.0, 3.14159, 0.0, 0.0]] }\n[solver]\nik_restarts = 3\n";
+    let sc = scenario(far).unwrap();
+    match plan(&sc, &mut |_| {}).unwrap() {
+        PlanOutcome::Infeasible(i) => {
+            assert_eq!(i.constraint, Constraint::Reach);
+            // 3 m above the part nothing reaches: every sample is listed, with its s.
+            assert!(!i.unreachable.is_empty() && i.unreachable.len() == i.samples.len());
+            assert_eq!(i.samples[0], 0.0);
+            assert!(i.to_string().contains("unreachable"), "{i}");
+        }
+        o => panic!("expected infeasible, got {o:?}"),
+    }
+}
+
+#[test]
+fn a_feed_the_joints_cannot_reach_is_the_min_feed_constraint() {
+    let sc = scenario(&format!("{RASTER}[process]\ntool_speed_mps = 50.0\nmin_tool_speed_mps = 20.0\n")).unwrap();
+    match plan(&sc, &mut |_| {}).unwrap() {
+        PlanOutcome::Infeasible(i) => {
+            assert_eq!(i.constraint, Constraint::MinFeed);
+            assert!(i.detail.contains("process.min_tool_speed_mps = 20"), "{i}");
+        }
+        o => panic!("expected infeasible, got {o:?}"),
+    }
+}
+
+#[test]
+fn running_out_of_time_is_an_outcome() {
+    let sc = scenario(&format!("{RASTER}[solver]\ntime_limit_s = 0.000001\n")).unwrap();
+    match plan(&sc, &mut |_| {}).unwrap() {
+        PlanOutcome::TimedOut(t) => assert!(t.to_string().contains("time limit of 0.000001 s"), "{t}"),
+        o => panic!("expected a time-out, got {o:?}"),
+    }
+}
+
+#[test]
+fn bad_input_is_an_error_not_an_outcome() {
+    let e = scenario(&format!("{RASTER}[process]\nprofile = \"jerky\"\n")).unwrap_err();
+    assert!(e.contains("process.profile"), "{e}");
+    // The error type has only bad input and bugs.
+    let _exhaustive = |e: PlanError| match e {
+        PlanError::Scenario(_) | PlanError::Internal(_) => (),
+    };
+}
