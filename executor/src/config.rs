@@ -1,13 +1,266 @@
 //! Executor settings from TOML (`configs/executor.toml`, embedded as the default). Unknown
 //! keys are errors naming the key; omitted keys take the defaults of the shipped file.
+//!
+//! Names are closed sets ([`Choice`]): `driver.kind` ([`DriverKind`]), `sim.mode`
+//! ([`SimMode`]), `sim.process` ("none" or a [`ProcessKind`]) and `safety.stale_policy`
+//! ([`StalePolicy`]). A name outside its set is refused while parsing, with the field, the
+//! value and the choices. Numbers are checked after parsing ([`ExecutorConfig::check`]); a
+//! refusal is a [`ConfigError`] naming the field, the value and the rule.
+//!
+//! Owns: the file's shape, its defaults and its rules. Must not own what the settings drive
+//! (the loop, the supervisor, the simulator take their own typed settings from here).
 
-use serde::Deserialize;
+use serde::{Deserialize, Deserializer};
 use shared::embedded::FileRef;
+use shared::process::ProcessKind;
 
 use crate::driver::sim::{ContactConfig, SimConfig, SimMode};
 use crate::interpolator::{DEFAULT_QUEUE_DEPTH, MAX_QUEUE_DEPTH};
 use crate::rt::RtRequest;
 use crate::safety::{SafetyConfig, StalePolicy};
+
+/// A closed set of names in the settings file: every member and its name.
+pub trait Choice: Copy + PartialEq + 'static {
+    /// The field the set belongs to, for messages (`"sim.mode"`).
+    const FIELD: &'static str;
+    /// What a member is, for messages ("a driver of this build").
+    const WHAT: &'static str;
+    /// Every member, in the order the file's comments list them.
+    const ALL: &'static [Self];
+    /// Its name in the file.
+    fn name(self) -> &'static str;
+
+    /// The member called `s`, or a message naming the field, the value and the choices.
+    fn from_name(s: &str) -> Result<Self, String> {
+        Self::ALL.iter().copied().find(|c| c.name() == s).ok_or_else(|| {
+            format!("{} = '{s}' is not {} (one of: {})", Self::FIELD, Self::WHAT, choices(Self::ALL.iter().map(|c| c.name())))
+        })
+    }
+}
+
+fn choices<'a>(names: impl Iterator<Item = &'a str>) -> String {
+    names.collect::<Vec<_>>().join(", ")
+}
+
+/// Which [`crate::driver::RobotDriver`] the daemon runs (`[driver] kind`). Adding one:
+/// docs/DRIVERS.md.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DriverKind {
+    /// The simulator ([`crate::driver::sim::SimDriver`], settings in `[sim]`): "sim".
+    Sim,
+}
+
+impl Choice for DriverKind {
+    const FIELD: &'static str = "driver.kind";
+    const WHAT: &'static str = "a driver of this build";
+    const ALL: &'static [Self] = &[DriverKind::Sim];
+    fn name(self) -> &'static str {
+        match self {
+            DriverKind::Sim => "sim",
+        }
+    }
+}
+
+impl Choice for SimMode {
+    const FIELD: &'static str = "sim.mode";
+    const WHAT: &'static str = "a simulator interface";
+    const ALL: &'static [Self] = &[SimMode::Position, SimMode::Torque];
+    fn name(self) -> &'static str {
+        match self {
+            SimMode::Position => "position",
+            SimMode::Torque => "torque",
+        }
+    }
+}
+
+impl Choice for StalePolicy {
+    const FIELD: &'static str = "safety.stale_policy";
+    const WHAT: &'static str = "a policy for a silent planner";
+    const ALL: &'static [Self] = &[StalePolicy::Stop, StalePolicy::Finish];
+    fn name(self) -> &'static str {
+        match self {
+            StalePolicy::Stop => "stop",
+            StalePolicy::Finish => "finish",
+        }
+    }
+}
+
+/// `sim.process` by name: "none" (no process) or a [`ProcessKind`]'s name.
+pub fn sim_process_from_name(s: &str) -> Result<Option<ProcessKind>, String> {
+    if s == NO_PROCESS {
+        return Ok(None);
+    }
+    ProcessKind::ALL.into_iter().find(|p| p.name() == s).map(Some).ok_or_else(|| {
+        format!(
+            "sim.process = '{s}' is not a process (one of: {})",
+            choices(std::iter::once(NO_PROCESS).chain(ProcessKind::ALL.iter().map(|p| p.name())))
+        )
+    })
+}
+
+/// The name of "no simulated process" in `sim.process` and `--sim-process`.
+pub const NO_PROCESS: &str = "none";
+
+/// `sim.process`'s name ("none" for no process).
+pub fn sim_process_name(p: Option<ProcessKind>) -> &'static str {
+    p.map_or(NO_PROCESS, ProcessKind::name)
+}
+
+fn de_choice<'de, D: Deserializer<'de>, T: Choice>(d: D) -> Result<T, D::Error> {
+    let s = String::deserialize(d)?;
+    T::from_name(&s).map_err(serde::de::Error::custom)
+}
+
+fn de_sim_process<'de, D: Deserializer<'de>>(d: D) -> Result<Option<ProcessKind>, D::Error> {
+    let s = String::deserialize(d)?;
+    sim_process_from_name(&s).map_err(serde::de::Error::custom)
+}
+
+/// A value as the file gave it, for messages. `Copy`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Value {
+    /// A number.
+    Real(f64),
+    /// An integer.
+    Int(i64),
+    /// A pair of numbers (`[x, y]`).
+    Pair([f64; 2]),
+    /// A name.
+    Name(&'static str),
+}
+
+impl core::fmt::Display for Value {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Value::Real(v) => write!(f, "{v}"),
+            Value::Int(v) => write!(f, "{v}"),
+            Value::Pair([x, y]) => write!(f, "[{x}, {y}]"),
+            Value::Name(s) => write!(f, "'{s}'"),
+        }
+    }
+}
+
+/// The rule a value breaks. `Copy`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Rule {
+    /// Finite and above zero.
+    Positive,
+    /// At most this.
+    AtMost(f64),
+    /// Within [min, max].
+    Within(f64, f64),
+    /// Within [0, the loop's period) (µs).
+    BelowPeriod {
+        /// The period (µs).
+        period_us: f64,
+    },
+    /// An integer within min..=max.
+    IntWithin(i64, i64),
+    /// Within 1..=[`MAX_QUEUE_DEPTH`] (buffers are fixed at start-up).
+    QueueDepth,
+    /// Finite.
+    Finite,
+    /// At least 1.
+    AtLeastOne,
+    /// A process must be simulated (an offline cell runs process trials).
+    ProcessNeeded,
+}
+
+impl core::fmt::Display for Rule {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Rule::Positive => write!(f, "must be positive"),
+            Rule::AtMost(m) => write!(f, "must be at most {m}"),
+            Rule::Within(a, b) => write!(f, "must be within [{a}, {b}]"),
+            Rule::BelowPeriod { period_us } => write!(f, "must be within [0, period) (the period is {period_us} µs)"),
+            Rule::IntWithin(a, b) => write!(f, "must be {a}..={b}"),
+            Rule::QueueDepth => write!(
+                f,
+                "must be within 1..={MAX_QUEUE_DEPTH} (the executor's queue and trajectory buffers are fixed at start-up for at most {MAX_QUEUE_DEPTH} waiting moves)"
+            ),
+            Rule::Finite => write!(f, "must be finite"),
+            Rule::AtLeastOne => write!(f, "must be at least 1"),
+            Rule::ProcessNeeded => write!(f, "must name a process (sanding, scrubbing): an offline cell runs process trials"),
+        }
+    }
+}
+
+/// A setting that breaks its rule: the field, its value and the rule. `Copy`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValueError {
+    /// The field (`"loop.rate_hz"`).
+    pub field: &'static str,
+    /// Its value.
+    pub value: Value,
+    /// The rule it breaks.
+    pub rule: Rule,
+}
+
+impl core::fmt::Display for ValueError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{} = {} {}", self.field, self.value, self.rule)
+    }
+}
+
+/// Why executor settings were refused.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ConfigError {
+    /// The file cannot be read (the message names the file).
+    Read(String),
+    /// The file is not these settings: TOML syntax, an unknown key, a wrong type, or a name
+    /// outside its set (toml's message: the line, the key, the value and, for a name, the
+    /// choices).
+    Parse {
+        /// The file.
+        file: String,
+        /// toml's message.
+        detail: String,
+    },
+    /// A value breaks its rule.
+    Value {
+        /// Where it came from (None: settings built in code).
+        file: Option<String>,
+        /// The field, value and rule.
+        error: ValueError,
+    },
+}
+
+impl ConfigError {
+    /// The rule a value breaks, if that is what is wrong.
+    pub fn value_error(&self) -> Option<&ValueError> {
+        match self {
+            ConfigError::Value { error, .. } => Some(error),
+            _ => None,
+        }
+    }
+}
+
+impl From<ValueError> for ConfigError {
+    fn from(error: ValueError) -> Self {
+        ConfigError::Value { file: None, error }
+    }
+}
+
+impl core::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ConfigError::Read(e) => write!(f, "executor settings: {e}"),
+            ConfigError::Parse { file, detail } => write!(f, "{file}: {detail}"),
+            ConfigError::Value { file: Some(file), error } => write!(f, "{file}: {error}"),
+            ConfigError::Value { file: None, error } => write!(f, "{error}"),
+        }
+    }
+}
+
+impl core::error::Error for ConfigError {}
+
+fn bad(field: &'static str, value: Value, rule: Rule) -> ConfigError {
+    ValueError { field, value, rule }.into()
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(bad(field, Value::Real(v), Rule::Positive)) }
+}
 
 /// `[loop]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -73,8 +326,9 @@ pub struct SafetySection {
     pub force_limit_n: f64,
     /// See [`SafetyConfig`].
     pub heartbeat_timeout_s: f64,
-    /// "finish" or "stop".
-    pub stale_policy: String,
+    /// What to do when the planner goes quiet: "stop" or "finish".
+    #[serde(deserialize_with = "de_choice")]
+    pub stale_policy: StalePolicy,
     /// See [`SafetyConfig`].
     pub overrun_max: u64,
     /// See [`SafetyConfig`].
@@ -90,7 +344,7 @@ impl Default for SafetySection {
             goal_settle_s: d.goal_settle_s,
             force_limit_n: d.force_limit_n,
             heartbeat_timeout_s: d.heartbeat_timeout_s,
-            stale_policy: "stop".into(),
+            stale_policy: d.stale_policy,
             overrun_max: d.overrun_max,
             overrun_window: d.overrun_window,
         }
@@ -101,8 +355,9 @@ impl Default for SafetySection {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimSection {
-    /// "position" or "torque".
-    pub mode: String,
+    /// The interface the simulated robot offers: "position" or "torque".
+    #[serde(deserialize_with = "de_choice")]
+    pub mode: SimMode,
     /// Servo bandwidth (Hz).
     pub bandwidth_hz: f64,
     /// Noise seed.
@@ -126,9 +381,10 @@ pub struct SimSection {
     /// (planner heartbeats) are scaled to stay the same in wall time. For running trials of
     /// the simulated process faster than real time; refused for real drivers.
     pub speedup: f64,
-    /// The process simulated on patches of the part: "none", "sanding" or "scrubbing"
+    /// The process simulated on patches of the part: "none" (None), "sanding" or "scrubbing"
     /// (crate::patches): trials run on a fresh patch each and are measured afterwards.
-    pub process: String,
+    #[serde(deserialize_with = "de_sim_process")]
+    pub process: Option<ProcessKind>,
     /// Where the patch frame's origin sits on the part (nominal part frame, x and y, m).
     /// Default: the patch centred on the part frame's origin — sanding [−0.012, 0] (its
     /// frame starts at the strokes' start), scrubbing [0, 0] (its frame is the stain's centre).
@@ -140,7 +396,7 @@ pub struct SimSection {
 impl Default for SimSection {
     fn default() -> Self {
         SimSection {
-            mode: "position".into(),
+            mode: SimMode::Position,
             bandwidth_hz: 25.0,
             seed: 1,
             wrench_noise_n: 0.05,
@@ -150,7 +406,7 @@ impl Default for SimSection {
             registration_xyz_m: [0.0, 0.0, 0.0005],
             registration_rpy: [0.0; 3],
             speedup: 1.0,
-            process: "none".into(),
+            process: None,
             process_origin_xy_m: None,
             process_seed: 1,
         }
@@ -196,104 +452,69 @@ pub struct ExecutorConfig {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DriverSection {
-    /// One of [`DRIVER_KINDS`].
-    pub kind: String,
+    /// The driver: "sim".
+    #[serde(deserialize_with = "de_choice")]
+    pub kind: DriverKind,
 }
 
 impl Default for DriverSection {
     fn default() -> Self {
-        DriverSection { kind: "sim".into() }
+        DriverSection { kind: DriverKind::Sim }
     }
-}
-
-/// The drivers this build can run (docs/DRIVERS.md: how to add one).
-pub const DRIVER_KINDS: &[&str] = &["sim"];
-
-fn positive(field: &str, v: f64) -> Result<(), String> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{field} = {v} must be positive")) }
 }
 
 impl ExecutorConfig {
     /// Reads and checks a settings file (or the embedded default).
-    pub fn load(file: &FileRef) -> Result<ExecutorConfig, String> {
-        let text = file.read()?;
-        let cfg: ExecutorConfig =
-            toml::from_str(&text).map_err(|e| format!("{}: {}", file.display(), e.to_string().trim_end()))?;
-        cfg.check().map_err(|e| format!("{}: {e}", file.display()))?;
+    pub fn load(file: &FileRef) -> Result<ExecutorConfig, ConfigError> {
+        let text = file.read().map_err(ConfigError::Read)?;
+        let cfg: ExecutorConfig = toml::from_str(&text)
+            .map_err(|e| ConfigError::Parse { file: file.display(), detail: e.to_string().trim_end().to_string() })?;
+        cfg.check().map_err(|e| match e {
+            ConfigError::Value { file: None, error } => ConfigError::Value { file: Some(file.display()), error },
+            e => e,
+        })?;
         Ok(cfg)
     }
 
-    /// Range checks, naming the field.
-    pub fn check(&self) -> Result<(), String> {
-        if !DRIVER_KINDS.contains(&self.driver.kind.as_str()) {
-            return Err(format!(
-                "driver.kind = '{}' is not a driver of this build (one of: {})",
-                self.driver.kind,
-                DRIVER_KINDS.join(", ")
-            ));
+    /// Range checks, naming the field, its value and the rule.
+    pub fn check(&self) -> Result<(), ConfigError> {
+        let l = &self.loop_;
+        positive("loop.rate_hz", l.rate_hz)?;
+        if l.rate_hz > 20_000.0 {
+            return Err(bad("loop.rate_hz", Value::Real(l.rate_hz), Rule::AtMost(20_000.0)));
         }
-        positive("loop.rate_hz", self.loop_.rate_hz)?;
-        if self.loop_.rate_hz > 20_000.0 {
-            return Err(format!("loop.rate_hz = {} is above 20 kHz", self.loop_.rate_hz));
+        if !(l.spin_us >= 0.0 && l.spin_us * 1e-6 < 1.0 / l.rate_hz) {
+            return Err(bad("loop.spin_us", Value::Real(l.spin_us), Rule::BelowPeriod { period_us: 1e6 / l.rate_hz }));
         }
-        if !(self.loop_.spin_us >= 0.0 && self.loop_.spin_us * 1e-6 < 1.0 / self.loop_.rate_hz) {
-            return Err(format!("loop.spin_us = {} must be within [0, period)", self.loop_.spin_us));
-        }
-        if !(0..=99).contains(&self.loop_.fifo_priority) {
-            return Err(format!("loop.fifo_priority = {} must be 0..=99", self.loop_.fifo_priority));
+        if !(0..=99).contains(&l.fifo_priority) {
+            return Err(bad("loop.fifo_priority", Value::Int(l.fifo_priority.into()), Rule::IntWithin(0, 99)));
         }
         positive("start.position_tolerance", self.start.position_tolerance)?;
         positive("start.velocity_tolerance", self.start.velocity_tolerance)?;
         positive("start.stop_deceleration", self.start.stop_deceleration)?;
         if !(1..=MAX_QUEUE_DEPTH).contains(&self.start.queue_depth) {
-            return Err(format!(
-                "start.queue_depth = {} must be within 1..={MAX_QUEUE_DEPTH} (the executor's queue and trajectory buffers are fixed at start-up for at most {MAX_QUEUE_DEPTH} waiting moves)",
-                self.start.queue_depth
-            ));
+            return Err(queue_depth_error(self.start.queue_depth));
         }
         positive("safety.path_tolerance", self.safety.path_tolerance)?;
         positive("safety.goal_tolerance", self.safety.goal_tolerance)?;
         positive("safety.force_limit_n", self.safety.force_limit_n)?;
         positive("safety.heartbeat_timeout_s", self.safety.heartbeat_timeout_s)?;
-        self.stale_policy()?;
-        self.sim_mode()?;
         positive("sim.bandwidth_hz", self.sim.bandwidth_hz)?;
         positive("sim.contact_stiffness_n_per_m", self.sim.contact_stiffness_n_per_m)?;
+        // A real driver added to `DriverKind` refuses sim.speedup != 1 here: only a simulator
+        // can run faster than the wall clock.
         if !(self.sim.speedup >= 1.0 && self.sim.speedup <= 100.0) {
-            return Err(format!("sim.speedup = {} must be within [1, 100]", self.sim.speedup));
+            return Err(bad("sim.speedup", Value::Real(self.sim.speedup), Rule::Within(1.0, 100.0)));
         }
-        crate::patches::ProcessKind::from_name(&self.sim.process)?;
         if let Some(o) = self.sim.process_origin_xy_m
             && o.iter().any(|v| !v.is_finite())
         {
-            return Err(format!("sim.process_origin_xy_m = {o:?} must be finite"));
-        }
-        if self.sim.speedup != 1.0 && self.driver.kind != "sim" {
-            return Err(format!(
-                "sim.speedup = {} applies to the simulated driver only (driver.kind = '{}')",
-                self.sim.speedup, self.driver.kind
-            ));
+            return Err(bad("sim.process_origin_xy_m", Value::Pair(o), Rule::Finite));
         }
         if self.telemetry.state_every == 0 {
-            return Err("telemetry.state_every must be at least 1".into());
+            return Err(bad("telemetry.state_every", Value::Int(0), Rule::AtLeastOne));
         }
         Ok(())
-    }
-
-    fn stale_policy(&self) -> Result<StalePolicy, String> {
-        match self.safety.stale_policy.as_str() {
-            "finish" => Ok(StalePolicy::Finish),
-            "stop" => Ok(StalePolicy::Stop),
-            o => Err(format!("safety.stale_policy = '{o}' must be \"finish\" or \"stop\"")),
-        }
-    }
-
-    fn sim_mode(&self) -> Result<SimMode, String> {
-        match self.sim.mode.as_str() {
-            "position" => Ok(SimMode::Position),
-            "torque" => Ok(SimMode::Torque),
-            o => Err(format!("sim.mode = '{o}' must be \"position\" or \"torque\"")),
-        }
     }
 
     /// The supervisor's settings.
@@ -306,7 +527,7 @@ impl ExecutorConfig {
             force_limit_n: s.force_limit_n,
             // Loop time runs `speedup` times faster than the planner's wall-clock beats.
             heartbeat_timeout_s: s.heartbeat_timeout_s * self.speedup(),
-            stale_policy: self.stale_policy().unwrap_or(StalePolicy::Stop),
+            stale_policy: s.stale_policy,
             overrun_max: s.overrun_max,
             overrun_window: s.overrun_window,
         }
@@ -314,19 +535,23 @@ impl ExecutorConfig {
 
     /// How much faster than the wall clock loop time runs (1 unless a simulator is sped up).
     pub fn speedup(&self) -> f64 {
-        if self.driver.kind == "sim" { self.sim.speedup } else { 1.0 }
+        match self.driver.kind {
+            DriverKind::Sim => self.sim.speedup,
+        }
     }
 
-    /// The simulated process, if any.
-    pub fn sim_process(&self) -> Option<crate::patches::ProcessKind> {
-        crate::patches::ProcessKind::from_name(&self.sim.process).ok().flatten()
+    /// The simulated process, if any (none unless the driver is the simulator).
+    pub fn sim_process(&self) -> Option<ProcessKind> {
+        match self.driver.kind {
+            DriverKind::Sim => self.sim.process,
+        }
     }
 
     /// Where the process patch's frame sits on the part (`[sim] process_origin_xy_m`, or
     /// the default that centres the patch on the part frame's origin).
     pub fn process_origin_xy_m(&self) -> [f64; 2] {
         self.sim.process_origin_xy_m.unwrap_or(match self.sim_process() {
-            Some(crate::patches::ProcessKind::Scrubbing) => [0.0, 0.0],
+            Some(ProcessKind::Scrubbing) => [0.0, 0.0],
             _ => [-0.012, 0.0],
         })
     }
@@ -335,7 +560,7 @@ impl ExecutorConfig {
     pub fn sim_config(&self) -> SimConfig {
         let s = &self.sim;
         SimConfig {
-            mode: self.sim_mode().unwrap_or(SimMode::Position),
+            mode: s.mode,
             bandwidth_hz: s.bandwidth_hz,
             seed: s.seed,
             wrench_noise_n: s.wrench_noise_n,
@@ -363,33 +588,135 @@ impl ExecutorConfig {
     }
 }
 
+/// `start.queue_depth = depth` outside 1..=[`MAX_QUEUE_DEPTH`].
+pub(crate) fn queue_depth_error(depth: usize) -> ConfigError {
+    bad("start.queue_depth", Value::Int(i64::try_from(depth).unwrap_or(i64::MAX)), Rule::QueueDepth)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn parse(text: &str) -> Result<ExecutorConfig, String> {
+        toml::from_str::<ExecutorConfig>(text).map_err(|e| e.to_string())
+    }
+
+    fn value_error(text: &str) -> ValueError {
+        *parse(text).unwrap().check().unwrap_err().value_error().unwrap()
+    }
+
     #[test]
-    fn shipped_file_equals_the_defaults_and_errors_name_fields() {
+    fn shipped_file_equals_the_defaults() {
         let shipped = ExecutorConfig::load(&FileRef::default_executor()).unwrap();
         assert_eq!(shipped, ExecutorConfig::default());
-        let e = toml::from_str::<ExecutorConfig>("[loop]\nrate = 1000.0\n").unwrap_err().to_string();
+        assert_eq!((shipped.driver.kind, shipped.sim.mode, shipped.sim.process), (DriverKind::Sim, SimMode::Position, None));
+        assert_eq!(shipped.safety.stale_policy, StalePolicy::Stop);
+        let e = parse("[loop]\nrate = 1000.0\n").unwrap_err();
         assert!(e.contains("unknown field `rate`"), "{e}");
-        let cfg: ExecutorConfig = toml::from_str("[driver]\nkind = \"ur-rtde\"\n").unwrap();
-        assert!(cfg.check().unwrap_err().contains("driver.kind = 'ur-rtde' is not a driver of this build (one of: sim)"));
-        let cfg: ExecutorConfig = toml::from_str("[safety]\nstale_policy = \"pause\"\n").unwrap();
-        assert!(cfg.check().unwrap_err().contains("safety.stale_policy = 'pause'"));
-        let cfg: ExecutorConfig = toml::from_str("[loop]\nrate_hz = 1000.0\nspin_us = 2000.0\n").unwrap();
-        assert!(cfg.check().unwrap_err().contains("loop.spin_us = 2000"));
-        let cfg: ExecutorConfig = toml::from_str("[sim]\nspeedup = 0.5\n").unwrap();
-        assert!(cfg.check().unwrap_err().contains("sim.speedup = 0.5 must be within [1, 100]"));
-        for bad in [0, MAX_QUEUE_DEPTH + 1] {
-            let cfg: ExecutorConfig = toml::from_str(&format!("[start]\nqueue_depth = {bad}\n")).unwrap();
-            let e = cfg.check().unwrap_err();
-            assert!(e.contains(&format!("start.queue_depth = {bad} must be within 1..={MAX_QUEUE_DEPTH}")), "{e}");
+    }
+
+    /// Every member of `T` parses from its name at `T::FIELD`; a wrong name is refused by the
+    /// parser naming the field, the value and every choice.
+    fn closed_set<T: Choice + core::fmt::Debug>(get: fn(&ExecutorConfig) -> T) {
+        let (section, key) = T::FIELD.split_once('.').unwrap();
+        for &m in T::ALL {
+            let cfg = parse(&format!("[{section}]\n{key} = \"{}\"\n", m.name())).unwrap();
+            assert_eq!(get(&cfg), m, "{}", m.name());
+            cfg.check().unwrap();
         }
-        let cfg: ExecutorConfig = toml::from_str(&format!("[start]\nqueue_depth = {MAX_QUEUE_DEPTH}\n")).unwrap();
-        cfg.check().unwrap();
-        let e = toml::from_str::<ExecutorConfig>("[start]\nqueue_depth = -1\n").unwrap_err().to_string();
+        let e = parse(&format!("[{section}]\n{key} = \"bogus\"\n")).unwrap_err();
+        assert!(e.contains(&format!("{} = 'bogus' is not {}", T::FIELD, T::WHAT)), "{e}");
+        for &m in T::ALL {
+            assert!(e.contains(m.name()), "{e} lacks {}", m.name());
+        }
+        // A name is a string, not a number.
+        assert!(parse(&format!("[{section}]\n{key} = 1\n")).is_err());
+    }
+
+    #[test]
+    fn names_are_closed_sets_refused_by_the_parser_with_the_choices() {
+        closed_set::<DriverKind>(|c| c.driver.kind);
+        closed_set::<SimMode>(|c| c.sim.mode);
+        closed_set::<StalePolicy>(|c| c.safety.stale_policy);
+        let e = parse("[driver]\nkind = \"ur-rtde\"\n").unwrap_err();
+        assert!(e.contains("driver.kind = 'ur-rtde' is not a driver of this build (one of: sim)"), "{e}");
+        // sim.process: "none" or a process.
+        assert_eq!(parse("[sim]\nprocess = \"none\"\n").unwrap().sim.process, None);
+        for p in ProcessKind::ALL {
+            let cfg = parse(&format!("[sim]\nprocess = \"{p}\"\n")).unwrap();
+            assert_eq!((cfg.sim.process, cfg.sim_process()), (Some(p), Some(p)));
+            assert_eq!(sim_process_from_name(sim_process_name(Some(p))), Ok(Some(p)));
+        }
+        assert_eq!(sim_process_from_name(sim_process_name(None)), Ok(None));
+        let e = parse("[sim]\nprocess = \"polishing\"\n").unwrap_err();
+        assert!(e.contains("sim.process = 'polishing' is not a process (one of: none, sanding, scrubbing)"), "{e}");
+        // toml points at the line.
+        assert!(e.contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn the_shipped_files_comments_name_every_choice() {
+        let text = FileRef::default_executor().read().unwrap();
+        let line = |key: &str| text.lines().find(|l| l.starts_with(&format!("{key} ="))).unwrap().to_string();
+        let has_all = |key: &str, names: &[&str]| {
+            let l = line(key);
+            for n in names {
+                assert!(l.contains(&format!("\"{n}\"")), "the comment of {key} does not name \"{n}\": {l}");
+            }
+        };
+        has_all("kind", &DriverKind::ALL.iter().map(|m| m.name()).collect::<Vec<_>>());
+        has_all("mode", &SimMode::ALL.iter().map(|m| m.name()).collect::<Vec<_>>());
+        has_all("stale_policy", &StalePolicy::ALL.iter().map(|m| m.name()).collect::<Vec<_>>());
+        has_all("process", &[NO_PROCESS, "sanding", "scrubbing"]);
+    }
+
+    #[test]
+    fn range_errors_name_the_field_the_value_and_the_rule() {
+        let e = value_error("[loop]\nrate_hz = 1000.0\nspin_us = 2000.0\n");
+        assert_eq!((e.field, e.value, e.rule), ("loop.spin_us", Value::Real(2000.0), Rule::BelowPeriod { period_us: 1000.0 }));
+        assert!(e.to_string().starts_with("loop.spin_us = 2000 must be within [0, period)"), "{e}");
+        let e = value_error("[loop]\nrate_hz = 30000.0\n");
+        assert_eq!((e.field, e.rule), ("loop.rate_hz", Rule::AtMost(20_000.0)));
+        let e = value_error("[loop]\nrate_hz = -5.0\n");
+        assert_eq!(e.to_string(), "loop.rate_hz = -5 must be positive");
+        let e = value_error("[loop]\nfifo_priority = 120\n");
+        assert_eq!(e.to_string(), "loop.fifo_priority = 120 must be 0..=99");
+        let e = value_error("[sim]\nspeedup = 0.5\n");
+        assert_eq!(e.to_string(), "sim.speedup = 0.5 must be within [1, 100]");
+        let e = value_error("[sim]\nprocess_origin_xy_m = [0.0, nan]\n");
+        assert_eq!((e.field, e.rule), ("sim.process_origin_xy_m", Rule::Finite));
+        let e = value_error("[telemetry]\nstate_every = 0\n");
+        assert_eq!(e.to_string(), "telemetry.state_every = 0 must be at least 1");
+        let e = value_error("[safety]\nforce_limit_n = 0.0\n");
+        assert_eq!((e.field, e.rule), ("safety.force_limit_n", Rule::Positive));
+        for bad in [0, MAX_QUEUE_DEPTH + 1] {
+            let e = value_error(&format!("[start]\nqueue_depth = {bad}\n"));
+            assert_eq!((e.field, e.value, e.rule), ("start.queue_depth", Value::Int(bad as i64), Rule::QueueDepth));
+            assert!(e.to_string().starts_with(&format!("start.queue_depth = {bad} must be within 1..={MAX_QUEUE_DEPTH}")), "{e}");
+        }
+        parse(&format!("[start]\nqueue_depth = {MAX_QUEUE_DEPTH}\n")).unwrap().check().unwrap();
+        let e = parse("[start]\nqueue_depth = -1\n").unwrap_err();
         assert!(e.contains("queue_depth"), "{e}");
+    }
+
+    #[test]
+    fn load_names_the_file_in_every_error() {
+        let dir = std::env::temp_dir().join(format!("executor-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.toml");
+        std::fs::write(&path, "[sim]\nspeedup = 200.0\n").unwrap();
+        let e = ExecutorConfig::load(&FileRef::disk(&path)).unwrap_err();
+        let ConfigError::Value { file: Some(f), error } = &e else { panic!("{e:?}") };
+        assert_eq!((f.as_str(), error.field), (path.to_str().unwrap(), "sim.speedup"));
+        assert_eq!(e.to_string(), format!("{}: sim.speedup = 200 must be within [1, 100]", path.display()));
+        std::fs::write(&path, "[sim]\nmode = \"velocity\"\n").unwrap();
+        let e = ExecutorConfig::load(&FileRef::disk(&path)).unwrap_err();
+        assert!(matches!(&e, ConfigError::Parse { file, .. } if file == path.to_str().unwrap()), "{e:?}");
+        assert!(e.to_string().contains("sim.mode = 'velocity' is not a simulator interface (one of: position, torque)"), "{e}");
+        let missing = dir.join("missing.toml");
+        let e = ExecutorConfig::load(&FileRef::disk(&missing)).unwrap_err();
+        assert!(matches!(&e, ConfigError::Read(m) if m.contains("missing.toml")), "{e:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -150,6 +150,22 @@ pub struct Controller {
     params_version: u64,
 }
 
+/// Hands a trajectory buffer back to the ingest side.
+///
+/// The push cannot fail: every `Box<Prepared>` in circulation was made at start-up (the
+/// daemon's ingest buffers, `daemon::ingest_buffers(depth)`, or the offline cell's spares), the
+/// controller's slots hold contents swapped in and out, never boxes, and the return queue is
+/// made with room for all the boxes there are (`daemon::run`: ingest buffers + slots + 2; the
+/// offline cell: its spares). A box is in at most one place at a time (ingest's free list, the
+/// inbox, here, or the return queue), so the queue holds at most every box. Were it to fail
+/// anyway, the box would be freed here — a deallocation in the loop — and ingest would have
+/// one buffer fewer: hence the debug assertion.
+#[inline]
+fn give_back(returns: &ArrayQueue<Box<Prepared>>, p: Box<Prepared>) {
+    let r = returns.push(p);
+    debug_assert!(r.is_ok(), "the return queue has room for every trajectory buffer in circulation");
+}
+
 impl Controller {
     /// The process parameters in force, and how many times parameters were applied (the
     /// loop tells the driver when this count changes).
@@ -254,7 +270,7 @@ impl Controller {
                     // lost, if it ever did.
                     let (waiting, depth) = (self.interp.queued(), self.interp.queue_depth());
                     let _ = events.push(Event::Rejected(id, Rejection::QueueFull { waiting, depth }));
-                    let _ = returns.push(p);
+                    give_back(returns, p);
                     return;
                 };
                 // Swap the buffer in; the stale one goes back to be refilled.
@@ -281,7 +297,7 @@ impl Controller {
                         let _ = events.push(Event::Rejected(id, r));
                     }
                 }
-                let _ = returns.push(p);
+                give_back(returns, p);
             }
             Inbound::Params(p) => {
                 self.law.set_params(&p);
@@ -299,7 +315,9 @@ impl Controller {
     }
 
     /// One cycle at executor time `t` (s), `dt` since the previous cycle, with the driver's
-    /// measurement; returns the command to write.
+    /// measurement; returns the command to write. Every trajectory buffer taken from `inbox`
+    /// goes back through `returns`, which must have room for all the buffers the caller
+    /// circulates.
     #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,

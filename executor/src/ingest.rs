@@ -91,7 +91,7 @@ pub fn run(
             let id = msg.header.trajectory_id;
             if let Err(e) = msg.validate() {
                 reject(&ev_pub, id, event_code::INVALID, u32::MAX, 0.0, 0.0);
-                eprintln!("executor: trajectory {id} rejected: {e}");
+                tracing::warn!("executor: trajectory {id} rejected: {e}");
                 continue;
             }
             // Limits in the message's joint order.
@@ -105,7 +105,7 @@ pub fn run(
             }
             if let Some(k) = unknown {
                 reject(&ev_pub, id, event_code::UNKNOWN_JOINT, k as u32, 0.0, 0.0);
-                eprintln!(
+                tracing::warn!(
                     "executor: trajectory {id} rejected: joint '{}' is not one of {}",
                     msg.joint_name(k),
                     s.joints.join(", ")
@@ -129,7 +129,7 @@ pub fn run(
             // Limits on the installed (power) form: exact per span, and cheap.
             if let Err(v) = buf.check_limits(&ordered_limits[..n]) {
                 reject(&ev_pub, id, event_code::LIMIT, v.joint as u32, v.value, v.limit);
-                eprintln!("executor: trajectory {id} rejected: joint '{}': {v}", msg.joint_name(v.joint));
+                tracing::warn!("executor: trajectory {id} rejected: joint '{}': {v}", msg.joint_name(v.joint));
                 free.push(buf);
                 continue;
             }
@@ -161,7 +161,7 @@ pub fn run(
                         value: 0.0,
                         limit: 0.0,
                     });
-                    eprintln!("executor: process parameters of trial {} rejected: {e}", p.header.trial_id);
+                    tracing::warn!("executor: process parameters of trial {} rejected: {e}", p.header.trial_id);
                 }
             }
         }
@@ -175,7 +175,7 @@ pub fn run(
             last_scan = std::time::Instant::now();
             let (_, cleaned) = ipc::scan_nodes(&s.ipc, "planner");
             if cleaned > 0 {
-                eprintln!("executor: removed what {cleaned} dead node(s) left behind");
+                tracing::info!("executor: removed what {cleaned} dead node(s) left behind");
             }
         }
         if !worked {

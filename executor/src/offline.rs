@@ -24,12 +24,14 @@ use crossbeam_queue::ArrayQueue;
 use shared::config::Cell;
 use shared::msg::{Feedback, ProcessParams, StartPolicy, Trajectory};
 
-use crate::config::ExecutorConfig;
+use shared::process::ProcessKind;
+
+use crate::config::{ConfigError, ExecutorConfig, Rule, Value, ValueError};
 use crate::controller::{Controller, Event, Inbound};
 use crate::driver::sim::{SimDriver, SimProcess};
-use crate::driver::{JointState, RobotDriver};
+use crate::driver::{DriverError, JointState, RobotDriver};
 use crate::interpolator::Prepared;
-use crate::patches::{Patch, PatchLink, ProcessKind};
+use crate::patches::{Patch, PatchLink};
 use crate::timing::Wake;
 
 /// One move of a trial: a trajectory, with the parameters to apply when it starts attached
@@ -59,8 +61,13 @@ pub struct TrialRun {
 /// Why a trial could not run.
 #[derive(Debug, Clone, PartialEq)]
 pub enum OfflineError {
-    /// The configuration cannot make an offline cell (names the field).
-    Config(String),
+    /// The settings cannot make an offline cell (the field, its value and the rule).
+    Config(ConfigError),
+    /// The simulator cannot start there (a start configuration of the wrong size, non-finite
+    /// or outside the limits).
+    Driver(DriverError),
+    /// A patch of the part could not be made (the process model's reason).
+    Patch(String),
     /// A move was refused (its name and the reason).
     Rejected(String, String),
     /// A fault stopped the robot.
@@ -75,6 +82,8 @@ impl core::fmt::Display for OfflineError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::Config(e) => write!(f, "offline cell: {e}"),
+            Self::Driver(e) => write!(f, "offline cell: {e}"),
+            Self::Patch(e) => write!(f, "offline cell: patch: {e}"),
             Self::Rejected(m, r) => write!(f, "the {m} was rejected: {r}"),
             Self::Fault(e) => write!(f, "fault: {e}"),
             Self::Timeout(s) => write!(f, "the trial did not end within {s:.0} s of loop time"),
@@ -120,23 +129,25 @@ impl OfflineCell {
     /// The cell of `cfg` with the robot at `q0`.
     pub fn at(cell: &Cell, cfg: &ExecutorConfig, q0: &[f64]) -> Result<OfflineCell, OfflineError> {
         if q0.len() != cell.ensemble.dof() || q0.iter().any(|v| !v.is_finite()) {
-            return Err(OfflineError::Config(format!(
+            return Err(OfflineError::Driver(DriverError(format!(
                 "start configuration: {} finite joint positions expected, got {q0:?}",
                 cell.ensemble.dof()
-            )));
+            ))));
         }
         cfg.check().map_err(OfflineError::Config)?;
-        if cfg.driver.kind != "sim" {
-            return Err(OfflineError::Config(format!("driver.kind = '{}': only the simulator runs offline", cfg.driver.kind)));
-        }
+        // Only the simulator runs offline: a real driver added to `DriverKind` is refused here.
+        let crate::config::DriverKind::Sim = cfg.driver.kind;
         let kind = cfg.sim_process().ok_or_else(|| {
-            OfflineError::Config(format!("sim.process = '{}': an offline cell runs process trials", cfg.sim.process))
+            OfflineError::Config(
+                ValueError { field: "sim.process", value: Value::Name(crate::config::NO_PROCESS), rule: Rule::ProcessNeeded }
+                    .into(),
+            )
         })?;
         let link = PatchLink::new();
         let mut sim = SimDriver::new(cell.ensemble.clone(), cell.tool, cell.part, q0, cfg.sim_config())
-            .map_err(|e| OfflineError::Config(e.to_string()))?
+            .map_err(OfflineError::Driver)?
             .with_process(SimProcess::new(link.clone(), cfg.process_origin_xy_m()));
-        let meas = sim.activate().map_err(|e| OfflineError::Config(e.to_string()))?;
+        let meas = sim.activate().map_err(OfflineError::Driver)?;
         let mut ctrl = crate::daemon::controller_for(cfg, cell, q0, sim.info().capabilities).map_err(OfflineError::Config)?;
         ctrl.hold_at(&meas.q[..meas.n]);
         let max_ctrl = shared::msg::MAX_CTRL;
@@ -226,7 +237,7 @@ impl OfflineCell {
     pub fn run_trial(&mut self, moves: &[Move<'_>], patch_seed: u64) -> Result<TrialRun, OfflineError> {
         while self.link.fresh.pop().is_some() {}
         while self.link.used.pop().is_some() {}
-        let patch = Patch::new(self.kind, patch_seed).map_err(OfflineError::Config)?;
+        let patch = Patch::new(self.kind, patch_seed).map_err(OfflineError::Patch)?;
         let _ = self.link.fresh.push((patch_seed, patch));
         let t_start = self.time_s();
         let budget_s: f64 = 30.0 + moves.iter().map(|m| 2.0 * m.trajectory.duration_s).sum::<f64>();

@@ -18,30 +18,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use crossbeam_queue::ArrayQueue;
 use shared::msg::{Feedback, Header, flags};
+use shared::process::ProcessKind;
 
 use process_sim::scrubbing::{ScrubbingConfig, StainPatch};
 use process_sim::{ContactForce, ToolState, sanding};
-
-/// Which process the simulated part undergoes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ProcessKind {
-    /// Drum sanding of a height field.
-    Sanding,
-    /// Pad scrubbing of a stain.
-    Scrubbing,
-}
-
-impl ProcessKind {
-    /// From `[sim] process`: "sanding", "scrubbing" (or "none": no process).
-    pub fn from_name(s: &str) -> Result<Option<ProcessKind>, String> {
-        match s {
-            "none" => Ok(None),
-            "sanding" => Ok(Some(ProcessKind::Sanding)),
-            "scrubbing" => Ok(Some(ProcessKind::Scrubbing)),
-            o => Err(format!("sim.process = '{o}' must be \"none\", \"sanding\" or \"scrubbing\"")),
-        }
-    }
-}
 
 /// One patch of the part.
 pub enum Patch {
@@ -194,7 +174,8 @@ pub fn worker(kind: ProcessKind, seed: u64, link: PatchLink, stop: Arc<AtomicBoo
     while !stop.load(Ordering::Relaxed) {
         while !link.fresh.is_full() {
             let s = seed.wrapping_add(made);
-            let p = Patch::new(kind, s)?;
+            let p = Patch::new(kind, s).map_err(|e| format!("{kind} patch of seed {s}: {e}"))?;
+            tracing::debug!("executor: {kind} patch of seed {s} ready");
             made += 1;
             if link.fresh.push((s, p)).is_err() {
                 break;
@@ -202,6 +183,7 @@ pub fn worker(kind: ProcessKind, seed: u64, link: PatchLink, stop: Arc<AtomicBoo
         }
         while let Some(done) = link.used.pop() {
             let fb = measure(&done);
+            tracing::debug!("executor: trial {} on the patch of seed {} measured", done.trial_id, done.seed);
             let _ = link.measured.push(fb);
         }
         std::thread::sleep(std::time::Duration::from_millis(2));

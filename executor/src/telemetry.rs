@@ -2,6 +2,11 @@
 //! histograms, publishes `RobotState` (decimated), `ExecutorEvent` and per-trajectory
 //! `Feedback`, and shows a live status line. Everything the loop hands over is `Copy` and
 //! travels through lock-free queues; all formatting, allocation and I/O happen here.
+//!
+//! The loop's events are logged here (`tracing`): accepted, started, finished, measured and
+//! stops asked for at `info`; rejections, faults, cancellations by a fault, a silent planner
+//! and dropped samples at `warn`. The status line is a terminal redraw, not a log: it is
+//! cleared before a log line and redrawn after it.
 
 use std::io::Write;
 use std::sync::Arc;
@@ -109,6 +114,26 @@ fn event_line(ev: &ExecutorEvent, names: &[String]) -> String {
         event_kind::FAULT if ev.code == event_code::STOP_REQUESTED => format!("stopping: {}", ev.describe(names)),
         event_kind::FAULT => format!("fault, stopping: {}", ev.describe(names)),
         _ => ev.kind_name().to_string(),
+    }
+}
+
+/// Whether an event is logged as a warning: a rejection, a fault, a move a fault cancelled,
+/// a silent planner. Moves accepted, started, finished, replaced or ended by a requested stop
+/// are `info`.
+fn is_warning(ev: &ExecutorEvent) -> bool {
+    match ev.kind {
+        event_kind::REJECTED | event_kind::PLANNER_STALE => true,
+        event_kind::FAULT | event_kind::CANCELLED => !matches!(ev.code, event_code::STOP_REQUESTED | event_code::REPLACED),
+        _ => false,
+    }
+}
+
+/// Clears the status line (on a terminal) before a log line, and has it redrawn after.
+fn clear_status(tty: bool, redraw: &mut bool) {
+    if tty {
+        eprint!("\r\x1b[2K");
+        let _ = std::io::stderr().flush();
+        *redraw = true;
     }
 }
 
@@ -228,13 +253,16 @@ pub fn run(
     let mut last_status = std::time::Instant::now();
     let mut last_update = std::time::Instant::now();
     let mut fault_text = String::new();
+    // The status line was cleared for a log line: draw it again at once.
+    let mut redraw = false;
+    let (mut last_drop_check, mut dropped_seen) = (std::time::Instant::now(), 0u64);
     loop {
         let mut idle = true;
         while let Some(fb) = s.measured.as_ref().and_then(|q| q.pop()) {
             idle = false;
-            eprintln!(
-                "{}executor: trial {} measured: Ra {:.2} µm, cleaned {:.3}, peak {:.0} °C{}{}",
-                if tty { "\r\x1b[2K" } else { "" },
+            clear_status(tty, &mut redraw);
+            tracing::info!(
+                "executor: trial {} measured: Ra {:.2} µm, cleaned {:.3}, peak {:.0} °C{}{}",
                 fb.header.trial_id,
                 fb.ra_after_m * 1e6,
                 fb.cleaned_fraction,
@@ -318,12 +346,13 @@ pub fn run(
             let _ = ev_pub.send_copy(msg);
             if msg.kind != event_kind::PARAMS_APPLIED {
                 // One line per event, above the status line on a terminal.
-                eprintln!(
-                    "{}executor: t={:.3} s {}",
-                    if tty { "\r\x1b[2K" } else { "" },
-                    last.map_or(0.0, |l| l.t),
-                    event_line(&msg, &names)
-                );
+                clear_status(tty, &mut redraw);
+                let (t, line) = (last.map_or(0.0, |l| l.t), event_line(&msg, &names));
+                if is_warning(&msg) {
+                    tracing::warn!("executor: t={t:.3} s {line}");
+                } else {
+                    tracing::info!("executor: t={t:.3} s {line}");
+                }
             }
             match e {
                 Event::Started(id) => {
@@ -368,7 +397,21 @@ pub fn run(
             let _ = state_pub.update_connections();
             let _ = fb_pub.update_connections();
         }
-        if tty && last_status.elapsed().as_millis() >= 250 {
+        if last_drop_check.elapsed().as_secs() >= 1 {
+            // At most one line a second, however far behind this thread falls.
+            last_drop_check = std::time::Instant::now();
+            let d = dropped.load(Ordering::Relaxed);
+            if d > dropped_seen {
+                clear_status(tty, &mut redraw);
+                tracing::warn!(
+                    "executor: the loop dropped {} telemetry sample(s) ({d} in all): its queue was full, so state and feedback miss those cycles",
+                    d - dropped_seen
+                );
+                dropped_seen = d;
+            }
+        }
+        if tty && (redraw || last_status.elapsed().as_millis() >= 250) {
+            redraw = false;
             last_status = std::time::Instant::now();
             if let Some(l) = &last {
                 let f = -l.measured.wrench[2];
@@ -458,5 +501,34 @@ mod tests {
         assert_eq!(m.code, event_code::REPLACED);
         let m = event_message(&Event::ParamsApplied { trial: 1041, trajectory: 10 });
         assert_eq!((m.kind, m.header.trial_id, m.header.trajectory_id), (event_kind::PARAMS_APPLIED, 1041, 10));
+    }
+
+    #[test]
+    fn rejections_faults_and_a_silent_planner_are_warnings_the_rest_info() {
+        let warn = |e: Event| is_warning(&event_message(&e));
+        let f = Fault::ForceLimit { force_n: 90.0 };
+        for e in [
+            Event::Rejected(1, Rejection::Busy),
+            Event::Fault(f),
+            Event::Fault(Fault::StalePlanner),
+            Event::Cancelled { id: 2, started: true, why: Cancel::Fault(f) },
+            Event::Planner(Notice::PlannerStale),
+        ] {
+            assert!(warn(e), "{e:?}");
+        }
+        for e in [
+            Event::Accepted { id: 1, waiting: 0, depth: 16 },
+            Event::Started(1),
+            Event::Finished(1),
+            Event::StopRequested,
+            Event::Stopped,
+            Event::Cancelled { id: 2, started: false, why: Cancel::Stop },
+            Event::Cancelled { id: 3, started: true, why: Cancel::Replaced },
+            Event::Planner(Notice::PlannerBack),
+        ] {
+            assert!(!warn(e), "{e:?}");
+        }
+        // The stop asked for keeps its words (tests of the daemons look for them).
+        assert_eq!(event_line(&event_message(&Event::StopRequested), &[]), "stopping: a stop was requested");
     }
 }

@@ -213,7 +213,8 @@ fn a_cycle_allocates_nothing() {
 fn a_process_trial_allocates_nothing_and_sands_its_patch() {
     use executor::driver::RobotDriver;
     use executor::driver::sim::SimProcess;
-    use executor::patches::{self, Patch, PatchLink, ProcessKind};
+    use executor::patches::{self, Patch, PatchLink};
+    use shared::process::ProcessKind;
     let c = cell();
     let (s, ys) = stroke(&c, -0.03, 0.03, 0.0, &c.home);
     let q0 = ys[..c.ensemble.dof()].to_vec();
@@ -357,7 +358,8 @@ fn cycle_of(recs: &[Rec], e: &Event) -> Option<usize> {
 fn sanding_rig(q0: &[f64]) -> (Rig, executor::patches::PatchLink) {
     use executor::driver::RobotDriver;
     use executor::driver::sim::SimProcess;
-    use executor::patches::{Patch, PatchLink, ProcessKind};
+    use executor::patches::{Patch, PatchLink};
+    use shared::process::ProcessKind;
     let c = cell();
     let mut rig = Rig::new(q0, SimConfig::default(), SafetyConfig::default());
     let link = PatchLink::new();
@@ -451,6 +453,7 @@ fn two_points(c: &shared::config::Cell) -> (Vec<f64>, Vec<f64>) {
 
 /// Move k of a back-and-forth sequence from `qa` (even: qa → qb, odd: qb → qa), `dur` s long,
 /// id `id0 + k`, carrying free parameters of trial `trial0 + k`.
+#[allow(clippy::too_many_arguments)]
 fn shuttle(
     c: &shared::config::Cell,
     qa: &[f64],

@@ -5,13 +5,13 @@
 mod common;
 
 use common::*;
-use executor::config::ExecutorConfig;
+use executor::config::{ExecutorConfig, Rule};
 use executor::offline::{Move, OfflineCell, OfflineError};
 use shared::msg::{ProcessParams, StartPolicy, flags, params_mode};
 
 fn sanding_cfg() -> ExecutorConfig {
     let mut cfg = ExecutorConfig::default();
-    cfg.sim.process = "sanding".into();
+    cfg.sim.process = Some(shared::process::ProcessKind::Sanding);
     cfg
 }
 
@@ -69,9 +69,16 @@ fn bad_setups_and_moves_are_errors() {
     // No process to simulate.
     let e = OfflineCell::new(&c, &ExecutorConfig::default()).unwrap_err();
     assert!(e.to_string().contains("sim.process = 'none'"), "{e}");
+    let OfflineError::Config(ce) = &e else { panic!("{e:?}") };
+    assert_eq!(ce.value_error().map(|v| (v.field, v.rule)), Some(("sim.process", Rule::ProcessNeeded)));
+    // Settings out of range: the same error as the daemon's.
+    let mut fast = sanding_cfg();
+    fast.sim.speedup = 500.0;
+    let e = OfflineCell::new(&c, &fast).unwrap_err();
+    assert!(matches!(&e, OfflineError::Config(ce) if ce.value_error().is_some_and(|v| v.field == "sim.speedup")), "{e:?}");
     // A start configuration of the wrong size.
     let e = OfflineCell::at(&c, &sanding_cfg(), &[0.0; 3]).unwrap_err();
-    assert!(e.to_string().contains("joint positions"), "{e}");
+    assert!(matches!(&e, OfflineError::Driver(_)) && e.to_string().contains("joint positions"), "{e}");
     // A stroke that does not start where the robot is: rejected, named.
     let (s, ys) = stroke(&c, -0.03, 0.03, 0.0, &c.home);
     let mut msg = message(&c, &s, &ys, 4.0, 12, StartPolicy::Now);
@@ -97,7 +104,8 @@ fn bad_setups_and_moves_are_errors() {
 fn a_trial_lasts_through_lifts_and_ends_with_another_trials_parameters() {
     use executor::driver::RobotDriver;
     use executor::driver::sim::{SimConfig, SimDriver, SimProcess};
-    use executor::patches::{Patch, PatchLink, ProcessKind};
+    use executor::patches::{Patch, PatchLink};
+    use shared::process::ProcessKind;
     let c = cell();
     let link = PatchLink::new();
     for k in 0..2 {

@@ -37,7 +37,7 @@ impl CellTrials {
         let trial_id = seed.max(1);
         let plan = plan_trial(&self.job, problem, x, trial_id).map_err(|e| oracle(e.to_string()))?;
         let mut cfg = self.executor.clone();
-        cfg.sim.process = problem.process.name().to_string();
+        cfg.sim.process = Some(problem.process);
         let mut cell = OfflineCell::new(&plan.job.cell, &cfg).map_err(|e| oracle(e.to_string()))?;
         let e = &plan.job.cell.ensemble;
         let vmax: Vec<f64> = e.limits().iter().map(|l| l.velocity).collect();
