@@ -501,8 +501,11 @@ impl ExecutorConfig {
         positive("safety.heartbeat_timeout_s", self.safety.heartbeat_timeout_s)?;
         positive("sim.bandwidth_hz", self.sim.bandwidth_hz)?;
         positive("sim.contact_stiffness_n_per_m", self.sim.contact_stiffness_n_per_m)?;
-        // A real driver added to `DriverKind` refuses sim.speedup != 1 here: only a simulator
-        // can run faster than the wall clock.
+        match self.driver.kind {
+            // A real driver refuses sim.speedup ≠ 1 here: only a simulator runs faster than
+            // the wall clock.
+            DriverKind::Sim => {}
+        }
         if !(self.sim.speedup >= 1.0 && self.sim.speedup <= 100.0) {
             return Err(bad("sim.speedup", Value::Real(self.sim.speedup), Rule::Within(1.0, 100.0)));
         }
