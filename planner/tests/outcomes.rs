@@ -68,3 +68,23 @@ fn bad_input_is_an_error_not_an_outcome() {
         PlanError::Scenario(_) | PlanError::Internal(_) => (),
     };
 }
+
+#[test]
+fn seed_only_grows_the_fit_until_the_dense_check_holds_without_refinement() {
+    let sc = scenario(&format!(
+        "{RASTER}[solver]\nrefinement = \"seed_only\"\nfirst_branch = \"near_start\"\nmax_sample_spacing_m = 0.002\n"
+    ))
+    .unwrap();
+    let PlanOutcome::Planned(p) = plan(&sc, &mut |_| {}).unwrap() else { panic!("not planned") };
+    let r = &p.report;
+    assert!(r.validation.ok && r.validation.max_position_error_m <= 1e-3, "{:?}", r.validation);
+    // No optimiser stage ran; the control points grew from the estimate.
+    assert!(r.rounds.iter().all(|k| k.stage1.is_none() && k.stage2.is_none() && k.stage3.is_none()));
+    assert!(r.n_ctrl >= r.n_ctrl_seed);
+    // Near the start: the first configuration is the IK solution seeded from the cell's home,
+    // closer to home than the limit-margin branch's.
+    let margin = scenario(RASTER).unwrap();
+    let PlanOutcome::Planned(m) = plan(&margin, &mut |_| {}).unwrap() else { panic!("not planned") };
+    let dist = |q: &[f64]| q.iter().zip(&sc.start).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(dist(&p.trajectory.start_q()) <= dist(&m.trajectory.start_q()) + 1e-9);
+}

@@ -79,8 +79,8 @@ fn default_job_plans_a_trajectory_that_keeps_the_tool_on_the_raster() {
         .map(|j| j.limits.map(|l| (l.min, l.max)).unwrap_or((f64::NEG_INFINITY, f64::INFINITY)))
         .collect();
 
-    let waypoints = report["ik"]["waypoints"].as_u64().unwrap() as usize;
-    let samples = 10 * waypoints;
+    // Ten times the planner's own dense check.
+    let samples = 10 * report["validation"]["samples"].as_u64().unwrap() as usize;
     let (mut worst_p, mut worst_axis) = (0.0f64, 0.0f64);
     let mut prev: Option<Vec<f64>> = None;
     let mut max_ds_rate = [0.0f64; 13];
@@ -132,7 +132,7 @@ fn default_job_plans_a_trajectory_that_keeps_the_tool_on_the_raster() {
         assert!(max_ds_rate[i] * s_rate <= vmax[i] * 1.001, "joint {i} too fast");
     }
     // The report agrees with what we measured.
-    let reported = report["fit"]["max_position_error_m"].as_f64().unwrap();
+    let reported = report["validation"]["max_position_error_m"].as_f64().unwrap();
     assert!((reported - worst_p).abs() < 2e-4, "report {reported} vs measured {worst_p}");
     let feed = report["timing"]["cruise_speed_mps"].as_f64().unwrap();
     assert!(feed <= 0.05 + 1e-9);

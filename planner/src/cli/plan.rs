@@ -46,37 +46,7 @@ struct ReportFile<'a> {
     baselines: Option<Vec<BaselineResult>>,
 }
 
-/// A line of summary for humans.
-pub fn summary(r: &PlanReport) -> String {
-    let v = &r.validation;
-    format!(
-        "{}: {} joints, {} path(s), {:.3} m; {} → {} control points/joint, {} samples (checked at {}); \
-         position error max {:.3} mm mean {:.3} mm, orientation max {:.4} rad; clearance {}; \
-         trajectory {:.2} s ({}; seed splines allowed {:.2} s); solve {:.0} ms \
-         (IK {:.0}, refine {:.0}, validate {:.0}, collision {:.0}); {} FK calls",
-        r.scenario,
-        r.joints,
-        r.paths,
-        r.path_length_m,
-        r.n_ctrl_seed,
-        r.n_ctrl,
-        r.samples_final,
-        v.samples,
-        v.max_position_error_m * 1e3,
-        v.paths.iter().map(|p| p.mean_position_error_m).fold(0.0, f64::max) * 1e3,
-        v.max_orientation_error_rad,
-        r.min_clearance_m.map_or("not checked".to_string(), |c| format!("{:.1} mm", c * 1e3)),
-        r.timing.duration_s,
-        r.timing.limited_by,
-        r.timing.seed_limit_duration_s,
-        r.stage_ms.total_ms,
-        r.stage_ms.ik_ms,
-        r.stage_ms.refine_ms,
-        r.stage_ms.validate_ms,
-        r.stage_ms.collision_ms,
-        r.fk_calls
-    )
-}
+pub use crate::pathcon::summary;
 
 /// Options of `planner plan`.
 pub struct PlanArgs<'a> {

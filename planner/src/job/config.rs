@@ -21,6 +21,9 @@ pub struct JobConfig {
     pub fit: FitConfig,
     /// Output.
     pub output: OutputConfig,
+    /// What the path planner may take (defaults plan the shipped jobs).
+    #[serde(default)]
+    pub solver: super::JobSolver,
     /// Contact parameters for the raster (defaults: 10 N, k_z = 400 N/m).
     #[serde(default)]
     pub process: ContactConfig,
@@ -371,7 +374,12 @@ impl JobConfig {
             return Err(format!("raster.width_m = {}, height_m = {} must be finite and not negative", r.width_m, r.height_m));
         }
         if r.passes == 0 {
-            return Err("raster.passes = 0 must be at least 1".into());
+            return Err("raster.passes = 0: must be at least 1".into());
+        }
+        positive("solver.time_limit_s", self.solver.time_limit_s)?;
+        positive("solver.orientation_tolerance_rad", self.solver.orientation_tolerance_rad)?;
+        if !(self.solver.time_weight.is_finite() && self.solver.time_weight >= 0.0) {
+            return Err(format!("solver.time_weight = {} must not be negative", self.solver.time_weight));
         }
         self.process.check()?;
         self.learn.check()

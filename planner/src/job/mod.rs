@@ -9,7 +9,7 @@
 //! Rooms:
 //! - `config`: the job file's schema, validated completely at load;
 //! - `problem`: the process learning problems and their typed points;
-//! - `raster`: the raster planner;
+//! - `raster`: the job's raster as a `pathcon` scenario, planned;
 //! - `moves`: the free moves around a path (approach, descent, retreat, lifts);
 //! - `trial`: one learning trial as moves on the cell, and what it measured;
 //! - `session`: a learning session on the cell (the main job), resumable, with its report;
@@ -31,7 +31,7 @@ pub use config::{
 };
 pub use moves::{Connecting, LIFT_M, MoveError, connecting_moves, joint_move, joint_move_at, spline_move};
 pub use problem::{ProcessPoint, ProcessProblem, SandingPoint, ScrubbingPoint};
-pub use raster::{FitFigures, IkFigures, Planned, RunReport, TimingFigures, plan_raster};
+pub use raster::{JobSolver, Planned, plan_raster, scenario};
 pub use report::{execution_summary, outcome_text, point_text, raster_summary, run_markdown, trial_line};
 pub use trial::{TrialMeasurement, TrialPlan, TrialRecord, plan_trial};
 
@@ -40,23 +40,15 @@ use shared::embedded::FileRef;
 use shared::spline::TimeProfile;
 
 /// Why a job could not run.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub enum JobError {
     /// A file is missing or malformed, or a field is out of range (names the field).
     Config(String),
-    /// A waypoint has no IK solution close to its neighbour's.
-    Unreachable {
-        /// Waypoint index.
-        waypoint: usize,
-        /// Its path parameter.
-        s: f64,
-        /// Best position error found (m).
-        position_error_m: f64,
-        /// Best axis error found (rad).
-        orientation_error_rad: f64,
-    },
-    /// The spline fit could not meet the tolerance with as many control points as waypoints.
-    Fit(String),
+    /// The path cannot be planned: a constraint cannot be met (which, where) or the time
+    /// limit ran out.
+    Infeasible(crate::pathcon::NotPlanned),
+    /// The planner failed where it should not (a bug; the reason).
+    Plan(String),
     /// A free move around the path could not be planned.
     Move(MoveError),
     /// Writing results failed.
@@ -67,11 +59,8 @@ impl core::fmt::Display for JobError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::Config(e) => write!(f, "configuration: {e}"),
-            Self::Unreachable { waypoint, s, position_error_m, orientation_error_rad } => write!(
-                f,
-                "waypoint {waypoint} (s = {s:.4}) is unreachable from its neighbour's configuration: best position error {position_error_m:.3e} m, axis error {orientation_error_rad:.3e} rad"
-            ),
-            Self::Fit(e) => write!(f, "spline fit: {e}"),
+            Self::Infeasible(e) => write!(f, "planning the path: {e}"),
+            Self::Plan(e) => write!(f, "planning the path: {e}"),
             Self::Move(e) => write!(f, "{e}"),
             Self::Io(e) => write!(f, "output: {e}"),
         }

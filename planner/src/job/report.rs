@@ -170,36 +170,9 @@ pub fn run_markdown(
     s
 }
 
-/// A planned raster in words: IK, fit, timing, plan time (four lines).
-pub fn raster_summary(r: &super::RunReport) -> String {
-    format!(
-        "cell {} — {} joints, raster path {:.3} m\n\
-         IK      {} waypoints, median {:.1} µs, max {:.1} µs, worst residual {:.1e} m / {:.1e} rad, largest joint step {:.4}\n\
-         spline  {} control points per joint ({} fits); tool off the path by max {:.3} mm, mean {:.3} mm, axis {:.3}° at {} checks\n\
-         timing  {:.2} s ({}; feed needs {:.2} s, joint limits {:.2} s), cruise {:.1} mm/s\n\
-         planned in {:.1} ms",
-        r.cell,
-        r.joints,
-        r.path_length_m,
-        r.ik.waypoints,
-        r.ik.median_us,
-        r.ik.max_us,
-        r.ik.max_position_error_m,
-        r.ik.max_axis_error_rad,
-        r.ik.max_joint_step,
-        r.fit.n_ctrl,
-        r.fit.attempts,
-        r.fit.max_position_error_m * 1e3,
-        r.fit.mean_position_error_m * 1e3,
-        r.fit.max_axis_error_rad.to_degrees(),
-        r.fit.checked_samples,
-        r.timing.duration_s,
-        r.timing.limited_by,
-        r.timing.feed_duration_s,
-        r.timing.limit_duration_s,
-        r.timing.cruise_speed_mps * 1e3,
-        r.plan_ms
-    )
+/// A planned raster in words (the path planner's summary line).
+pub fn raster_summary(r: &crate::pathcon::PlanReport) -> String {
+    crate::pathcon::summary(r)
 }
 
 /// What the executor measured during a raster run, in one line.

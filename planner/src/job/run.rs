@@ -76,17 +76,23 @@ pub fn run_job(
     progress: &mut dyn FnMut(&str),
     on_planned: &mut dyn FnMut(&Planned, &[PathBuf]),
 ) -> Result<RunOutcome, RunError> {
-    let mut planned = plan_raster(job, |m| progress(m)).map_err(RunError::Plan)?;
+    let planned = plan_raster(job, |m| progress(m)).map_err(RunError::Plan)?;
     let dir = opts.out_dir.clone().unwrap_or_else(|| PathBuf::from(&job.config.output.dir));
     let traj_path = dir.join("trajectory.json");
-    planned.report.trajectory_file = traj_path.display().to_string();
     let io = |p: &PathBuf| {
         let p = p.clone();
         move |e| RunError::Io(p, e)
     };
     crate::files::write_json(&traj_path, &planned.trajectory.to_file()).map_err(io(&traj_path))?;
     let report_path = dir.join("report.json");
-    crate::files::write_json(&report_path, &planned.report).map_err(io(&report_path))?;
+    #[derive(serde::Serialize)]
+    struct ReportFile<'a> {
+        #[serde(flatten)]
+        report: &'a crate::pathcon::PlanReport,
+        trajectory_file: String,
+    }
+    let file = ReportFile { report: &planned.report, trajectory_file: traj_path.display().to_string() };
+    crate::files::write_json(&report_path, &file).map_err(io(&report_path))?;
     let mut files = vec![traj_path, report_path];
     on_planned(&planned, &files);
     if opts.plan_only {

@@ -503,8 +503,11 @@ fn ik_along(sc: &Scenario, s: &[f64], deadline: Instant, progress: &mut dyn FnMu
         let out = &mut rest[..n];
         // The first sample (and the first after a failure) may restart; the others follow.
         let restart_ok = k == 0 || failed.last().is_none_or(|u: &Unreachable| u.index + 1 != k);
-        let mut res =
-            if k == 0 { first_sample(e, &mut ik, &mut ik_first, &targets, &seed, out) } else { ik.solve(&targets, &seed, out) };
+        let mut res = match (k, sc.config.solver.first_branch) {
+            (0, scenario::FirstBranch::LimitMargin) => first_sample(e, &mut ik, &mut ik_first, &targets, &seed, out),
+            (0, scenario::FirstBranch::NearStart) => ik_first.solve(&targets, &seed, out),
+            _ => ik.solve(&targets, &seed, out),
+        };
         // A failed or jumping follow-up (another IK branch) is retried by continuation: walk
         // from the previous sample in sub-steps, each seeded from the last.
         let jump = |q: &[f64], seed: &[f64]| q.iter().zip(seed).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
@@ -746,4 +749,36 @@ pub fn plan(sc: &Scenario, progress: &mut dyn FnMut(&str)) -> Result<PlanOutcome
         Err(Stop::TimedOut(t)) => Ok(PlanOutcome::TimedOut(t)),
         Err(Stop::Error(e)) => Err(e),
     }
+}
+
+/// A line of summary for humans.
+pub fn summary(r: &PlanReport) -> String {
+    let v = &r.validation;
+    format!(
+        "{}: {} joints, {} path(s), {:.3} m; {} → {} control points/joint, {} samples (checked at {}); \
+         position error max {:.3} mm mean {:.3} mm, orientation max {:.4} rad; clearance {}; \
+         trajectory {:.2} s ({}; seed splines allowed {:.2} s); solve {:.0} ms \
+         (IK {:.0}, refine {:.0}, validate {:.0}, collision {:.0}); {} FK calls",
+        r.scenario,
+        r.joints,
+        r.paths,
+        r.path_length_m,
+        r.n_ctrl_seed,
+        r.n_ctrl,
+        r.samples_final,
+        v.samples,
+        v.max_position_error_m * 1e3,
+        v.paths.iter().map(|p| p.mean_position_error_m).fold(0.0, f64::max) * 1e3,
+        v.max_orientation_error_rad,
+        r.min_clearance_m.map_or("not checked".to_string(), |c| format!("{:.1} mm", c * 1e3)),
+        r.timing.duration_s,
+        r.timing.limited_by,
+        r.timing.seed_limit_duration_s,
+        r.stage_ms.total_ms,
+        r.stage_ms.ik_ms,
+        r.stage_ms.refine_ms,
+        r.stage_ms.validate_ms,
+        r.stage_ms.collision_ms,
+        r.fk_calls
+    )
 }

@@ -241,6 +241,44 @@ pub struct SolverConfig {
     /// Random restarts for the first IK solve.
     #[serde(default = "restarts")]
     pub ik_restarts: usize,
+    /// How the IK branch of the whole path is chosen at its first sample.
+    #[serde(default)]
+    pub first_branch: FirstBranch,
+    /// What follows the seed: the successive refinement, or none.
+    #[serde(default)]
+    pub refinement: Refinement,
+}
+
+/// What follows the seed fit (eq 4.24).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Refinement {
+    /// Successive refinement with Levenberg–Marquardt (pose + time surrogate, process
+    /// constraints, collision), Algorithm 2: the planner's default.
+    #[default]
+    Full,
+    /// The seed only (Algorithm 3, `GetSplineSeed`): IK at the samples, a least-squares fit
+    /// grown ×1.3 in control points until the dense check holds; collision is checked, not
+    /// avoided. The redundancy stays where IK continuation from the start put it, spread over
+    /// all joints — what a sanding trial on a redundant cell wants (the time surrogate of the
+    /// full refinement moves motion onto the fastest joints, here the part holder's wrist,
+    /// at accelerations its drive cannot track).
+    SeedOnly,
+}
+
+/// How the first sample's IK solution — and with it the branch the whole path follows — is
+/// chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FirstBranch {
+    /// The solution farthest from the joint limits among 25 seeds around the start
+    /// configuration: the path does not begin against a limit (scenarios' default).
+    #[default]
+    LimitMargin,
+    /// The solution nearest the start configuration (seeded there, restarts only if that
+    /// fails): for a job that starts where the robot is, so the free move to the path stays
+    /// short and on the robot's own branch.
+    NearStart,
 }
 
 fn time_limit() -> f64 {
@@ -283,6 +321,8 @@ impl Default for SolverConfig {
             max_ctrl: max_ctrl(),
             time_weight: time_weight(),
             ik_restarts: restarts(),
+            first_branch: FirstBranch::default(),
+            refinement: Refinement::default(),
         }
     }
 }
@@ -385,6 +425,12 @@ impl Scenario {
     pub fn from_toml(file: FileRef, text: &str) -> Result<Scenario, ScenarioError> {
         let config: ScenarioConfig =
             toml::from_str(text).map_err(|e| err(file.display(), e.to_string().trim_end().to_string()))?;
+        Self::from_config(file, config)
+    }
+
+    /// Checks and builds a scenario as written (relative paths resolve against `file`): how a
+    /// job poses its path to the planner.
+    pub fn from_config(file: FileRef, config: ScenarioConfig) -> Result<Scenario, ScenarioError> {
         let cell = Cell::load(&file.relative(&config.cell)).map_err(|e| err("cell", e.to_string()))?;
         let e = &cell.ensemble;
         if config.paths.is_empty() {

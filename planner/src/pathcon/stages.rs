@@ -227,6 +227,9 @@ impl<'a> PlanState<'a> {
     /// Stage 5: successive refinement rounds (Algorithm 2) until the dense validation, the
     /// process constraints and the collision check all hold; returns the final validation.
     pub(super) fn refine(&mut self) -> Result<Validation, Stop> {
+        if self.sc.config.solver.refinement == super::scenario::Refinement::SeedOnly {
+            return self.seed_only();
+        }
         loop {
             if let Some(v) = self.round()? {
                 return Ok(v);
@@ -457,6 +460,89 @@ impl<'a> PlanState<'a> {
         }
         let _ = n;
         Ok(None)
+    }
+
+    /// Stage 5 without refinement (Algorithm 3): grow the seed fit through the IK solutions
+    /// ×1.3 in control points until the dense check holds, then check collision.
+    fn seed_only(&mut self) -> Result<Validation, Stop> {
+        let sc = self.sc;
+        let cfg = &sc.config.solver;
+        let e = &sc.cell.ensemble;
+        let (n, m) = (e.dof(), self.s0.len());
+        let dense = self.dense(m);
+        let mut val = self.seed.clone();
+        let mut attempts = 1;
+        while !val.ok {
+            if Instant::now() >= self.deadline {
+                return Err(Stop::TimedOut(TimedOut {
+                    stage: "seed fit",
+                    limit_s: cfg.time_limit_s,
+                    detail: format!("{:.3} mm off the path with {} control points", val.max_position_error_m * 1e3, self.n_ctrl),
+                }));
+            }
+            if self.n_ctrl >= self.cap.min(m) {
+                return Err(Stop::Infeasible(Infeasible {
+                    constraint: Constraint::PathTolerance,
+                    samples: val.bad_s.clone(),
+                    unreachable: Vec::new(),
+                    detail: format!(
+                        "{} control points (as many as samples, or the most that fit) still leave the tool {:.3} mm off the path (tolerance {:.3} mm): use a smaller sample spacing",
+                        self.n_ctrl,
+                        val.max_position_error_m * 1e3,
+                        cfg.position_tolerance_m * 1e3
+                    ),
+                }));
+            }
+            self.n_ctrl = ((self.n_ctrl as f64 * 1.3).ceil() as usize).min(self.cap.min(m));
+            let t = Instant::now();
+            let opts = FitOptions { fix_endpoints: true, smoothing: 0.0 };
+            let (mut spline, _) = fit(&self.s0, &self.q_ik, n, DEGREE, self.n_ctrl, opts).map_err(internal)?;
+            clamp_ctrl(&mut spline, &self.obj1);
+            self.spline = spline;
+            self.times.fit_ms += ms(t);
+            let t = Instant::now();
+            val = validate::check(e, &sc.paths, &self.spline, dense, cfg.position_tolerance_m, cfg.orientation_tolerance_rad);
+            self.fk_calls += val.samples + val.extra_samples;
+            self.times.validate_ms += ms(t);
+            attempts += 1;
+            (self.progress)(&format!(
+                "fit {} control points per joint: tool up to {:.3} mm off the path",
+                self.n_ctrl,
+                val.max_position_error_m * 1e3
+            ));
+        }
+        if let Some(b) = &val.limit_breach {
+            return Err(internal(format!("joint {} left its limits at s = {} ({})", b.joint, b.s, b.value)));
+        }
+        self.rounds.push(Round {
+            n_ctrl: self.n_ctrl,
+            samples: m,
+            stage1: None,
+            stage2: None,
+            stage3: None,
+            max_position_error_m: val.max_position_error_m,
+            max_orientation_error_rad: val.max_orientation_error_rad,
+        });
+        let _ = attempts;
+        if let Some(model) = &sc.collision {
+            let t = Instant::now();
+            let (clr, bad) = model.check(e, &self.spline, dense);
+            self.fk_calls += dense + 1;
+            self.times.collision_ms += ms(t);
+            (self.progress)(&format!("collision: closest {:.1} mm ({} at s = {:.3})", clr.min_m * 1e3, clr.pair, clr.s));
+            let clear = clr.min_m > 0.0;
+            let pair = clr.pair.clone();
+            self.last_clearance = Some(clr);
+            if !clear {
+                return Err(Stop::Infeasible(Infeasible {
+                    constraint: Constraint::Collision { pair },
+                    samples: bad,
+                    unreachable: Vec::new(),
+                    detail: "the seed touches (solver.refinement = \"seed_only\" checks collision but does not avoid it; use \"full\")".into(),
+                }));
+            }
+        }
+        Ok(val)
     }
 
     /// More control points for the same curve (Algorithm 2's N_cp growth).
