@@ -2,27 +2,27 @@
 //! for trials by the thousand (a dense grid of process parameters, learner runs to score),
 //! where the daemons' wall-clock pacing would take hours.
 //!
-//! It is the daemon's loop without its threads: the same [`Controller`] (interpolator,
-//! impedance law, supervisor) built from the same [`ExecutorConfig`], the same [`SimDriver`]
-//! with a process patch, stepped one period per cycle exactly like the daemon's virtual clock
-//! (`[sim] speedup`). What the daemon's other threads do is done here in line: a trajectory is
-//! validated and prepared as ingest does, a heartbeat is given every 100 ms of loop time, and
-//! the finished patch is measured as the patch worker does ([`crate::patches::measure`]).
-//! The moves of a trial are offered up front, as `planner`'s execute sends them — as many as
-//! the queue holds (`[start] queue_depth` behind the running one), the rest one by one as
-//! moves start — each with its process parameters attached to its trajectory, so they apply
-//! in the cycle the move starts. A trial here and one across the daemons therefore run the
-//! same sequence on the executor's clock; only when the moves arrive differs, and that does
-//! not matter while each arrives before its predecessor ends.
+//! It is the daemon without its threads and its transport: the same [`Controller`]
+//! (interpolator, impedance law, supervisor) built from the same [`ExecutorConfig`], the same
+//! [`SimDriver`] with a process patch, stepped one period per cycle exactly like the daemon's
+//! virtual clock (`[sim] speedup`). What the daemon's other threads do is done in line: a
+//! trajectory is validated and prepared as ingest does ([`OfflineCell::offer`], a refusal
+//! comes back as the same wire event), the loop's samples and events become the same state,
+//! events and feedback ([`crate::telemetry::Reporter`]), and a finished patch is measured as
+//! the patch worker does ([`crate::patches::measure`]). What it has no part in is the
+//! sequence of moves: the planner's move runner drives it exactly as it drives the daemon
+//! over iceoryx2 (`lab::offline_target`), so a trial here and one across the daemons differ
+//! only in when messages arrive, and that does not matter while each move arrives before its
+//! predecessor ends.
 //!
 //! Deterministic: the same moves on the same patch seed give the same measurement.
 //!
-//! Owns: the in-line loop and the move sequence. Must not own physics (the driver's) or
-//! control (the controller's).
+//! Owns: the in-line cycle. Must not own physics (the driver's), control (the controller's)
+//! or the move protocol (the planner's).
 
 use crossbeam_queue::ArrayQueue;
 use shared::config::Cell;
-use shared::msg::{Feedback, ProcessParams, StartPolicy, Trajectory};
+use shared::msg::{ExecutorEvent, Feedback, Header, RobotState, StartPolicy, Trajectory, event_code, event_kind};
 
 use shared::process::ProcessKind;
 
@@ -32,30 +32,25 @@ use crate::driver::sim::{SimDriver, SimProcess};
 use crate::driver::{DriverError, JointState, RobotDriver};
 use crate::interpolator::Prepared;
 use crate::patches::{Patch, PatchLink};
+use crate::telemetry::{Output, Reporter};
 use crate::timing::Wake;
 
-/// One move of a trial: a trajectory, with the parameters to apply when it starts attached
-/// ([`Trajectory::attach_params`]; none: the ones in force stay).
-#[derive(Debug, Clone, Copy)]
-pub struct Move<'a> {
-    /// What the move is (for errors: "approach", "raster", ...).
-    pub name: &'a str,
-    /// The trajectory (its start policy and attached parameters are used as sent).
-    pub trajectory: &'a Trajectory,
+/// What the cell put on the wire since the caller last took it.
+#[derive(Debug, Clone, Default)]
+pub struct Wire {
+    /// The newest robot state.
+    pub state: Option<RobotState>,
+    /// Events, in order (rejections by [`OfflineCell::offer`] included).
+    pub events: Vec<ExecutorEvent>,
+    /// Feedback, in order (per trajectory, and a trial's measurement).
+    pub feedback: Vec<Feedback>,
 }
 
-/// What a trial did.
-#[derive(Debug, Clone, Copy)]
-pub struct TrialRun {
-    /// The patch's measurement (a [`Feedback`] with `flags::MEASUREMENT`).
-    pub measurement: Feedback,
-    /// Mean normal contact force while the contact moves (those starting impedance
-    /// parameters of a trial) ran and the tool touched (N).
-    pub force_mean_n: f64,
-    /// Their duration together (s, loop time).
-    pub contact_move_s: f64,
-    /// Loop time the whole sequence took (s).
-    pub loop_time_s: f64,
+impl Wire {
+    /// Whether nothing but state arrived.
+    pub fn is_quiet(&self) -> bool {
+        self.events.is_empty() && self.feedback.is_empty()
+    }
 }
 
 /// Why a trial could not run.
@@ -68,14 +63,6 @@ pub enum OfflineError {
     Driver(DriverError),
     /// A patch of the part could not be made (the process model's reason).
     Patch(String),
-    /// A move was refused (its name and the reason).
-    Rejected(String, String),
-    /// A fault stopped the robot.
-    Fault(String),
-    /// The sequence did not end within its time budget (s of loop time).
-    Timeout(f64),
-    /// No measurement: no move applied trial parameters.
-    NoMeasurement,
 }
 
 impl core::fmt::Display for OfflineError {
@@ -84,10 +71,6 @@ impl core::fmt::Display for OfflineError {
             Self::Config(e) => write!(f, "offline cell: {e}"),
             Self::Driver(e) => write!(f, "offline cell: {e}"),
             Self::Patch(e) => write!(f, "offline cell: patch: {e}"),
-            Self::Rejected(m, r) => write!(f, "the {m} was rejected: {r}"),
-            Self::Fault(e) => write!(f, "fault: {e}"),
-            Self::Timeout(s) => write!(f, "the trial did not end within {s:.0} s of loop time"),
-            Self::NoMeasurement => write!(f, "no patch was used: no move applied trial parameters (impedance, trial_id ≠ 0)"),
         }
     }
 }
@@ -101,7 +84,8 @@ pub struct OfflineCell {
     ctrl: Controller,
     sim: SimDriver,
     link: PatchLink,
-    depth: usize,
+    reporter: Reporter,
+    wire: Wire,
     inbox: ArrayQueue<Inbound>,
     events: ArrayQueue<Event>,
     returns: ArrayQueue<Box<Prepared>>,
@@ -153,10 +137,12 @@ impl OfflineCell {
         let max_ctrl = shared::msg::MAX_CTRL;
         let depth = cfg.start.queue_depth;
         let buffers = crate::daemon::ingest_buffers(depth);
+        let period_ns = (1e9 / cfg.loop_.rate_hz).round() as u64;
         Ok(OfflineCell {
             cell: cell.clone(),
             kind,
-            depth,
+            reporter: Reporter::new(cell, cfg.telemetry.state_every, period_ns),
+            wire: Wire::default(),
             inbox: ArrayQueue::new(crate::daemon::inbox_capacity(depth)),
             events: ArrayQueue::new(256 + 2 * ctrl.slots()),
             returns: ArrayQueue::new(buffers),
@@ -186,6 +172,96 @@ impl OfflineCell {
         self.kind
     }
 
+    /// The next trial (the next contact parameters with a new trial id) gets a fresh patch
+    /// made with `seed`; patches left from earlier trials are dropped.
+    pub fn fresh_patch(&mut self, seed: u64) -> Result<(), OfflineError> {
+        while self.link.fresh.pop().is_some() {}
+        let patch = Patch::new(self.kind, seed).map_err(OfflineError::Patch)?;
+        let _ = self.link.fresh.push((seed, patch));
+        Ok(())
+    }
+
+    /// The owner is alive (the daemon's heartbeat message).
+    pub fn heartbeat(&mut self) {
+        let _ = self.inbox.push(Inbound::Heartbeat);
+    }
+
+    /// Process parameters to take effect at once (the daemon's parameters message, validated
+    /// as ingest validates it; a move's own travel with it). Returns whether they were taken.
+    pub fn params(&mut self, p: shared::msg::ProcessParams) -> bool {
+        p.validate().is_ok() && self.inbox.push(Inbound::Params(p)).is_ok()
+    }
+
+    /// Validates and prepares `msg` as ingest does and hands it to the loop. A refusal at this
+    /// stage is the wire event ingest would publish (also queued on the wire); the loop's own
+    /// decision (accepted, or a start mismatch, a full queue) comes as an event from a cycle.
+    /// Moves start now, queued or blended: a time on the host's clock means nothing here.
+    pub fn offer(&mut self, msg: &Trajectory) -> Option<ExecutorEvent> {
+        let id = msg.header.trajectory_id;
+        let reject = |code: u32, joint: u32, value: f64, limit: f64| {
+            let mut h = Header::new(0, crate::rt::now_ns());
+            h.trajectory_id = id;
+            ExecutorEvent { header: h, kind: event_kind::REJECTED, code, joint, reserved: 0, value, limit }
+        };
+        let refusal = (|| {
+            if msg.validate().is_err() {
+                return Some(reject(event_code::INVALID, u32::MAX, 0.0, 0.0));
+            }
+            if let StartPolicy::AtTime { .. } = msg.start() {
+                return Some(reject(event_code::INVALID, u32::MAX, 0.0, 0.0));
+            }
+            let Some(mut buf) = self.spare.pop() else { return Some(reject(event_code::BUSY, u32::MAX, 0.0, 0.0)) };
+            if buf.load(msg, self.cell.ensemble.joint_names()).is_err() {
+                self.spare.push(buf);
+                return Some(reject(event_code::UNKNOWN_JOINT, u32::MAX, 0.0, 0.0));
+            }
+            if let Err(v) = buf.check_limits(self.cell.ensemble.limits()) {
+                self.spare.push(buf);
+                return Some(reject(v.event_code(), v.joint as u32, v.value, v.limit));
+            }
+            match self.inbox.push(Inbound::Trajectory(buf, 0.0)) {
+                Ok(()) => None,
+                Err(Inbound::Trajectory(b, _)) => {
+                    self.spare.push(b);
+                    Some(reject(event_code::BUSY, u32::MAX, 0.0, 0.0))
+                }
+                Err(_) => Some(reject(event_code::BUSY, u32::MAX, 0.0, 0.0)),
+            }
+        })();
+        if let Some(ev) = refusal {
+            self.wire.events.push(ev);
+        }
+        refusal
+    }
+
+    /// One control cycle: driver read, controller step, driver write; what it published is
+    /// added to the wire (take it with [`take_wire`](Self::take_wire)).
+    pub fn step(&mut self) {
+        self.cycle_once();
+        let wire = &mut self.wire;
+        let mut put = |o: Output| match o {
+            Output::State(s) => wire.state = Some(s),
+            Output::Event(e) => wire.events.push(e),
+            Output::Feedback(f) => wire.feedback.push(f),
+        };
+        if let Some(smp) = self.ctrl.last_sample() {
+            let smp = *smp;
+            self.reporter.sample(&smp, &mut put);
+        }
+        while let Some(e) = self.events.pop() {
+            self.reporter.event(&e, &mut put);
+        }
+        // A trial ended (its parameters went free): its patch is measured.
+        while let Some(done) = self.link.used.pop() {
+            put(Output::Feedback(crate::patches::measure(&done)));
+        }
+    }
+
+    /// What was published since the last call.
+    pub fn take_wire(&mut self) -> Wire {
+        std::mem::take(&mut self.wire)
+    }
+
     fn cycle_once(&mut self) {
         self.cycle += 1;
         let t = self.time_s();
@@ -206,118 +282,5 @@ impl OfflineCell {
         while let Some(b) = self.returns.pop() {
             self.spare.push(b);
         }
-    }
-
-    /// Validates and prepares `msg` as ingest does, and queues it.
-    fn offer(&mut self, m: &Move<'_>) -> Result<u64, OfflineError> {
-        let reject = |r: String| OfflineError::Rejected(m.name.to_string(), r);
-        m.trajectory.validate().map_err(|e| reject(e.to_string()))?;
-        let mut buf = self.spare.pop().ok_or_else(|| reject("no free trajectory buffer".into()))?;
-        if let Err(e) = buf.load(m.trajectory, self.cell.ensemble.joint_names()) {
-            self.spare.push(buf);
-            return Err(reject(format!("{e:?}")));
-        }
-        if let Err(v) = buf.check_limits(self.cell.ensemble.limits()) {
-            self.spare.push(buf);
-            return Err(reject(format!("joint {}: {v}", v.joint)));
-        }
-        if let StartPolicy::AtTime { .. } = buf.start {
-            self.spare.push(buf);
-            return Err(reject("offline moves start now or queued, not at a time".into()));
-        }
-        self.inbox.push(Inbound::Trajectory(buf, 0.0)).map_err(|_| reject("inbox full".into()))?;
-        Ok(m.trajectory.header.trajectory_id)
-    }
-
-    /// Runs `moves` in order on a fresh patch with seed `patch_seed`, then measures it.
-    /// Moves must have distinct trajectory ids. The trial starts with the first impedance
-    /// parameters of a trial id; free parameters of the same id lift between strokes;
-    /// parameters of trial 0 end it (and so does the end of the sequence). Parameters travel
-    /// attached to the moves' trajectories.
-    pub fn run_trial(&mut self, moves: &[Move<'_>], patch_seed: u64) -> Result<TrialRun, OfflineError> {
-        while self.link.fresh.pop().is_some() {}
-        while self.link.used.pop().is_some() {}
-        let patch = Patch::new(self.kind, patch_seed).map_err(OfflineError::Patch)?;
-        let _ = self.link.fresh.push((patch_seed, patch));
-        let t_start = self.time_s();
-        let budget_s: f64 = 30.0 + moves.iter().map(|m| 2.0 * m.trajectory.duration_s).sum::<f64>();
-        let contact_ids: Vec<bool> = moves.iter().map(|m| m.trajectory.params().is_some_and(|p| p.is_trial_contact())).collect();
-        if !contact_ids.contains(&true) {
-            return Err(OfflineError::NoMeasurement);
-        }
-        let mut ids = vec![0u64; moves.len()];
-        // As many moves as the queue holds behind the first, the rest as moves start: a
-        // move is offered while fewer than `depth` wait (the first starts at once).
-        let (mut offered, mut started) = (0usize, 0usize);
-        let (mut force_sum, mut force_n, mut contact_started, mut contact_s) = (0.0, 0usize, None::<f64>, 0.0);
-        let mut first_contact_id = 0;
-        let mut active: Option<usize> = None;
-        let mut finished_last = false;
-        let beat_every = (0.1 / self.period_s).round().max(1.0) as u64;
-        while !finished_last {
-            while offered < moves.len() && offered < started.max(1) + self.depth {
-                ids[offered] = self.offer(&moves[offered])?;
-                offered += 1;
-            }
-            if self.cycle.is_multiple_of(beat_every) {
-                let _ = self.inbox.push(Inbound::Heartbeat);
-            }
-            self.cycle_once();
-            while let Some(ev) = self.events.pop() {
-                let which = |id: u64| ids.iter().position(|&i| i != 0 && i == id);
-                match ev {
-                    Event::Rejected(id, r) => {
-                        let name = which(id).map_or("trajectory", |k| moves[k].name);
-                        return Err(OfflineError::Rejected(name.to_string(), format!("{r:?}")));
-                    }
-                    Event::Fault(f) => return Err(OfflineError::Fault(format!("{f:?}"))),
-                    Event::Started(id) => {
-                        let Some(k) = which(id) else { continue };
-                        started += 1;
-                        if contact_ids[k] {
-                            contact_started = Some(self.time_s());
-                            if first_contact_id == 0 {
-                                first_contact_id = id;
-                            }
-                        }
-                        active = Some(k);
-                    }
-                    Event::Finished(id) => {
-                        let Some(k) = which(id) else { continue };
-                        if contact_ids[k]
-                            && let Some(t0) = contact_started.take()
-                        {
-                            contact_s += self.time_s() - t0;
-                        }
-                        finished_last |= k + 1 == moves.len();
-                    }
-                    _ => {}
-                }
-            }
-            if active.is_some_and(|k| contact_ids[k]) {
-                let c = self.sim.contact();
-                if c.touching {
-                    force_sum += c.normal_force_n;
-                    force_n += 1;
-                }
-            }
-            if self.time_s() - t_start > budget_s {
-                return Err(OfflineError::Timeout(budget_s));
-            }
-        }
-        // A trial still in force when the sequence ended is over now.
-        if self.ctrl.params().0.header.trial_id != 0 {
-            self.inbox.push(Inbound::Params(ProcessParams::free())).map_err(|_| OfflineError::NoMeasurement)?;
-            self.cycle_once();
-        }
-        let done = self.link.used.pop().ok_or(OfflineError::NoMeasurement)?;
-        let mut measurement = crate::patches::measure(&done);
-        measurement.header.trajectory_id = first_contact_id;
-        Ok(TrialRun {
-            measurement,
-            force_mean_n: if force_n > 0 { force_sum / force_n as f64 } else { 0.0 },
-            contact_move_s: contact_s,
-            loop_time_s: self.time_s() - t_start,
-        })
     }
 }

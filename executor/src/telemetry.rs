@@ -101,6 +101,199 @@ struct TrialStats {
     flags: u32,
 }
 
+/// What the loop's samples and events become on the wire: `RobotState` every `state_every`
+/// cycles, one `ExecutorEvent` per event, and a `Feedback` per trajectory (contact force and
+/// in-plane path error while it ran), plus the timing histograms. Pure: the telemetry thread
+/// publishes what it hands out; the offline cell (`crate::offline`) hands it to its caller —
+/// so the two report a trajectory alike.
+#[derive(Debug)]
+pub struct Reporter {
+    cell: Cell,
+    state_every: u64,
+    period_ns: u64,
+    scratch: shared::kinematics::EnsembleScratch,
+    scratch_d: shared::kinematics::EnsembleScratch,
+    trial: Option<TrialStats>,
+    seq: u64,
+    last: Option<Sample>,
+    report: TimingReport,
+}
+
+/// One message for the wire.
+// Handed straight to a publisher by value; boxing the state would allocate every cycle.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy)]
+pub enum Output {
+    /// Robot state.
+    State(RobotState),
+    /// An event.
+    Event(ExecutorEvent),
+    /// A trajectory's feedback.
+    Feedback(Feedback),
+}
+
+impl Reporter {
+    /// A reporter for `cell`, state every `state_every` cycles of `period_ns`.
+    pub fn new(cell: &Cell, state_every: u64, period_ns: u64) -> Reporter {
+        let ens = &cell.ensemble;
+        Reporter {
+            cell: cell.clone(),
+            state_every: state_every.max(1),
+            period_ns,
+            scratch: ens.scratch(),
+            scratch_d: ens.scratch(),
+            trial: None,
+            seq: 0,
+            last: None,
+            report: TimingReport::new(),
+        }
+    }
+
+    /// The timing so far.
+    pub fn timing(&self) -> &TimingReport {
+        &self.report
+    }
+
+    /// The last sample seen.
+    pub fn last(&self) -> Option<&Sample> {
+        self.last.as_ref()
+    }
+
+    /// One cycle's sample: timing, the running trajectory's statistics, and the state when
+    /// it is due.
+    pub fn sample(&mut self, smp: &Sample, out: &mut dyn FnMut(Output)) {
+        let report = &mut self.report;
+        report.cycles += 1;
+        report.overruns += smp.wake.missed;
+        let _ = report.lateness.record(smp.wake.lateness_ns.max(1));
+        let _ = report.period_error.record((smp.wake.period_ns as i64 - self.period_ns as i64).unsigned_abs().max(1));
+        let _ = report.compute.record(smp.compute_ns.max(1));
+        let ens = &self.cell.ensemble;
+        let n = smp.measured.n;
+        // Tool pose (part frame) measured and commanded, for state and path error.
+        let tool = if ens.update(&smp.measured.q[..n], &mut self.scratch).is_ok() {
+            Some(ens.relative_pose(&self.scratch, self.cell.tool, self.cell.part))
+        } else {
+            None
+        };
+        if let Some(st) = self.trial.as_mut()
+            && matches!(smp.setpoint.motion, Motion::Following | Motion::Blending)
+            && let Some(tp) = tool
+            && ens.update(&smp.setpoint.q[..n], &mut self.scratch_d).is_ok()
+        {
+            let want = ens.relative_pose(&self.scratch_d, self.cell.tool, self.cell.part);
+            // In-plane deviation only: along the normal the impedance moves the tool on
+            // purpose (pressing), which is not a path error.
+            let d = want.translation.vector - tp.translation.vector;
+            let e = d.x.hypot(d.y);
+            st.n += 1;
+            st.path_err_max = st.path_err_max.max(e);
+            st.path_err_sq += e * e;
+            let f = -smp.measured.wrench[2];
+            // In contact above half the set point (at most 0.5 N, at least 0.1 N: above
+            // the sensor noise), so sub-newton set points are not judged by their spikes.
+            let contact = if smp.force_setpoint_n > 0.0 { (0.5 * smp.force_setpoint_n).clamp(0.1, 0.5) } else { 0.5 };
+            if f > contact {
+                st.in_contact += 1;
+                st.force_sum += f;
+                st.force_max = st.force_max.max(f);
+                st.force_err_sq += (f - smp.force_setpoint_n).powi(2);
+            }
+        }
+        if smp.cycle.is_multiple_of(self.state_every) {
+            self.seq += 1;
+            let mut rs =
+                RobotState { header: Header::new(self.seq, crate::rt::now_ns()), n_joints: n as u32, ..RobotState::default() };
+            rs.header.trajectory_id = smp.setpoint.trajectory_id;
+            rs.header.trial_id = smp.trial_id;
+            rs.mode = if smp.faulted {
+                Mode::Fault
+            } else {
+                match smp.setpoint.motion {
+                    Motion::Idle => Mode::Holding,
+                    Motion::Following | Motion::Blending => Mode::Following,
+                    Motion::Stopping => Mode::Stopping,
+                }
+            } as u32;
+            rs.q[..n].copy_from_slice(&smp.measured.q[..n]);
+            rs.qd[..n].copy_from_slice(&smp.measured.qd[..n]);
+            rs.tau[..n].copy_from_slice(&smp.measured.tau[..n]);
+            rs.wrench = smp.measured.wrench;
+            if let Some(tp) = tool {
+                rs.tcp_position_m = tp.translation.vector.into();
+                let q = nalgebra::UnitQuaternion::from_rotation_matrix(&tp.rotation);
+                rs.tcp_orientation_wxyz = [q.w, q.i, q.j, q.k];
+            }
+            rs.path_s = smp.setpoint.s;
+            rs.time_s = smp.t;
+            out(Output::State(rs));
+        }
+        self.last = Some(*smp);
+    }
+
+    /// One event: its wire message, and the feedback of the trajectory it ends.
+    pub fn event(&mut self, e: &Event, out: &mut dyn FnMut(Output)) -> ExecutorEvent {
+        let msg = event_message(e);
+        out(Output::Event(msg));
+        let t = self.last.map_or(0.0, |l| l.t);
+        match *e {
+            Event::Started(id) => {
+                self.trial =
+                    Some(TrialStats { id, trial: self.last.map_or(0, |l| l.trial_id), t_start: t, ..TrialStats::default() });
+            }
+            // Parameters that came with the move: its trial (the sample that would show them
+            // may not have been handed over yet).
+            Event::ParamsApplied { trial, trajectory } if trajectory != 0 => {
+                if let Some(st) = self.trial.as_mut().filter(|st| st.id == trajectory) {
+                    st.trial = trial;
+                }
+            }
+            Event::Finished(id) | Event::Rejected(id, _) if self.trial.is_some_and(|t| t.id == id) => {
+                if let Some(st) = self.trial.take() {
+                    out(Output::Feedback(self.feedback(&st)));
+                }
+            }
+            // Stopped while running (a fault's feedback went out with the fault).
+            Event::Cancelled { id, started: true, .. } if self.trial.is_some_and(|t| t.id == id) => {
+                if let Some(mut st) = self.trial.take() {
+                    st.flags |= flags::ABORTED;
+                    out(Output::Feedback(self.feedback(&st)));
+                }
+            }
+            Event::Fault(f) => {
+                if let Some(mut st) = self.trial.take() {
+                    st.flags |= flags::ABORTED;
+                    if matches!(f, Fault::ForceLimit { .. }) {
+                        st.flags |= flags::FORCE_LIMIT;
+                    }
+                    out(Output::Feedback(self.feedback(&st)));
+                }
+            }
+            _ => {}
+        }
+        msg
+    }
+
+    fn feedback(&self, st: &TrialStats) -> Feedback {
+        let report = &self.report;
+        let mut fb = Feedback { header: Header::new(0, crate::rt::now_ns()), ..Feedback::default() };
+        fb.header.trajectory_id = st.id;
+        fb.header.trial_id = st.trial;
+        fb.flags = st.flags;
+        let nc = st.in_contact.max(1) as f64;
+        fb.force_mean_n = st.force_sum / nc;
+        fb.force_max_n = st.force_max;
+        fb.force_rms_error_n = (st.force_err_sq / nc).sqrt();
+        fb.path_error_max_m = st.path_err_max;
+        fb.path_error_rms_m = (st.path_err_sq / st.n.max(1) as f64).sqrt();
+        fb.deadline_misses = report.overruns;
+        fb.duration_s = self.last.map_or(0.0, |l| l.t - st.t_start).max(0.0);
+        fb.cycle_p50_s = report.compute.value_at_quantile(0.5) as f64 * 1e-9;
+        fb.cycle_p99_s = report.compute.value_at_quantile(0.99) as f64 * 1e-9;
+        fb
+    }
+}
+
 /// An event for the log: what, which trajectory, why.
 fn event_line(ev: &ExecutorEvent, names: &[String]) -> String {
     let id = ev.header.trajectory_id;
@@ -247,14 +440,8 @@ pub fn run(
         ..ExecutorEvent::default()
     };
     let _ = ev_pub.send_copy(online);
-    let mut report = TimingReport::new();
-    let ens = &s.cell.ensemble;
-    let names = ens.joint_names().to_vec();
-    let mut scratch = ens.scratch();
-    let mut scratch_d = ens.scratch();
-    let mut trial: Option<TrialStats> = None;
-    let mut seq = 0u64;
-    let mut last: Option<Sample> = None;
+    let mut reporter = Reporter::new(&s.cell, s.state_every, s.period_ns);
+    let names = s.cell.ensemble.joint_names().to_vec();
     let tty = s.status_line && std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut last_status = std::time::Instant::now();
     let mut last_update = std::time::Instant::now();
@@ -265,6 +452,17 @@ pub fn run(
     loop {
         let mut idle = true;
         let mut published = false;
+        let mut publish = |o: Output| match o {
+            Output::State(rs) => {
+                let _ = state_pub.send_copy(rs);
+            }
+            Output::Event(ev) => {
+                let _ = ev_pub.send_copy(ev);
+            }
+            Output::Feedback(fb) => {
+                let _ = fb_pub.send_copy(fb);
+            }
+        };
         while let Some(fb) = s.measured.as_ref().and_then(|q| q.pop()) {
             idle = false;
             published = true;
@@ -278,127 +476,31 @@ pub fn run(
                 if fb.flags & flags::BURN != 0 { ", burnt" } else { "" },
                 if fb.flags & flags::DAMAGE != 0 { ", damaged" } else { "" }
             );
-            let _ = fb_pub.send_copy(fb);
+            publish(Output::Feedback(fb));
         }
         while let Some(smp) = samples.pop() {
             idle = false;
-            report.cycles += 1;
-            report.overruns += smp.wake.missed;
-            let _ = report.lateness.record(smp.wake.lateness_ns.max(1));
-            let _ = report.period_error.record((smp.wake.period_ns as i64 - s.period_ns as i64).unsigned_abs().max(1));
-            let _ = report.compute.record(smp.compute_ns.max(1));
-            let n = smp.measured.n;
-            // Tool pose (part frame) measured and commanded, for state and path error.
-            let tool = if ens.update(&smp.measured.q[..n], &mut scratch).is_ok() {
-                Some(ens.relative_pose(&scratch, s.cell.tool, s.cell.part))
-            } else {
-                None
-            };
-            if let Some(st) = trial.as_mut()
-                && matches!(smp.setpoint.motion, Motion::Following | Motion::Blending)
-                && let Some(tp) = tool
-                && ens.update(&smp.setpoint.q[..n], &mut scratch_d).is_ok()
-            {
-                let want = ens.relative_pose(&scratch_d, s.cell.tool, s.cell.part);
-                // In-plane deviation only: along the normal the impedance moves the tool on
-                // purpose (pressing), which is not a path error.
-                let d = want.translation.vector - tp.translation.vector;
-                let e = d.x.hypot(d.y);
-                st.n += 1;
-                st.path_err_max = st.path_err_max.max(e);
-                st.path_err_sq += e * e;
-                let f = -smp.measured.wrench[2];
-                // In contact above half the set point (at most 0.5 N, at least 0.1 N: above
-                // the sensor noise), so sub-newton set points are not judged by their spikes.
-                let contact = if smp.force_setpoint_n > 0.0 { (0.5 * smp.force_setpoint_n).clamp(0.1, 0.5) } else { 0.5 };
-                if f > contact {
-                    st.in_contact += 1;
-                    st.force_sum += f;
-                    st.force_max = st.force_max.max(f);
-                    st.force_err_sq += (f - smp.force_setpoint_n).powi(2);
-                }
-            }
-            if smp.cycle % s.state_every == 0 {
-                seq += 1;
-                let mut rs =
-                    RobotState { header: Header::new(seq, crate::rt::now_ns()), n_joints: n as u32, ..RobotState::default() };
-                rs.header.trajectory_id = smp.setpoint.trajectory_id;
-                rs.header.trial_id = smp.trial_id;
-                rs.mode = if smp.faulted {
-                    Mode::Fault
-                } else {
-                    match smp.setpoint.motion {
-                        Motion::Idle => Mode::Holding,
-                        Motion::Following | Motion::Blending => Mode::Following,
-                        Motion::Stopping => Mode::Stopping,
-                    }
-                } as u32;
-                rs.q[..n].copy_from_slice(&smp.measured.q[..n]);
-                rs.qd[..n].copy_from_slice(&smp.measured.qd[..n]);
-                rs.tau[..n].copy_from_slice(&smp.measured.tau[..n]);
-                rs.wrench = smp.measured.wrench;
-                if let Some(tp) = tool {
-                    rs.tcp_position_m = tp.translation.vector.into();
-                    let q = nalgebra::UnitQuaternion::from_rotation_matrix(&tp.rotation);
-                    rs.tcp_orientation_wxyz = [q.w, q.i, q.j, q.k];
-                }
-                rs.path_s = smp.setpoint.s;
-                rs.time_s = smp.t;
-                let _ = state_pub.send_copy(rs);
+            reporter.sample(&smp, &mut |o| {
                 published = true;
-            }
-            last = Some(smp);
+                publish(o);
+            });
         }
         while let Some(e) = events.pop() {
             idle = false;
             published = true;
-            let msg = event_message(&e);
-            let _ = ev_pub.send_copy(msg);
+            let msg = reporter.event(&e, &mut publish);
             if msg.kind != event_kind::PARAMS_APPLIED {
                 // One line per event, above the status line on a terminal.
                 clear_status(tty, &mut redraw);
-                let (t, line) = (last.map_or(0.0, |l| l.t), event_line(&msg, &names));
+                let (t, line) = (reporter.last().map_or(0.0, |l| l.t), event_line(&msg, &names));
                 if is_warning(&msg) {
                     tracing::warn!("executor: t={t:.3} s {line}");
                 } else {
                     tracing::info!("executor: t={t:.3} s {line}");
                 }
             }
-            match e {
-                Event::Started(id) => {
-                    let t = last.map_or(0.0, |l| l.t);
-                    trial = Some(TrialStats { id, trial: last.map_or(0, |l| l.trial_id), t_start: t, ..TrialStats::default() });
-                }
-                // Parameters that came with the move: its trial (the sample that would show
-                // them may not have been drained yet).
-                Event::ParamsApplied { trial: t, trajectory } if trajectory != 0 => {
-                    if let Some(st) = trial.as_mut().filter(|st| st.id == trajectory) {
-                        st.trial = t;
-                    }
-                }
-                Event::Finished(id) | Event::Rejected(id, _) if trial.is_some_and(|t| t.id == id) => {
-                    if let Some(st) = trial.take() {
-                        publish_feedback(&fb_pub, &st, last.as_ref(), report.overruns, &report);
-                    }
-                }
-                // Stopped while running (a fault's feedback went out with the fault).
-                Event::Cancelled { id, started: true, .. } if trial.is_some_and(|t| t.id == id) => {
-                    if let Some(mut st) = trial.take() {
-                        st.flags |= flags::ABORTED;
-                        publish_feedback(&fb_pub, &st, last.as_ref(), report.overruns, &report);
-                    }
-                }
-                Event::Fault(f) => {
-                    fault_text = format!("{f:?}");
-                    if let Some(mut st) = trial.take() {
-                        st.flags |= flags::ABORTED;
-                        if matches!(f, Fault::ForceLimit { .. }) {
-                            st.flags |= flags::FORCE_LIMIT;
-                        }
-                        publish_feedback(&fb_pub, &st, last.as_ref(), report.overruns, &report);
-                    }
-                }
-                _ => {}
+            if let Event::Fault(f) = e {
+                fault_text = format!("{f:?}");
             }
         }
         if published {
@@ -426,7 +528,8 @@ pub fn run(
         if tty && (redraw || last_status.elapsed().as_millis() >= 250) {
             redraw = false;
             last_status = std::time::Instant::now();
-            if let Some(l) = &last {
+            if let Some(l) = reporter.last() {
+                let report = reporter.timing();
                 let f = -l.measured.wrench[2];
                 let motion = match l.setpoint.motion {
                     Motion::Idle => "holding".to_string(),
@@ -460,28 +563,11 @@ pub fn run(
     online.header.stamp_ns = crate::rt::now_ns();
     let _ = ev_pub.send_copy(online);
     let _ = notifier.notify();
+    let mut report = reporter.timing().clone();
     report.dropped = dropped.load(Ordering::Relaxed);
     // Give subscribers a moment to read the last samples before the publisher goes.
     std::thread::sleep(std::time::Duration::from_millis(50));
     Ok(report)
-}
-
-fn publish_feedback(p: &ipc::Pub<Feedback>, st: &TrialStats, last: Option<&Sample>, overruns: u64, report: &TimingReport) {
-    let mut fb = Feedback { header: Header::new(0, crate::rt::now_ns()), ..Feedback::default() };
-    fb.header.trajectory_id = st.id;
-    fb.header.trial_id = st.trial;
-    fb.flags = st.flags;
-    let nc = st.in_contact.max(1) as f64;
-    fb.force_mean_n = st.force_sum / nc;
-    fb.force_max_n = st.force_max;
-    fb.force_rms_error_n = (st.force_err_sq / nc).sqrt();
-    fb.path_error_max_m = st.path_err_max;
-    fb.path_error_rms_m = (st.path_err_sq / st.n.max(1) as f64).sqrt();
-    fb.deadline_misses = overruns;
-    fb.duration_s = last.map_or(0.0, |l| l.t - st.t_start).max(0.0);
-    fb.cycle_p50_s = report.compute.value_at_quantile(0.5) as f64 * 1e-9;
-    fb.cycle_p99_s = report.compute.value_at_quantile(0.99) as f64 * 1e-9;
-    let _ = p.send_copy(fb);
 }
 
 #[cfg(test)]

@@ -4,16 +4,17 @@
 //! `planner learn --closed-loop` without its pacing, deterministic, and safe to run on several
 //! threads at once (dense grids, scored learner runs).
 //!
-//! The trial's moves are the planner's own ([`planner::job::plan_trial`]).
+//! The trial's moves are the planner's own ([`planner::job::plan_trial`]), run by the
+//! planner's move runner on the offline cell ([`crate::offline_target`]).
 
 use executor::config::ExecutorConfig;
-use executor::offline::{Move, OfflineCell};
-use planner::job::{ProcessProblem, TrialMeasurement, TrialRecord, joint_move, plan_trial};
+use executor::offline::OfflineCell;
+use planner::job::{ProcessProblem, TrialRecord, plan_trial};
 use planner::learn::LearnError;
-use planner::trajectory::JointTrajectory;
-use shared::msg::{ProcessParams, StartPolicy, Trajectory};
+use planner::link::{Approach, ExecOptions, Until, run_moves};
 
 use crate::grid::Trials;
+use crate::offline_target::OfflineTarget;
 
 /// Trials in this process on the executor's controller and simulator ([`OfflineCell`]), from
 /// the home position each, on the patch of the trial's seed: the closed loop's physics without
@@ -32,7 +33,8 @@ impl CellTrials {
         CellTrials { job, executor: ExecutorConfig::default() }
     }
 
-    /// Runs one trial of `problem` at `x` on patch `seed`.
+    /// Runs one trial of `problem` at `x` on patch `seed`: the planner's move runner drives
+    /// the offline cell through the same sequence it sends the daemon.
     pub fn run(&self, problem: &ProcessProblem, x: &[f64], seed: u64) -> Result<TrialRecord, LearnError> {
         let oracle = |e: String| LearnError::Oracle(format!("trial at {x:?} (patch {seed}): {e}"));
         let trial_id = seed.max(1);
@@ -40,29 +42,35 @@ impl CellTrials {
         let mut cfg = self.executor.clone();
         cfg.sim.process = Some(problem.process);
         let mut cell = OfflineCell::new(&plan.job.cell, &cfg).map_err(|e| oracle(e.to_string()))?;
+        cell.fresh_patch(seed).map_err(|e| oracle(e.to_string()))?;
+        let mut target = OfflineTarget::new(cell);
         let e = &plan.job.cell.ensemble;
-        let approach = joint_move(cell.q(), &plan.q_start, e.limits(), e.joint_names()).map_err(|e| oracle(e.to_string()))?;
-        // Each move carries its parameters (applied when it starts, as across the daemons).
-        let free = ProcessParams::free();
-        let mut msgs = vec![message(&approach.with_params(Some(free)).with_start(StartPolicy::Now), 1).map_err(oracle)?];
-        for (k, s) in plan.steps.iter().enumerate() {
-            msgs.push(message(&s.trajectory.clone().with_start(StartPolicy::Queued), 2 + k as u64).map_err(oracle)?);
-        }
-        let mut moves = vec![Move { name: "approach", trajectory: &msgs[0] }];
-        for (s, m) in plan.steps.iter().zip(&msgs[1..]) {
-            moves.push(Move { name: &s.name, trajectory: m });
-        }
-        let job = plan.job;
-        let run = cell.run_trial(&moves, seed).map_err(|e| oracle(e.to_string()))?;
-        let measurement = TrialMeasurement::from_feedback(&run.measurement);
+        let opts = ExecOptions { executor_timeout_s: 15.0, progress: false, await_measurement_s: 10.0 };
+        let approach = Approach::To(plan.q_start.clone(), 0.5);
+        let report = run_moves(
+            &mut target,
+            e.joint_names(),
+            e.limits(),
+            &approach,
+            &plan.steps,
+            Until::Finished,
+            opts,
+            &|| false,
+            &mut |_| {},
+        )
+        .map_err(|e| oracle(e.to_string()))?;
+        let measurement = report
+            .measurement
+            .filter(|m| m.trial_id == trial_id)
+            .ok_or_else(|| oracle("no patch was measured: no move applied this trial's parameters".into()))?;
         Ok(TrialRecord {
             trial_id,
             point: x.to_vec(),
-            feed_mps: job.config.timing.tool_speed_mps,
+            feed_mps: plan.job.config.timing.tool_speed_mps,
             g: problem.constraints(&measurement),
             measurement,
-            force_mean_n: run.force_mean_n,
-            raster_s: run.contact_move_s,
+            force_mean_n: report.force_mean_n,
+            raster_s: report.raster_s,
             fault: None,
         })
     }
@@ -76,12 +84,4 @@ impl Trials for CellTrials {
     fn name(&self) -> &'static str {
         "cell"
     }
-}
-
-/// A planned move as the message the executor receives, with id `id`.
-fn message(t: &JointTrajectory, id: u64) -> Result<Box<Trajectory>, String> {
-    let mut msg = Trajectory::boxed();
-    t.write_wire(&mut msg).map_err(|e| e.to_string())?;
-    msg.header.trajectory_id = id;
-    Ok(msg)
 }

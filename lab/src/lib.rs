@@ -5,9 +5,11 @@
 //! - [`latency`]: the latency suite — the link against raw iceoryx2, the loop's wake-up
 //!   against a bare `clock_nanosleep` loop, compute per cycle, memory (`lab latency`);
 //! - [`grid`], [`cell_trials`], [`learn_vs_grid`]: the chapter 7 learner scored against a
-//!   dense grid of simulated process trials (`lab learn-vs-grid`, `lab try-point`).
+//!   dense grid of simulated process trials (`lab learn-vs-grid`, `lab try-point`), the
+//!   trials run by the planner's move runner on the offline cell ([`offline_target`]).
 
 pub mod cell_trials;
 pub mod grid;
 pub mod latency;
 pub mod learn_vs_grid;
+pub mod offline_target;
