@@ -38,6 +38,8 @@ pub struct IngestSetup {
     /// Their limits.
     pub limits: Vec<JointLimits>,
     /// Buffers to prepare trajectories into.
+    // Boxes: buffers travel between threads by pointer, never copied.
+    #[allow(clippy::vec_box)]
     pub buffers: Vec<Box<Prepared>>,
     /// Poll period (µs); 0 busy-polls (for latency measurements).
     pub poll_us: u64,

@@ -8,7 +8,7 @@
 //! virtual clock (`[sim] speedup`). What the daemon's other threads do is done in line: a
 //! trajectory is validated and prepared as ingest does ([`OfflineCell::offer`], a refusal
 //! comes back as the same wire event), the loop's samples and events become the same state,
-//! events and feedback ([`crate::telemetry::Reporter`]), and a finished patch is measured as
+//! events and feedback (telemetry's `Reporter`), and a finished patch is measured as
 //! the patch worker does ([`crate::patches::measure`]). What it has no part in is the
 //! sequence of moves: the planner's move runner drives it exactly as it drives the daemon
 //! over iceoryx2 (`lab::offline_target`), so a trial here and one across the daemons differ

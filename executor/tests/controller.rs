@@ -2,12 +2,8 @@
 //! control in contact through admittance (position driver) and torque, the supervisor's
 //! stops, a queue of moves that carry their process parameters (applied in the cycle each
 //! starts, refused when full, cancelled by a stop), and zero allocations per cycle.
-#![allow(unsafe_code)]
 
 mod common;
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell as StdCell;
 
 use common::*;
 use executor::controller::{Cancel, Event, Inbound};
@@ -16,30 +12,12 @@ use executor::interpolator::{Motion, Rejection};
 use executor::safety::{Fault, SafetyConfig, StalePolicy};
 use shared::msg::{ProcessParams, StartPolicy, Trajectory};
 
-struct Counting;
-thread_local! { static ALLOCS: StdCell<usize> = const { StdCell::new(0) }; }
-// SAFETY: forwards to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: `p` came from `System.alloc` with `l`.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        // SAFETY: as above.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
+// The workspace's counting allocator (test-support): this thread's allocations.
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: test_support::CountingAlloc = test_support::CountingAlloc;
 
 fn allocs() -> usize {
-    ALLOCS.with(|c| c.get())
+    test_support::allocation_count()
 }
 
 fn params(force: f64, kz: f64) -> ProcessParams {

@@ -11,7 +11,7 @@
 //! (`planner::job::ProcessProblem`), the method the planner's learner.
 
 use planner::job::{ProcessPoint, ProcessProblem};
-use planner::learn::learner::{self, Learner, Settings};
+use planner::learn::{self as learner, Learner, Settings};
 use planner::learn::{LearnError, Oracle, Outcome};
 use process_sim::{sanding, scrubbing};
 

@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use planner::job::{Job, ProcessProblem};
+use planner::learn;
 use planner::learn::Settings;
-use planner::learn::bench;
 use shared::process::ProcessKind;
 
 use crate::grid::{self, Trials};
@@ -121,7 +121,7 @@ pub fn learn_vs_grid(a: &GridRun<'_>, settings: &Settings) -> Result<String, Str
     .collect::<Result<_, _>>()
     .map_err(text)?;
     let to_target: Vec<f64> = runs.iter().map(|r| r.to_target.map_or(f64::INFINITY, |k| k as f64)).collect();
-    let q = bench::quartiles(&to_target);
+    let q = learn::quartiles(&to_target);
     let reached = runs.iter().filter(|r| r.to_target.is_some()).count();
     let show = |v: f64| if v.is_finite() { format!("{v:.0}") } else { "∞".to_string() };
     let mut md = format!(

@@ -5,7 +5,7 @@
 //! functions), tested points and candidates drawn uniformly in the box.
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use planner::learn::gp::{Gp, GpSettings, PredictScratch};
+use planner::learn::{Gp, GpSettings, PredictScratch};
 use planner::learn::{LearnError, Learner, Oracle, Outcome, Settings, Spec};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;

@@ -9,7 +9,7 @@ use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
-use planner::pathcon::band::Band;
+use planner::pathcon::Band;
 
 /// A symmetric positive definite banded matrix like JᵀJ + λD.
 fn system(n_joints: usize, n_ctrl: usize) -> (Band, DMatrix<f64>, Vec<f64>) {

@@ -1,12 +1,12 @@
 //! Prints every experiment of one learner run on a test problem (debugging aid):
 //! `cargo run --release -p planner --example learn_trace -- TP3 [seed]`.
-use planner::learn::bench::ProblemOracle;
-use planner::learn::learner::{self, Event};
-use planner::learn::{Learner, Settings, Spec, problems};
+use planner::learn::ProblemOracle;
+use planner::learn::{self as learner, Event};
+use planner::learn::{Learner, Settings, Spec};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let p = problems::by_name(args.get(1).map_or("TP3", |s| s)).expect("problem name");
+    let p = planner::learn::test_problem(args.get(1).map_or("TP3", |s| s)).expect("problem name");
     let seed = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0);
     let spec = Spec { lower: p.lower.clone(), upper: p.upper.clone(), n_constraints: p.n_constraints, budget: p.budget(), seed };
     let mut l = Learner::new(spec, Settings { converge: false, ..Settings::default() }).unwrap();

@@ -62,6 +62,8 @@ fn running_out_of_time_is_an_outcome() {
 #[test]
 fn bad_input_is_an_error_not_an_outcome() {
     let e = scenario(&format!("{RASTER}[process]\nprofile = \"jerky\"\n")).unwrap_err();
+    assert!(e.contains("jerky") && e.contains("trapezoid"), "{e}");
+    let e = scenario(&format!("{RASTER}[process]\nblend_fraction = 0.9\n")).unwrap_err();
     assert!(e.contains("process.profile"), "{e}");
     // The error type has only bad input and bugs.
     let _exhaustive = |e: PlanError| match e {

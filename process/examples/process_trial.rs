@@ -153,12 +153,7 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
     (m, sd)
 }
 
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(|a, b| a.total_cmp(b));
-    let n = s.len();
-    if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) }
-}
+use test_support::median;
 
 fn sanding_row(label: &str, p: SandingParams, prototype: &str, cpu: &mut Vec<f64>) {
     let cfg = SandingConfig::default();

@@ -645,9 +645,7 @@ mod tests {
     use super::*;
 
     fn median(v: &mut [f64]) -> f64 {
-        v.sort_by(|a, b| a.total_cmp(b));
-        let n = v.len();
-        if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+        test_support::median(v)
     }
 
     fn median_y(p: &ScrubbingParams) -> (f64, usize) {

@@ -1,39 +1,17 @@
 //! The process patches' `step` is real-time safe: after `new`, thousands of contact steps
 //! (removal, heat, scratching) allocate nothing. A counting global allocator counts this
 //! thread's allocations.
-#![allow(unsafe_code)]
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
 use process_sim::sanding::{SandingConfig, SandingPatch};
 use process_sim::scrubbing::{ScrubbingConfig, StainPatch};
 use process_sim::{ImpedanceAxis, ToolState};
 
-struct Counting;
-thread_local! { static ALLOCS: Cell<usize> = const { Cell::new(0) }; }
-// SAFETY: forwards to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: `p` came from `System.alloc` with `l`.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        // SAFETY: as above.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
+// The workspace's counting allocator (test-support): this thread's allocations.
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: test_support::CountingAlloc = test_support::CountingAlloc;
 
 fn allocs() -> usize {
-    ALLOCS.with(|c| c.get())
+    test_support::allocation_count()
 }
 
 #[test]

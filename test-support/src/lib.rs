@@ -54,9 +54,15 @@ pub fn allocations(f: impl FnOnce()) -> usize {
     allocation_count() - before
 }
 
-/// The median of `v` (the upper of the two middle values for an even count); NaN when empty.
+/// The median of `v` (the mean of the two middle values for an even count); NaN when empty.
 pub fn median(v: &[f64]) -> f64 {
-    quantile(v, 0.5)
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) }
 }
 
 /// The `q`-quantile of `v` by the nearest rank (q in [0, 1]); NaN when empty.
@@ -77,7 +83,7 @@ mod tests {
     #[test]
     fn order_statistics() {
         assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 3.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
         assert!(median(&[]).is_nan());
         assert_eq!(quantile(&[5.0, 1.0, 4.0, 2.0, 3.0], 0.0), 1.0);
         assert_eq!(quantile(&[5.0, 1.0, 4.0, 2.0, 3.0], 1.0), 5.0);

@@ -4,7 +4,7 @@
 use clap::{Parser, Subcommand};
 use shared::process::ProcessKind;
 
-use crate::learn::gp::Kernel;
+use crate::learn::Kernel;
 
 /// The planner's command line.
 #[derive(Parser, Debug)]
@@ -96,9 +96,9 @@ pub enum Command {
         /// Also run the baselines (IK + linear, IK + spline, single stage) into the report.
         #[arg(long)]
         baselines: bool,
-        /// Override the scenario's collision.model: exact or spheres.
-        #[arg(long)]
-        collision_model: Option<String>,
+        /// Override the scenario's collision.model.
+        #[arg(long, value_enum)]
+        collision_model: Option<crate::collision::DistanceModel>,
     },
     /// Bench the path-constrained planner on every scenario (median of --runs solves, with the
     /// baselines and peak memory); writes bench.json and bench.md.
@@ -194,7 +194,7 @@ pub struct LearnArgs {
     pub seed: u64,
     /// After --closed-loop, run the parameters found again on this many fresh patches and
     /// report how many meet the constraints (0: do not).
-    #[arg(long, default_value_t = crate::job::session::CONFIRM_TRIALS)]
+    #[arg(long, default_value_t = crate::job::CONFIRM_TRIALS)]
     pub confirm: usize,
     /// Never start an executor; wait for one (--closed-loop).
     #[arg(long)]
@@ -241,7 +241,7 @@ impl LearnArgs {
             job: None,
             speedup: None,
             seed: 0,
-            confirm: crate::job::session::CONFIRM_TRIALS,
+            confirm: crate::job::CONFIRM_TRIALS,
             no_spawn: false,
             link: LinkArgs::default(),
             budget: None,

@@ -25,9 +25,11 @@ use shared::ik::IkSettings;
 use shared::kinematics::{Chain, RobotModel};
 
 use crate::collision::spheres;
-use crate::job::run::{RunError, RunOptions, run_job};
-use crate::job::session::{Progress, SessionError, SessionOptions, run_session, summary, trial_progress_line};
 use crate::job::{Job, JobError};
+use crate::job::{
+    Progress, RunError, RunOptions, SessionError, SessionOptions, run_job, run_session, session_summary as summary,
+    trial_progress_line,
+};
 use crate::link::{ConnectError, ConnectOptions, ExecError, ExecutorLauncher};
 
 /// What kind of failure ended a command: decides the exit code.
@@ -288,7 +290,7 @@ pub fn run(args: Args, launcher: &ExecutorLauncher) -> Result<(), CliError> {
                 progress,
                 time_limit_s: time_limit,
                 baselines,
-                collision_model: collision_model.as_deref(),
+                collision_model,
             };
             let (p, report_path) = plan::run_plan(&a)?;
             println!("{}", plan::summary(&p.report));

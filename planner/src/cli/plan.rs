@@ -8,8 +8,8 @@ use serde::Serialize;
 use shared::embedded::{FILES, FileRef, Source};
 
 use super::{CliError, write_atomic};
-use crate::pathcon::baseline::{self, BaselineResult};
 use crate::pathcon::scenario::Scenario;
+use crate::pathcon::{BaselineResult, run_baselines};
 use crate::pathcon::{Plan, PlanReport, plan};
 
 /// The embedded default scenario.
@@ -64,8 +64,8 @@ pub struct PlanArgs<'a> {
     pub time_limit_s: Option<f64>,
     /// Also run the baselines.
     pub baselines: bool,
-    /// Overrides `collision.model` ("exact" or "spheres").
-    pub collision_model: Option<&'a str>,
+    /// Overrides `collision.model`.
+    pub collision_model: Option<crate::collision::DistanceModel>,
 }
 
 /// Runs `planner plan`.
@@ -78,11 +78,7 @@ pub fn run_plan(a: &PlanArgs<'_>) -> Result<(Plan, PathBuf), CliError> {
         sc.config.solver.time_limit_s = t;
     }
     if let (Some(m), Some(model)) = (a.collision_model, sc.collision.as_mut()) {
-        model.use_spheres = match m {
-            "exact" => false,
-            "spheres" => true,
-            other => return Err(CliError::bad(format!("--collision-model '{other}' is not one of exact, spheres"))),
-        };
+        model.use_spheres = m == crate::collision::DistanceModel::Spheres;
     }
     let mut progress = |m: &str| {
         if a.progress {
@@ -107,7 +103,7 @@ pub fn run_plan(a: &PlanArgs<'_>) -> Result<(Plan, PathBuf), CliError> {
     });
     let traj = serde_json::to_string_pretty(&p.trajectory.to_file()).map_err(|e| CliError::bad(e.to_string()))?;
     write_atomic(&out, &traj)?;
-    let baselines = a.baselines.then(|| baseline::run(&sc, &p, Duration::from_secs_f64(sc.config.solver.time_limit_s)));
+    let baselines = a.baselines.then(|| run_baselines(&sc, &p, Duration::from_secs_f64(sc.config.solver.time_limit_s)));
     let rf =
         ReportFile { report: &p.report, trajectory_file: out.display().to_string(), peak_rss_mib: peak_rss_mib(), baselines };
     write_atomic(&report_path, &serde_json::to_string_pretty(&rf).map_err(|e| CliError::bad(e.to_string()))?)?;
@@ -235,7 +231,7 @@ pub fn run_bench(scenarios: &[String], runs: usize, out: &Path, spheres: bool) -
         let med = median(&solve_ms);
         let (baselines, fields) = match &last {
             Some(p) => {
-                let b = baseline::run(&sc, p, Duration::from_secs_f64(sc.config.solver.time_limit_s));
+                let b = run_baselines(&sc, p, Duration::from_secs_f64(sc.config.solver.time_limit_s));
                 let r = &p.report;
                 (
                     b,

@@ -64,7 +64,7 @@ fn ones() -> [f64; 3] {
 }
 
 /// How the optimiser measures distance (the final check is exact either way).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum DistanceModel {
     /// Signed distances between the exact bodies (primitives and convex mesh pieces, parry3d).

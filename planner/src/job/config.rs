@@ -56,16 +56,12 @@ pub struct RasterConfig {
 pub struct TimingConfig {
     /// Feed speed along the path at cruise (m/s).
     pub tool_speed_mps: f64,
-    /// "linear", "quintic" or "trapezoid".
-    #[serde(default = "trapezoid")]
-    pub profile: String,
+    /// The time profile.
+    #[serde(default)]
+    pub profile: shared::spline::ProfileKind,
     /// For "trapezoid": fraction of the time spent accelerating.
     #[serde(default = "blend")]
     pub blend_fraction: f64,
-}
-
-fn trapezoid() -> String {
-    "trapezoid".into()
 }
 
 fn blend() -> f64 {
@@ -363,7 +359,8 @@ impl JobConfig {
     pub fn check(&self) -> Result<(), String> {
         let t = &self.timing;
         positive("timing.tool_speed_mps", t.tool_speed_mps)?;
-        shared::spline::TimeProfile::from_name(&t.profile, t.blend_fraction).map_err(|r| format!("timing.profile = {r}"))?;
+        shared::spline::TimeScaling::new(t.profile.with_blend(t.blend_fraction), 1.0)
+            .map_err(|e| format!("timing.blend_fraction = {}: {e}", t.blend_fraction))?;
         positive("fit.max_position_error_m", self.fit.max_position_error_m)?;
         if self.fit.check_density == 0 {
             return Err("fit.check_density must be at least 1".into());

@@ -1,8 +1,8 @@
 //! Finishing jobs: the only room that knows the whole pipeline (chapter 8's orchestration).
 //!
 //! A job file ([`JobConfig`], `configs/default_job.toml`) names a cell and says what to do on
-//! it: a raster to sand with contact parameters ([`run`]), and what to learn and how to score
-//! trials ([`session`], chapter 7's closed loop on the cell). The job layer calls the planners
+//! it: a raster to sand with contact parameters ([`run_job`]), and what to learn and how to score
+//! trials ([`run_session`], chapter 7's closed loop on the cell). The job layer calls the planners
 //! (the raster planner, `pathcon`) and the learner, and runs their moves on the executor
 //! through [`crate::link`]; they never call it.
 //!
@@ -21,9 +21,9 @@ mod moves;
 mod problem;
 mod raster;
 mod report;
-pub mod run;
-pub mod session;
-pub mod trial;
+mod run;
+mod session;
+mod trial;
 
 pub use config::{
     ContactConfig, FitConfig, JobConfig, LearnConfig, OutputConfig, RasterConfig, SandingLearn, SandingTrial, ScrubbingLearn,
@@ -33,7 +33,12 @@ pub use moves::{Connecting, LIFT_M, MoveError, connecting_moves, joint_move, joi
 pub use problem::{ProcessPoint, ProcessProblem, SandingPoint, ScrubbingPoint};
 pub use raster::{JobSolver, Planned, plan_raster, scenario};
 pub use report::{execution_summary, outcome_text, point_text, raster_summary, run_markdown, trial_line};
-pub use trial::{TrialMeasurement, TrialPlan, TrialRecord, plan_trial};
+pub use run::{RunError, RunOptions, RunOutcome, run_job};
+pub use session::{
+    BestTrial, CONFIRM_TRIALS, Confirmation, MAX_FAULTS_IN_A_ROW, Progress, SessionError, SessionFiles, SessionOptions,
+    SessionReport, run_session, summary as session_summary, trial_progress_line,
+};
+pub use trial::{FIRST_TRIAL, TrialMeasurement, TrialPlan, TrialRecord, plan_trial, trial_job};
 
 use shared::config::Cell;
 use shared::embedded::FileRef;
@@ -103,9 +108,8 @@ impl Job {
     }
 
     /// The time profile of `[timing]`.
-    pub fn profile(&self) -> Result<TimeProfile, JobError> {
-        TimeProfile::from_name(&self.config.timing.profile, self.config.timing.blend_fraction)
-            .map_err(|r| JobError::Config(format!("timing.profile = {r}")))
+    pub fn profile(&self) -> TimeProfile {
+        self.config.timing.profile.with_blend(self.config.timing.blend_fraction)
     }
 
     /// The joint speed limits of the cell, in ensemble order.

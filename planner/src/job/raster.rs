@@ -66,7 +66,7 @@ pub fn scenario(job: &Job) -> Result<Scenario, JobError> {
     };
     let process = ProcessConfig {
         tool_speed_mps: c.timing.tool_speed_mps,
-        profile: c.timing.profile.clone(),
+        profile: c.timing.profile,
         blend_fraction: c.timing.blend_fraction,
         ..ProcessConfig::default()
     };

@@ -21,9 +21,9 @@ use super::problem::ProcessProblem;
 use super::report::{outcome_text, point_text, run_markdown};
 use super::trial::{FIRST_TRIAL, TrialMeasurement, TrialRecord, plan_trial};
 use super::{Job, JobError};
-use crate::learn::learner::{self, Event};
-use crate::learn::store::Store;
-use crate::learn::{Experiment, LearnError, Learner, Oracle, Outcome, Settings, StopReason, plot};
+use crate::learn::Store;
+use crate::learn::{self, Event};
+use crate::learn::{Experiment, LearnError, Learner, Oracle, Outcome, Settings, StopReason, convergence_svg};
 use crate::link::{Approach, ConnectError, ConnectOptions, ExecError, ExecOptions, Link, Until, connect, run_moves};
 
 /// Faulted trials in a row after which a session ends.
@@ -379,7 +379,7 @@ pub fn run_session(
         failure: None,
     };
     let budget = opts.budget;
-    let ran = learner::run(&mut learner, &mut oracle, opened.experiments, &mut |e| store.append(e), &mut |l, ev| {
+    let ran = learn::run(&mut learner, &mut oracle, opened.experiments, &mut |e| store.append(e), &mut |l, ev| {
         if let Event::Ran(e) = ev
             && let Some(r) = records.borrow().last()
         {
@@ -466,7 +466,7 @@ fn write_reports(
         let p = p.to_path_buf();
         move |e| SessionError::Io(p, e)
     };
-    crate::files::write_atomic(&files.svg, &plot::convergence_svg(learner.experiments(), &title)).map_err(io(&files.svg))?;
+    crate::files::write_atomic(&files.svg, &convergence_svg(learner.experiments(), &title)).map_err(io(&files.svg))?;
     let md = run_markdown(problem, learner.experiments(), &reason.label(), started.elapsed().as_secs_f64(), &confirmed);
     crate::files::write_atomic(&files.markdown, &md).map_err(io(&files.markdown))?;
     Ok((report, files))

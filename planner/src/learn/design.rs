@@ -36,7 +36,7 @@ pub const MAX_CORNERS: usize = 32;
 /// d > 5 and nothing else.
 ///
 /// ```
-/// let d = planner::learn::design::exploratory(4, 0);
+/// let d = planner::learn::exploratory(4, 0);
 /// assert_eq!(d.len(), 17);
 /// assert_eq!(d[16], vec![0.5; 4]);
 /// ```

@@ -5,17 +5,17 @@
 //! experiment (a trial run of the robot, a simulator, a test function). Experiments are
 //! expensive; f is free.
 //!
-//! Method (Algorithm 13): run an exploratory design ([`design`]); fit one GP per constraint
-//! ([`gp`]); keep a set of candidate points around every tested point at halving resolutions
+//! Method (Algorithm 13): run an exploratory design (`design`); fit one GP per constraint
+//! (`gp`); keep a set of candidate points around every tested point at halving resolutions
 //! (finer around the best feasible point); rank the candidates by f and by their probability
 //! of meeting all constraints, and test the one most likely to be the optimum (eq 7.2–7.4,
-//! [`select`]); prune hopeless candidates (Algorithm 15); repeat until converged or out of
-//! budget ([`learner`]).
+//! `select`); prune hopeless candidates (Algorithm 15); repeat until converged or out of
+//! budget (`learner`).
 //!
-//! Around it: [`store`] appends every experiment to a file as it completes and replays it on
-//! restart; [`asktell`] drives any experiment over a line protocol on stdin/stdout;
-//! [`problems`] holds the chapter's test problems TP1–TP16 and [`bench`](mod@bench) scores the learner
-//! on them against random search and a plain grid; [`plot`] draws a run's convergence.
+//! Around it: `store` appends every experiment to a file as it completes and replays it on
+//! restart; `asktell` drives any experiment over a line protocol on stdin/stdout;
+//! `problems` holds the chapter's test problems TP1–TP16 and `bench` scores the learner
+//! on them against random search and a plain grid; `plot` draws a run's convergence.
 //!
 //! The method only: the process cases (sanding, scrubbing) are posed by the job layer
 //! (`crate::job::ProcessProblem`), which runs their trials on the cell.
@@ -23,19 +23,30 @@
 //! Conventions: the learner's constraints are feasible when g ≥ 0 (the chapter's form); the
 //! test problems are written g ≤ 0 (the appendix's form) and are negated by their oracle.
 
-pub mod asktell;
-pub mod bench;
-pub mod design;
-pub mod gp;
-pub mod learner;
-pub mod plot;
-pub mod problems;
-pub mod select;
-pub mod store;
+mod asktell;
+mod bench;
+mod design;
+mod gp;
+mod learner;
+mod plot;
+mod problems;
+mod select;
+mod store;
 
 use core::fmt;
 
-pub use learner::{Experiment, Learner, Phase, Proposal, Settings, StopReason};
+pub use asktell::{LineOracle, default_store, read_spec, run as ask_tell};
+pub use bench::{
+    BenchReport, CHECKPOINTS, Method, MethodSummary, NOMAD_REACHES, ProblemOracle, ProblemReport, Quartiles, SeedRun,
+    markdown as bench_markdown, quartiles, run_bench, run_one,
+};
+pub use design::{MAX_CORNERS, exploratory, table_7_1};
+pub use gp::{Gp, GpError, GpSettings, Hyper, Kernel, PredictScratch};
+pub use learner::{Event, Experiment, IterationStats, Learner, Phase, Proposal, Settings, StopReason, run};
+pub use plot::convergence_svg;
+pub use problems::{TestProblem, all as test_problems, by_name as test_problem};
+pub use select::{Pick, PruneSettings, pick, prob_nonnegative, prune};
+pub use store::{Opened, Store};
 
 /// What the learner is asked to solve: the box, the number of black-box constraints, the
 /// experiment budget (design included) and the seed of its random choices. This is the

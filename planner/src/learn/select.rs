@@ -82,7 +82,7 @@ impl Default for PruneSettings {
 /// probabilities of meeting all constraints.
 ///
 /// ```
-/// use planner::learn::select::{prune, PruneSettings};
+/// use planner::learn::{prune, PruneSettings};
 /// // Half the candidates are hopeless: with μ = 0.5 all of them go.
 /// let pc = [0.9, 0.8, 1e-6, 1e-7];
 /// assert_eq!(prune(&pc, &PruneSettings::default()), vec![false, false, true, true]);

@@ -13,13 +13,13 @@
 //!    neighbour so the branch stays continuous (unreachable samples are all listed);
 //! 3. spline size from the peaks of the IK solutions and their derivatives (eq 4.23);
 //! 4. seed splines fitted through the IK solutions (eq 4.24, least squares, ends fixed);
-//! 5. successive refinement with Levenberg–Marquardt ([`refine`]): stage 1 pose error +
+//! 5. successive refinement with Levenberg–Marquardt (`refine`): stage 1 pose error +
 //!    execution time under joint limits, stage 2 adds the cyclic constraint; then a dense
-//!    validation ([`validate`]) at `check_density` × the sample density: where the error
+//!    validation (`validate`) at `check_density` × the sample density: where the error
 //!    exceeds half the tolerance between samples, samples are added there; where the
 //!    optimiser cannot meet it at the samples, the control points grow (Algorithm 2's
 //!    N_cp growth). Repeat until the validation holds or the time limit is reached;
-//! 6. collision ([`collide`]): the pose-valid result is checked at the dense samples with
+//! 6. collision (`collide`): the pose-valid result is checked at the dense samples with
 //!    exact distances; where bodies touch, samples are added there (adaptive collision
 //!    checking) and stage 3 re-solves with everything, collision rows included, until the
 //!    dense check finds every pair apart (Table 4.1's sequence: {t, pose} → {+c, +process}
@@ -45,27 +45,30 @@
 //! Not here: Algorithm 5's segment repair (see above), the chained relative constraints of
 //! case 4, acceleration limits in the time scaling (the URDFs carry none).
 
-pub mod band;
-pub mod baseline;
-pub mod collide;
-pub mod curve;
-pub mod refine;
+mod band;
+mod baseline;
+mod curve;
+mod refine;
 pub mod scenario;
-pub mod signal;
+mod signal;
 mod stages;
-pub mod validate;
+mod validate;
 
-use std::time::Instant;
+pub use band::Band;
+pub use baseline::{BaselineResult, run as run_baselines};
+pub use refine::RefineReport;
+pub use scenario::{Scenario, ScenarioError};
+pub use std::time::Instant;
 
 use serde::Serialize;
 use shared::ik::{EnsembleIk, IkError, IkSettings, RelativeTarget};
 use shared::spline::{BSpline, FitOptions, TimeProfile, TimeScaling, fit};
 
-use refine::{Objective, RefineReport};
+use refine::Objective;
 use stages::{PlanState, Stop};
 
 use crate::trajectory::JointTrajectory;
-use scenario::{PathConstraint, ProcessConfig, Scenario, ScenarioError};
+use scenario::{PathConstraint, ProcessConfig};
 use validate::Validation;
 
 /// Spline degree (cubic: the dissertation's "third order", 4 control points per segment).
@@ -80,7 +83,7 @@ pub const MAX_ROUNDS: usize = 16;
 
 /// The time profile a process section names.
 pub fn time_profile(p: &ProcessConfig) -> Result<TimeProfile, String> {
-    let prof = TimeProfile::from_name(&p.profile, p.blend_fraction)?;
+    let prof = p.profile.with_blend(p.blend_fraction);
     TimeScaling::new(prof, 1.0).map_err(|e| e.to_string())?;
     Ok(prof)
 }
@@ -314,7 +317,7 @@ pub struct CollisionFigures {
     /// Optimiser margin (m).
     pub margin_m: f64,
     /// Final check: exact distances of the primitives (parry3d) at the dense samples.
-    pub exact: collide::Clearance,
+    pub exact: crate::collision::Clearance,
     /// Links with geometry off every chain (not checked).
     pub unattached: Vec<String>,
 }
@@ -648,10 +651,10 @@ fn first_sample(
 }
 
 /// Samples (configurations `q`, sample-major) at which checked bodies touch.
-fn contacts_at(model: &collide::CollisionModel, e: &shared::kinematics::Ensemble, q: &[f64], m: usize) -> usize {
+fn contacts_at(model: &crate::collision::CollisionModel, e: &shared::kinematics::Ensemble, q: &[f64], m: usize) -> usize {
     let n = e.dof();
     let mut scratch = e.scratch();
-    let (mut placement, mut out) = (collide::Placement::default(), Vec::new());
+    let (mut placement, mut out) = (crate::collision::Placement::default(), Vec::new());
     (0..m)
         .filter(|&k| {
             e.update(&q[k * n..(k + 1) * n], &mut scratch).is_ok() && {

@@ -80,11 +80,6 @@ impl Samples {
     pub fn len(&self) -> usize {
         self.s.len()
     }
-
-    /// Whether there are none.
-    pub fn is_empty(&self) -> bool {
-        self.s.is_empty()
-    }
 }
 
 /// Stopping rules.

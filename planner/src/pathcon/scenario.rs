@@ -87,7 +87,7 @@ fn z_axis() -> [f64; 3] {
     [0.0, 0.0, 1.0]
 }
 
-/// A curve, by kind (see [`Curve`]).
+/// A curve, by kind.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum ShapeConfig {
@@ -171,9 +171,9 @@ pub struct ProcessConfig {
     /// Sideways slip the non-holonomic base may accumulate over the whole path (m).
     #[serde(default = "slip")]
     pub max_lateral_slip_m: f64,
-    /// Time profile: "linear", "quintic" or "trapezoid".
-    #[serde(default = "trapezoid")]
-    pub profile: String,
+    /// Time profile.
+    #[serde(default)]
+    pub profile: shared::spline::ProfileKind,
     /// For "trapezoid": fraction of the time spent accelerating (each end).
     #[serde(default = "blend")]
     pub blend_fraction: f64,
@@ -185,10 +185,6 @@ fn feed() -> f64 {
 
 fn slip() -> f64 {
     0.005
-}
-
-fn trapezoid() -> String {
-    "trapezoid".into()
 }
 
 fn blend() -> f64 {
@@ -204,7 +200,7 @@ impl Default for ProcessConfig {
             nonholonomic_base: None,
             max_joint_acceleration: None,
             max_lateral_slip_m: slip(),
-            profile: trapezoid(),
+            profile: shared::spline::ProfileKind::Trapezoid,
             blend_fraction: blend(),
         }
     }

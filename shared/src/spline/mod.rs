@@ -29,8 +29,8 @@ pub use multi::MultiSegment;
 pub use poly::PiecewisePoly;
 pub use table::{ControlTable, SpanCursor};
 pub use timing::{
-    MinDuration, Quantity, TimeProfile, TimeScaling, accel_bounds, apply_chain_rule, min_duration, min_duration_detail,
-    speed_bounds, speed_bounds_with,
+    MinDuration, ProfileKind, Quantity, TimeProfile, TimeScaling, accel_bounds, apply_chain_rule, min_duration,
+    min_duration_detail, speed_bounds, speed_bounds_with,
 };
 
 /// What is wrong with a spline, a fit or a time scaling.

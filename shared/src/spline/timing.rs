@@ -41,6 +41,32 @@ pub enum TimeProfile {
     },
 }
 
+/// A time profile by name, as configuration files write it (`"linear"`, `"quintic"`,
+/// `"trapezoid"`); the trapezoid's blend fraction is a field of its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum ProfileKind {
+    /// Constant ṡ.
+    Linear,
+    /// Quintic smoothstep.
+    Quintic,
+    /// Constant acceleration at both ends, constant speed between.
+    #[default]
+    Trapezoid,
+}
+
+impl ProfileKind {
+    /// The profile, with `blend_fraction` for the trapezoid.
+    pub fn with_blend(self, blend_fraction: f64) -> TimeProfile {
+        match self {
+            ProfileKind::Linear => TimeProfile::Linear,
+            ProfileKind::Quintic => TimeProfile::Quintic,
+            ProfileKind::Trapezoid => TimeProfile::Trapezoid { blend_fraction },
+        }
+    }
+}
+
 impl TimeProfile {
     /// The profile a configuration names ("linear", "quintic", "trapezoid"; the blend fraction
     /// applies to the trapezoid). The error reads "'name' is not one of …".
