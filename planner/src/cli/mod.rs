@@ -409,6 +409,7 @@ fn learn_on_cell(l: &LearnArgs, launcher: &ExecutorLauncher, settings: crate::le
     let store_path = opts.store_path();
     let mut progress = |p: Progress<'_>| match p {
         Progress::Resumed(n, path) => eprintln!("learn: resuming from {n} trials in {}", path.display()),
+        Progress::Repaired(what, path) => eprintln!("learn: warning: {}: {what}", path.display()),
         Progress::Trial(r, e, budget, best) => eprintln!("{}", trial_progress_line(&problem, r, e, budget, best)),
         Progress::Confirming(trial, n, false) => eprintln!("learn: confirming trial {trial}'s parameters on {n} fresh patches"),
         Progress::Confirming(trial, _, true) => {

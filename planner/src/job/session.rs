@@ -194,6 +194,8 @@ pub struct SessionFiles {
 pub enum Progress<'a> {
     /// Resuming from this many trials in the file.
     Resumed(usize, &'a Path),
+    /// Opening the file repaired it (what, with the byte offset).
+    Repaired(&'a str, &'a Path),
     /// A trial ended: its record, the learner's experiment, the budget and the best so far.
     Trial(&'a TrialRecord, &'a Experiment, usize, Option<&'a Experiment>),
     /// The confirmation starts (trial, patches; `true`: read from an earlier run instead).
@@ -347,6 +349,9 @@ pub fn run_session(
     let spec = problem.spec(opts.budget, opts.seed);
     let opened = Store::open(&store_path, &spec, opts.fresh).map_err(SessionError::Learn)?;
     let mut store = opened.store;
+    for r in &opened.repairs {
+        progress(Progress::Repaired(r, &store_path));
+    }
     let resumed = opened.experiments.len();
     if resumed > 0 {
         progress(Progress::Resumed(resumed, &store_path));

@@ -161,8 +161,8 @@ pub fn run<R: BufRead, W: Write>(
 ) -> Result<(Learner, StopReason), LearnError> {
     let opened = Store::open(store_path, &spec, fresh)?;
     let mut store = opened.store;
-    if opened.dropped_partial_line {
-        let _ = writeln!(log, "learn: {}: dropped an incomplete last line (a crash during a write)", store_path.display());
+    for r in &opened.repairs {
+        let _ = writeln!(log, "learn: warning: {}: {r}", store_path.display());
     }
     if !opened.experiments.is_empty() {
         let _ = writeln!(log, "learn: resuming from {} experiments in {}", opened.experiments.len(), store_path.display());

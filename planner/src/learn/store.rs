@@ -10,9 +10,12 @@
 //! ```
 //!
 //! On opening an existing file the spec must match (bounds, constraint count, seed; the
-//! budget may differ — resuming with a larger budget continues the run). A last line cut
-//! short by a crash is dropped (and the file truncated to the last complete line); any
-//! other unreadable line is an error that names the line.
+//! budget may differ — resuming with a larger budget continues the run). Each record is one
+//! write, its newline included. A last record cut short by a crash is dropped (the file
+//! truncated to the last complete line), a whole last record without its newline gets it —
+//! both reported with the byte offset; any other unreadable line is an error that names the
+//! line and its byte offset. `--fresh` moves the file aside to `FILE.old` (then `.old.1`,
+//! `.old.2`, …), never over an earlier backup.
 //!
 //! Owns: the file format. Does not know the algorithm.
 
@@ -63,6 +66,8 @@ pub struct Opened {
     pub experiments: Vec<Experiment>,
     /// A partial last line was dropped.
     pub dropped_partial_line: bool,
+    /// What opening repaired, in words with the byte offset (for a warning).
+    pub repairs: Vec<String>,
 }
 
 fn err(path: &Path, m: impl std::fmt::Display) -> LearnError {
@@ -77,8 +82,13 @@ impl Store {
             std::fs::create_dir_all(dir).map_err(|e| err(dir, e))?;
         }
         if fresh && path.exists() {
-            let mut old = path.as_os_str().to_owned();
-            old.push(".old");
+            // Never over an earlier backup: FILE.old, then FILE.old.1, FILE.old.2, ...
+            let backup = |k: usize| {
+                let mut old = path.as_os_str().to_owned();
+                old.push(if k == 0 { ".old".to_string() } else { format!(".old.{k}") });
+                std::path::PathBuf::from(old)
+            };
+            let old = (0..).map(backup).find(|p| !p.exists()).expect("some backup name is free");
             std::fs::rename(path, &old).map_err(|e| err(path, e))?;
         }
         if !path.exists() || std::fs::metadata(path).map(|m| m.len() == 0).unwrap_or(false) {
@@ -89,6 +99,7 @@ impl Store {
                 store: Store { path: path.to_path_buf(), file, count: 0 },
                 experiments: Vec::new(),
                 dropped_partial_line: false,
+                repairs: Vec::new(),
             });
         }
         let mut file = OpenOptions::new().read(true).write(true).open(path).map_err(|e| err(path, e))?;
@@ -96,6 +107,9 @@ impl Store {
         let mut experiments = Vec::new();
         let mut good_len = 0u64;
         let mut dropped = false;
+        let mut missing_newline = false;
+        let mut last_start = 0u64;
+        let mut repairs = Vec::new();
         let mut line = String::new();
         let mut number = 0;
         loop {
@@ -108,12 +122,22 @@ impl Store {
             let complete = line.ends_with('\n');
             let parsed: Result<Line, _> = serde_json::from_str(line.trim_end());
             let parsed = match parsed {
-                Ok(p) => p,
+                Ok(p) => {
+                    // A whole record whose newline was not written (a kill between the two):
+                    // kept, and its newline added below, so the next append starts a line.
+                    missing_newline = !complete;
+                    last_start = good_len;
+                    p
+                }
                 Err(_) if !complete => {
+                    repairs.push(format!(
+                        "dropped an incomplete last record at byte {good_len} ({} bytes; a crash during a write)",
+                        read
+                    ));
                     dropped = true;
                     break;
                 }
-                Err(e) => return Err(err(path, format!("line {number} is not a valid record: {e}"))),
+                Err(e) => return Err(err(path, format!("line {number} (byte {good_len}) is not a valid record: {e}"))),
             };
             match (number, parsed) {
                 (1, Line::Spec { version, spec: s }) => {
@@ -155,8 +179,12 @@ impl Store {
             file.set_len(good_len).map_err(|e| err(path, e))?;
         }
         file.seek(SeekFrom::End(0)).map_err(|e| err(path, e))?;
+        if missing_newline && !dropped {
+            repairs.push(format!("completed the line of the last record, at byte {last_start} (its newline was not written)"));
+            file.write_all(b"\n").and_then(|_| file.sync_data()).map_err(|e| err(path, e))?;
+        }
         let count = experiments.len();
-        Ok(Opened { store: Store { path: path.to_path_buf(), file, count }, experiments, dropped_partial_line: dropped })
+        Ok(Opened { store: Store { path: path.to_path_buf(), file, count }, experiments, dropped_partial_line: dropped, repairs })
     }
 
     /// Appends one experiment and syncs it to disk.
@@ -176,8 +204,11 @@ impl Store {
             resolution: e.resolution,
             unix_time_s,
         });
-        let text = serde_json::to_string(&line).map_err(|x| err(&self.path, x))?;
-        writeln!(self.file, "{text}").and_then(|_| self.file.sync_data()).map_err(|x| err(&self.path, x))?;
+        let mut text = serde_json::to_string(&line).map_err(|x| err(&self.path, x))?;
+        // One write per record, newline included: a kill cannot split a record from its
+        // newline (a torn write is repaired on open).
+        text.push('\n');
+        self.file.write_all(text.as_bytes()).and_then(|_| self.file.sync_data()).map_err(|x| err(&self.path, x))?;
         self.count += 1;
         Ok(())
     }
@@ -266,10 +297,47 @@ mod tests {
         // Another problem is refused, naming the field.
         let e = Store::open(&path, &Spec { seed: 5, ..spec() }, false).unwrap_err();
         assert!(e.to_string().contains("`seed` is 4 in the file and 5 now"), "{e}");
-        // --fresh keeps the old file aside.
+        // --fresh keeps the old file aside, and twice keeps both (regression: planner
+        // issue 12, item 9, the second --fresh overwrote the first backup).
         let o = Store::open(&path, &spec(), true).unwrap();
         assert!(o.experiments.is_empty());
         assert!(dir.join("e.jsonl.old").exists());
+        let first = std::fs::read(dir.join("e.jsonl.old")).unwrap();
+        let o = Store::open(&path, &spec(), true).unwrap();
+        drop(o);
+        assert_eq!(std::fs::read(dir.join("e.jsonl.old")).unwrap(), first, "the first backup is untouched");
+        assert!(dir.join("e.jsonl.old.1").exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_record_whose_newline_was_not_written_is_kept_and_its_line_completed() {
+        // Regression (planner issue 12, item 9): a kill between the record and its newline
+        // left the next run appending onto the same line, and the run after refused the file.
+        let dir = std::env::temp_dir().join(format!("learn_store_nl_{}", std::process::id()));
+        let path = dir.join("e.jsonl");
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut o = Store::open(&path, &spec(), false).unwrap();
+        o.store.append(&exp(0)).unwrap();
+        drop(o);
+        // The record of experiment 1 without its newline, as a torn two-write append left it.
+        let whole = std::fs::read_to_string(&path).unwrap();
+        let mut o = Store::open(&path, &spec(), false).unwrap();
+        o.store.append(&exp(1)).unwrap();
+        drop(o);
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(&path, text.trim_end_matches('\n')).unwrap();
+        let mut o = Store::open(&path, &spec(), false).unwrap();
+        assert_eq!(o.experiments, vec![exp(0), exp(1)]);
+        assert!(!o.dropped_partial_line);
+        assert_eq!(o.repairs.len(), 1, "{:?}", o.repairs);
+        assert!(o.repairs[0].contains(&format!("byte {}", whole.len())), "{:?}", o.repairs);
+        o.store.append(&exp(2)).unwrap();
+        drop(o);
+        // The run after reads all three.
+        let o = Store::open(&path, &spec(), false).unwrap();
+        assert_eq!(o.experiments, vec![exp(0), exp(1), exp(2)]);
+        assert!(o.repairs.is_empty());
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -283,7 +351,7 @@ mod tests {
         drop(o);
         std::fs::OpenOptions::new().append(true).open(&path).unwrap().write_all(b"garbage\n").unwrap();
         let e = Store::open(&path, &spec(), false).unwrap_err();
-        assert!(e.to_string().contains("line 3 is not a valid record"), "{e}");
+        assert!(e.to_string().contains("line 3 (byte ") && e.to_string().contains("is not a valid record"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -264,19 +264,23 @@ impl RobotModel {
                 Vector3::zeros() // rejected by `chain` if the joint is movable and on the chain
             };
             let lim = &j.limit;
+            // Acceleration and effort are optional in URDF (absent reads as 0): none, ∞. The
+            // speed limit is required on a movable joint and kept as written, so that a zero,
+            // negative or missing one is refused by `check_limits` (naming the joint), never
+            // read as "unlimited".
             let opt = |v: f64| if v > 0.0 { v } else { f64::INFINITY };
             let limits = match kind {
                 JointKind::Continuous => JointLimits {
                     lower: f64::NEG_INFINITY,
                     upper: f64::INFINITY,
-                    velocity: opt(lim.velocity),
+                    velocity: lim.velocity,
                     acceleration: opt(lim.acceleration),
                     effort: opt(lim.effort),
                 },
                 _ => JointLimits {
                     lower: lim.lower,
                     upper: lim.upper,
-                    velocity: opt(lim.velocity),
+                    velocity: if kind == JointKind::Fixed { f64::INFINITY } else { lim.velocity },
                     acceleration: opt(lim.acceleration),
                     effort: opt(lim.effort),
                 },
@@ -460,10 +464,14 @@ impl RobotModel {
                 });
             }
         }
-        if l.velocity.is_nan() || l.velocity <= 0.0 {
+        if !(l.velocity.is_finite() && l.velocity > 0.0) {
             return Err(ModelError::BadLimits {
                 joint: joint.name.clone(),
-                reason: format!("velocity limit {} must be positive", l.velocity),
+                reason: format!(
+                    "velocity limit {} must be positive and finite (<limit velocity=\"..\">, required for a {} joint; a missing one reads as 0)",
+                    l.velocity,
+                    joint.kind.as_str()
+                ),
             });
         }
         Ok(())
@@ -510,6 +518,35 @@ fn convert_visual(v: &urdf_rs::Visual, materials: &[urdf_rs::Material]) -> Visua
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A one-joint robot whose joint writes `limit` inside its `<limit .../>`.
+    fn one_joint(kind: &str, limit: &str) -> String {
+        format!(
+            r#"<robot name="r"><link name="a"/><link name="b"/>
+  <joint name="j" type="{kind}"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit {limit}/></joint></robot>"#
+        )
+    }
+
+    #[test]
+    fn a_zero_negative_missing_or_infinite_speed_limit_is_an_error_naming_the_joint() {
+        // Regression (planner issue 12, item 5): `velocity="0"` used to read as unlimited.
+        for (kind, limit) in [
+            ("revolute", r#"lower="-1" upper="1" effort="1" velocity="0""#),
+            ("revolute", r#"lower="-1" upper="1" effort="1" velocity="-2""#),
+            ("continuous", r#"effort="1" velocity="inf""#),
+        ] {
+            let m = RobotModel::from_urdf_str(&one_joint(kind, limit)).unwrap();
+            let e = m.chain("a", "b").unwrap_err().to_string();
+            assert!(e.contains("'j'") || e.contains("j:") || e.contains("joint j"), "{e}");
+            assert!(e.contains("velocity limit") && e.contains("must be positive"), "{limit}: {e}");
+        }
+        // A missing one is the parser's error, naming the attribute.
+        let e = RobotModel::from_urdf_str(&one_joint("prismatic", r#"lower="-1" upper="1" effort="1""#)).unwrap_err();
+        assert!(e.to_string().contains("velocity"), "{e}");
+        // A positive one is kept as written.
+        let m = RobotModel::from_urdf_str(&one_joint("revolute", r#"lower="-1" upper="1" effort="1" velocity="1.5""#)).unwrap();
+        assert_eq!(m.chain("a", "b").unwrap().limits().next().unwrap().velocity, 1.5);
+    }
 
     #[test]
     fn visuals_and_mesh_scales_are_kept() {
