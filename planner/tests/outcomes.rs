@@ -90,3 +90,11 @@ fn seed_only_grows_the_fit_until_the_dense_check_holds_without_refinement() {
     let dist = |q: &[f64]| q.iter().zip(&sc.start).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(dist(&p.trajectory.start_q()) <= dist(&m.trajectory.start_q()) + 1e-9);
 }
+
+#[test]
+fn an_absurd_arc_is_bad_input_naming_the_field() {
+    // Regression (planner issue 12, item 11): 1e300 rad made the planner panic.
+    let arc = "[[paths]]\norientation = \"axis\"\nshape = { kind = \"arc\", center = [0.0, 0.0, 0.0], axis = [0.0, 0.0, 1.0], angle_rad = 1e300, start_xyz = [0.05, 0.0, 0.0], start_rpy = [3.14159, 0.0, 0.0] }\n";
+    let e = scenario(arc).unwrap_err();
+    assert!(e.contains("paths[0].shape.angle_rad") && e.contains("1e300"), "{e}");
+}

@@ -581,6 +581,14 @@ fn build_curve(field: &str, s: &ShapeConfig) -> Result<Curve, ScenarioError> {
             if !(angle_rad.is_finite() && angle_rad.abs() > 1e-6) {
                 return Err(err(f("angle_rad"), format!("{angle_rad} must be a non-zero angle")));
             }
+            // A path, not a spin: beyond a hundred turns nothing samples it (and 1e300 rad
+            // made the sample count overflow).
+            if angle_rad.abs() > 200.0 * core::f64::consts::PI {
+                return Err(err(
+                    f("angle_rad"),
+                    format!("{angle_rad:e} is more than 100 turns (±{:.1} rad)", 200.0 * core::f64::consts::PI),
+                ));
+            }
             Ok(Curve::Arc {
                 center: Vector3::from(*center),
                 axis,

@@ -184,6 +184,9 @@ impl<'a> PlanState<'a> {
                 detail: format!("{n} joints do not fit the trajectory message ({} at most)", shared::msg::MAX_DOF),
             }));
         }
+        if m < DEGREE + 1 {
+            return Err(internal(format!("{m} samples are too few for a cubic spline")));
+        }
         self.n_ctrl = (self.n_seg * (self.n_cp - DEGREE) + DEGREE).clamp(DEGREE + 1, self.cap.min(m));
         self.times.estimate_ms = ms(t);
         (self.progress)(&format!(
