@@ -1,5 +1,6 @@
 //! The operating-system side of real time: the monotonic clock, absolute-deadline sleep
-//! (optionally sleep-then-spin), SCHED_FIFO, CPU pinning, memory locking and timer slack.
+//! (optionally sleep-then-spin), SCHED_FIFO, CPU pinning, memory locking and timer slack;
+//! for the ingest thread, a fine-grained wait on a file descriptor and cache prefetch.
 //!
 //! Every request is best effort: [`prepare_thread`] reports what was granted and what was
 //! refused (and why, in the OS's words), and the loop runs either way. This module is the
@@ -143,6 +144,46 @@ pub fn keep_off_cpu(cpu: usize) -> Result<(), String> {
     Ok(())
 }
 
+/// Asks the CPU to start bringing `data` into this core's caches (x86-64 `prefetcht0`, one
+/// per 64-byte line; nothing on other architectures) and returns at once. For data another
+/// core wrote (a message in shared memory): issued for the next block while working on this
+/// one, the transfer overlaps the work instead of stalling it.
+#[inline]
+pub fn prefetch<T>(data: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let bytes = core::mem::size_of_val(data);
+        let base = data.as_ptr().cast::<i8>();
+        let mut off = 0;
+        while off < bytes {
+            // SAFETY: `base + off` lies within `data` (off < its size), so the pointer
+            // arithmetic stays inside one allocation; a prefetch reads nothing
+            // architecturally and cannot fault; SSE is part of every x86-64 CPU.
+            unsafe { core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(base.add(off)) };
+            off += 64;
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = data;
+}
+
+/// Waits until `fd` is readable or `timeout_ns` has passed (`ppoll`: high-resolution timer,
+/// plus the thread's timer slack); true if readable. An interrupted wait (a signal) returns
+/// false. For an iceoryx2 `Listener`, whose own timed wait uses a socket timeout that Linux
+/// counts in jiffies (4 ms at HZ = 250: a 200 µs timeout waited 4–8 ms).
+pub fn wait_readable(fd: &iceoryx2::prelude::FileDescriptor, timeout_ns: u64) -> bool {
+    // SAFETY: the descriptor stays open while `fd` is borrowed; it is only passed to ppoll.
+    let raw = unsafe { fd.native_handle() };
+    let mut p = libc::pollfd { fd: raw, events: libc::POLLIN, revents: 0 };
+    let ts = libc::timespec {
+        tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: `p` is one valid pollfd, `ts` a valid timespec, no signal mask (null).
+    let r = unsafe { libc::ppoll(&mut p, 1, &ts, core::ptr::null()) };
+    r > 0 && (p.revents & libc::POLLIN) != 0
+}
+
 /// Prefaults `bytes` of stack so the loop never takes a page fault growing it.
 pub fn prefault_stack(bytes: usize) {
     fn touch(depth: usize) -> u8 {
@@ -168,6 +209,44 @@ mod tests {
         let d = now_ns() + 500_000;
         sleep_until(d, 200_000);
         assert!(now_ns() >= d, "spin reaches the deadline");
+    }
+
+    #[test]
+    fn waits_for_a_readable_descriptor_with_a_fine_timeout() {
+        use iceoryx2::prelude::*;
+        let cfg = {
+            let mut c = shared::ipc::load_config(&shared::embedded::FileRef::default_ipc()).unwrap();
+            c.global.prefix = FileName::new(format!("fcrt{}_", std::process::id()).as_bytes()).unwrap();
+            c
+        };
+        let node = shared::ipc::node(&cfg, "rt-test").unwrap();
+        let ev = shared::ipc::open_event(&node, "rttest", shared::ipc::event::INGEST_WAKE).unwrap();
+        let listener = ev.listener_builder().create().unwrap();
+        let notifier = ev.notifier_builder().create().unwrap();
+        // Nothing pending: times out after about the timeout (not a 4 ms jiffy).
+        let mut waits = Vec::new();
+        for _ in 0..20 {
+            let t = now_ns();
+            assert!(!wait_readable(listener.file_descriptor(), 300_000));
+            waits.push(now_ns() - t);
+        }
+        waits.sort_unstable();
+        assert!(waits[0] >= 300_000, "woke before the timeout: {waits:?}");
+        assert!(waits[10] < 3_000_000, "median wait {} ns for a 300 µs timeout", waits[10]);
+        // A notification: readable at once, and no longer once consumed.
+        notifier.notify().unwrap();
+        assert!(wait_readable(listener.file_descriptor(), 1_000_000_000));
+        assert!(listener.try_wait(|_| {}).unwrap() > 0);
+        assert!(!wait_readable(listener.file_descriptor(), 1_000));
+    }
+
+    #[test]
+    fn prefetch_changes_nothing() {
+        let v: Vec<f64> = (0..1000).map(|k| k as f64).collect();
+        prefetch(&v);
+        prefetch(&v[999..]);
+        prefetch::<f64>(&[]);
+        assert!(v.iter().enumerate().all(|(k, &x)| x == k as f64));
     }
 
     #[test]

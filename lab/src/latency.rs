@@ -66,6 +66,8 @@ trait Blob: Copy + Default + core::fmt::Debug + ZeroCopySend + 'static {
     fn fill(&mut self, seq: u64);
     fn read(&self) -> u64;
     fn seq(&self) -> u64;
+    fn stamp(&self) -> u64;
+    fn set_stamp(&mut self, t: u64);
 }
 
 /// Both raw payloads are a sequence number and a word array: one implementation.
@@ -83,6 +85,12 @@ macro_rules! impl_blob {
             }
             fn seq(&self) -> u64 {
                 self.seq
+            }
+            fn stamp(&self) -> u64 {
+                self.stamp_ns
+            }
+            fn set_stamp(&mut self, t: u64) {
+                self.stamp_ns = t;
             }
         }
     )*};
@@ -159,27 +167,11 @@ fn open<T: Blob>(
         .map_err(|e| format!("{e:?}"))
 }
 
-fn send_blob<T: Blob>(p: &Pub<T>, seq: u64, stamp: bool) -> Result<(), String> {
+fn send_blob<T: Blob>(p: &Pub<T>, seq: u64) -> Result<(), String> {
     let mut s = p.loan().map_err(|e| format!("loan: {e:?}"))?;
-    let t0 = rt::now_ns();
-    let b = s.payload_mut();
-    b.fill(seq);
-    if stamp {
-        // Stamp the start of the fill: the one-way time includes writing the payload.
-        set_stamp(b, t0);
-    }
+    s.payload_mut().fill(seq);
     s.send().map_err(|e| format!("send: {e:?}"))?;
     Ok(())
-}
-
-fn set_stamp<T: Blob>(b: &mut T, t: u64) {
-    // Both blob types start with `stamp_ns: u64` (repr(C)).
-    let any: &mut dyn core::any::Any = b;
-    if let Some(x) = any.downcast_mut::<RawBig>() {
-        x.stamp_ns = t;
-    } else if let Some(x) = any.downcast_mut::<RawSmall>() {
-        x.stamp_ns = t;
-    }
 }
 
 /// Raw ping-pong: this side pings `n` times; the peer (`latency-peer pong-small|pong-big`)
@@ -204,7 +196,7 @@ fn pingpong<T: Blob>(cfg: &Config, ns: &str, n: usize) -> Result<Histogram<u64>,
     let mut sink = 0u64;
     for i in 0..(warm + n) as u64 {
         let t0 = rt::now_ns();
-        send_blob(&p, i, false)?;
+        send_blob(&p, i)?;
         loop {
             if let Ok(Some(r)) = s.receive() {
                 sink = sink.wrapping_add(r.payload().read());
@@ -219,7 +211,7 @@ fn pingpong<T: Blob>(cfg: &Config, ns: &str, n: usize) -> Result<Histogram<u64>,
             let _ = h.record((rtt / 2).max(1));
         }
     }
-    send_blob(&p, u64::MAX, false)?;
+    send_blob(&p, u64::MAX)?;
     std::hint::black_box(sink);
     Ok(h)
 }
@@ -241,7 +233,7 @@ fn pong<T: Blob>(cfg: &Config, ns: &str) -> Result<(), String> {
             if seq == u64::MAX {
                 break;
             }
-            send_blob(&p, seq, false)?;
+            send_blob(&p, seq)?;
         }
         if t.elapsed() > Duration::from_secs(120) {
             return Err("pong timed out".into());
@@ -277,36 +269,145 @@ pub fn bench_limits(joints: usize) -> Vec<JointLimits> {
     (0..joints).map(|j| l[j % l.len()]).collect()
 }
 
-/// One-way stamped latency of real messages; this side sends, the peer receives and reports.
-fn send_stamped(cfg: &Config, ns: &str, what: &str, n: usize, joints: usize, n_ctrl: usize) -> Result<(), String> {
-    pin(0);
-    let node = ipc::node(cfg, "bench-sender").map_err(|e| e.to_string())?;
-    let name = ipc::service_name(ns, what).map_err(|e| e.to_string())?;
-    let limits = bench_limits(joints.max(1));
-    let wait = |count: &dyn Fn() -> usize| -> Result<(), String> {
-        let t = Instant::now();
-        while count() == 0 {
-            if t.elapsed() > Duration::from_secs(10) {
-                return Err("the receiver did not connect".into());
-            }
-            std::thread::sleep(Duration::from_millis(1));
+/// A receiver's poll loop that had no CPU for longer than this was off the CPU (preempted, or
+/// the host took the vCPU): a message that waited through such a gap was delayed by it.
+const GAP_NS: u64 = 20_000;
+
+/// What the stamped one-way measurements send: ours (real messages, the executor's checks
+/// on receipt) or raw iceoryx2 payloads of the same size, written and read in full.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    /// Heartbeat: fill, send, receive, validate.
+    Heartbeat,
+    /// Trajectory, checked in one pass (`ingest::Checker::prepare`, what ingest runs).
+    Fused,
+    /// Trajectory, checked as separate passes (`ingest::Checker::prepare_separate`).
+    Separate,
+    /// Raw 64 B.
+    RawSmall,
+    /// Raw, the size of a trajectory message.
+    RawBig,
+}
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::Heartbeat => "heartbeat",
+            Kind::Fused => "fused",
+            Kind::Separate => "separate",
+            Kind::RawSmall => "raw-small",
+            Kind::RawBig => "raw-big",
         }
-        std::thread::sleep(Duration::from_millis(50));
-        Ok(())
+    }
+
+    fn parse(s: &str) -> Result<Kind, String> {
+        [Kind::Heartbeat, Kind::Fused, Kind::Separate, Kind::RawSmall, Kind::RawBig]
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown stamped kind '{s}'"))
+    }
+
+    /// The service the kind travels on.
+    fn service(self) -> &'static str {
+        match self {
+            Kind::Heartbeat => "heartbeat",
+            Kind::Fused | Kind::Separate => "trajectory",
+            Kind::RawSmall => "raw-small",
+            Kind::RawBig => "raw-big",
+        }
+    }
+}
+
+/// The calling thread's time waiting for a CPU so far (ns; `/proc/thread-self/schedstat`,
+/// second field), or 0 where the kernel does not report it.
+fn run_delay_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|t| t.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
+        .unwrap_or(0)
+}
+
+/// Per sample, what the receiving side saw (ns), and how much of the run the receiving
+/// thread spent waiting for a CPU.
+#[derive(Debug, Default, Clone, Serialize, serde::Deserialize)]
+struct Received {
+    /// Sequence number of the message.
+    seq: Vec<u64>,
+    /// Sender's stamp (start of the fill) to the end of the receiver's work.
+    one_way: Vec<u64>,
+    /// Receipt to the end of the receiver's work (checks, or reading the payload).
+    work: Vec<u64>,
+    /// Per sample: validate / install / limits (separate), or the whole one-pass check.
+    stages: Vec<[u64; 3]>,
+    /// The receiver's poll loop had a gap > `GAP_NS` after the message was stamped.
+    gap: Vec<bool>,
+    /// The receiving thread's run delay over the measurement (ns).
+    run_delay_ns: u64,
+    /// The measurement's wall time (ns).
+    wall_ns: u64,
+}
+
+fn open_traj(
+    node: &Node<ipc::Svc>,
+    ns: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Svc, Trajectory, ()>, String> {
+    ipc::open::<Trajectory>(node, ns, ipc::service::TRAJECTORY).map_err(|e| e.to_string())
+}
+
+fn open_beat(
+    node: &Node<ipc::Svc>,
+    ns: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Svc, Heartbeat, ()>, String> {
+    ipc::open::<Heartbeat>(node, ns, ipc::service::HEARTBEAT).map_err(|e| e.to_string())
+}
+
+/// Waits (≤ 10 s) until `count()` is positive, then 50 ms more for the peer to settle.
+fn wait_for(count: &dyn Fn() -> usize, who: &str) -> Result<(), String> {
+    let t = Instant::now();
+    while count() == 0 {
+        if t.elapsed() > Duration::from_secs(10) {
+            return Err(format!("the {who} did not connect"));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    Ok(())
+}
+
+/// Sends `n` stamped messages of `kind` (then one that ends the receiver), one every
+/// `pace_us`, from CPU `cpu`; optionally notifies the ingest wake-up after each. Returns per
+/// message the sender's own time from its stamp to the return of `send` (ns): a long one
+/// means the sender lost the CPU between stamping and sending.
+#[allow(clippy::too_many_arguments)]
+fn send_paced(
+    cfg: &Config,
+    ns: &str,
+    kind: Kind,
+    n: usize,
+    joints: usize,
+    n_ctrl: usize,
+    pace_us: u64,
+    cpu: usize,
+    notify: bool,
+) -> Result<Vec<u64>, String> {
+    pin(cpu);
+    let node = ipc::node(cfg, "bench-sender").map_err(|e| e.to_string())?;
+    let wake = if notify { Some(ipc::ingest_notifier(&node, ns).map_err(|e| e.to_string())?) } else { None };
+    let mut own = Vec::with_capacity(n + 1);
+    let pace = Duration::from_micros(pace_us);
+    let mut done = |t0: u64| {
+        if let Some(w) = &wake {
+            let _ = w.notify();
+        }
+        own.push(rt::now_ns() - t0);
+        std::thread::sleep(pace);
     };
-    match what {
-        "trajectory" => {
-            let f = node
-                .service_builder(&name)
-                .publish_subscribe::<Trajectory>()
-                .subscriber_max_buffer_size(4)
-                .max_publishers(2)
-                .max_subscribers(2)
-                .open_or_create()
-                .map_err(|e| format!("{e:?}"))?;
+    match kind {
+        Kind::Fused | Kind::Separate => {
+            let f = open_traj(&node, ns)?;
             let p = f.publisher_builder().create().map_err(|e| format!("{e:?}"))?;
-            wait(&|| f.dynamic_config().number_of_subscribers())?;
-            let (sp, names, timing) = sample_trajectory(joints, n_ctrl, &limits);
+            wait_for(&|| f.dynamic_config().number_of_subscribers(), "receiver")?;
+            let (sp, names, timing) = sample_trajectory(joints, n_ctrl, &bench_limits(joints));
             let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
             for i in 0..=n as u64 {
                 let mut s = p.loan().map_err(|e| format!("{e:?}"))?;
@@ -316,135 +417,587 @@ fn send_stamped(cfg: &Config, ns: &str, what: &str, n: usize, joints: usize, n_c
                 m.header = Header::new(i, t0);
                 m.header.trajectory_id = if i == n as u64 { u64::MAX } else { i + 1 };
                 s.send().map_err(|e| format!("{e:?}"))?;
-                std::thread::sleep(Duration::from_micros(700));
+                done(t0);
             }
         }
-        "heartbeat" => {
-            let f = node
-                .service_builder(&name)
-                .publish_subscribe::<Heartbeat>()
-                .subscriber_max_buffer_size(4)
-                .max_publishers(2)
-                .max_subscribers(2)
-                .open_or_create()
-                .map_err(|e| format!("{e:?}"))?;
+        Kind::Heartbeat => {
+            let f = open_beat(&node, ns)?;
             let p = f.publisher_builder().create().map_err(|e| format!("{e:?}"))?;
-            wait(&|| f.dynamic_config().number_of_subscribers())?;
+            wait_for(&|| f.dynamic_config().number_of_subscribers(), "receiver")?;
             for i in 0..=n as u64 {
                 let mut s = p.loan().map_err(|e| format!("{e:?}"))?;
                 let t0 = rt::now_ns();
                 *s.payload_mut() =
                     Heartbeat { header: Header::new(i, t0), pid: if i == n as u64 { u32::MAX } else { 1 }, reserved: 0 };
                 s.send().map_err(|e| format!("{e:?}"))?;
-                std::thread::sleep(Duration::from_micros(300));
+                done(t0);
             }
         }
-        other => return Err(format!("unknown stamped kind {other}")),
+        Kind::RawSmall | Kind::RawBig => {
+            fn go<T: Blob>(
+                node: &Node<ipc::Svc>,
+                ns: &str,
+                what: &str,
+                n: usize,
+                done: &mut dyn FnMut(u64),
+            ) -> Result<(), String> {
+                let f = open::<T>(node, ns, what, 4)?;
+                let p = f.publisher_builder().create().map_err(|e| format!("{e:?}"))?;
+                wait_for(&|| f.dynamic_config().number_of_subscribers(), "receiver")?;
+                for i in 0..=n as u64 {
+                    let mut s = p.loan().map_err(|e| format!("{e:?}"))?;
+                    let t0 = rt::now_ns();
+                    let b = s.payload_mut();
+                    b.fill(if i == n as u64 { u64::MAX } else { i });
+                    b.set_stamp(t0);
+                    s.send().map_err(|e| format!("{e:?}"))?;
+                    done(t0);
+                }
+                Ok(())
+            }
+            if kind == Kind::RawSmall {
+                go::<RawSmall>(&node, ns, kind.service(), n, &mut done)?;
+            } else {
+                go::<RawBig>(&node, ns, kind.service(), n, &mut done)?;
+            }
+        }
     }
-    Ok(())
+    Ok(own)
 }
 
-/// Per-stage times of the receiving side (ns).
-#[derive(Debug, Default, Clone, Serialize, serde::Deserialize)]
-struct Stages {
-    one_way: Vec<u64>,
-    validate: Vec<u64>,
-    limits: Vec<u64>,
-    install: Vec<u64>,
+/// A message a receiver took: its sequence number, stamp, stage times, and whether it ends
+/// the run.
+struct Taken {
+    seq: u64,
+    stamp: u64,
+    stages: [u64; 3],
+    last: bool,
 }
 
-fn receive_stamped(cfg: &Config, ns: &str, what: &str, joints: usize) -> Result<Stages, String> {
-    pin(1);
+/// One receive attempt of a receiver.
+type Poll = Box<dyn FnMut() -> Result<Option<Taken>, String>>;
+
+/// The busy-polling receiver of [`send_paced`] on CPU `cpu`: per message the one-way time,
+/// the receiver's work, and whether the poll loop had a gap after the stamp.
+fn receive_paced(cfg: &Config, ns: &str, kind: Kind, joints: usize, cpu: usize) -> Result<Received, String> {
+    pin(cpu);
     let node = ipc::node(cfg, "bench-receiver").map_err(|e| e.to_string())?;
-    let name = ipc::service_name(ns, what).map_err(|e| e.to_string())?;
-    let mut st = Stages::default();
-    let t = Instant::now();
-    match what {
-        "trajectory" => {
-            let f = node
-                .service_builder(&name)
-                .publish_subscribe::<Trajectory>()
-                .subscriber_max_buffer_size(4)
-                .max_publishers(2)
-                .max_subscribers(2)
-                .open_or_create()
-                .map_err(|e| format!("{e:?}"))?;
+    let mut r = Received::default();
+    let started = Instant::now();
+    let limits = bench_limits(joints.max(1));
+    let names: Vec<String> = (0..joints.max(1)).map(|j| format!("j{j}")).collect();
+    let checker = executor::ingest::Checker::new(names.clone(), limits.clone()).map_err(|e| e.to_string())?;
+    let mut buf = Box::new(Prepared::with_capacity(shared::msg::MAX_CTRL));
+    let mut poll: Poll = match kind {
+        Kind::Fused | Kind::Separate => {
+            let f = open_traj(&node, ns)?;
             let s: Sub<Trajectory> = f.subscriber_builder().create().map_err(|e| format!("{e:?}"))?;
-            let limits = bench_limits(joints);
-            let names: Vec<String> = (0..joints).map(|j| format!("j{j}")).collect();
-            let mut buf = Box::new(Prepared::with_capacity(shared::msg::MAX_CTRL));
-            loop {
-                if let Ok(Some(r)) = s.receive() {
-                    let m = r.payload();
-                    // The ingest thread's path: validate, install (power form), limits.
-                    let a = rt::now_ns();
+            Box::new(move || {
+                let Ok(Some(x)) = s.receive() else { return Ok(None) };
+                let m = x.payload();
+                let a = rt::now_ns();
+                let stages = if kind == Kind::Fused {
+                    checker.prepare(m, &mut buf).map_err(|e| format!("{e:?}"))?;
+                    [rt::now_ns() - a, 0, 0]
+                } else {
+                    // `Checker::prepare_separate`'s passes, each timed (the joints arrive in
+                    // the driver's order, so the limits need no reordering).
                     m.validate().map_err(|e| e.to_string())?;
                     let b = rt::now_ns();
                     buf.load(m, &names).map_err(|e| format!("{e:?}"))?;
                     let c = rt::now_ns();
                     buf.check_limits(&limits).map_err(|e| e.to_string())?;
-                    let d = rt::now_ns();
-                    st.one_way.push(d - m.header.stamp_ns);
-                    st.validate.push(b - a);
-                    st.install.push(c - b);
-                    st.limits.push(d - c);
-                    if m.header.trajectory_id == u64::MAX {
-                        break;
-                    }
-                }
-                if t.elapsed() > Duration::from_secs(120) {
-                    return Err("receiver timed out".into());
-                }
-                core::hint::spin_loop();
-            }
+                    [b - a, c - b, rt::now_ns() - c]
+                };
+                Ok(Some(Taken { seq: m.header.seq, stamp: m.header.stamp_ns, stages, last: m.header.trajectory_id == u64::MAX }))
+            })
         }
-        "heartbeat" => {
-            let f = node
-                .service_builder(&name)
-                .publish_subscribe::<Heartbeat>()
-                .subscriber_max_buffer_size(4)
-                .max_publishers(2)
-                .max_subscribers(2)
-                .open_or_create()
-                .map_err(|e| format!("{e:?}"))?;
+        Kind::Heartbeat => {
+            let f = open_beat(&node, ns)?;
             let s: Sub<Heartbeat> = f.subscriber_builder().create().map_err(|e| format!("{e:?}"))?;
-            loop {
-                if let Ok(Some(r)) = s.receive() {
-                    let m = *r.payload();
-                    m.validate().map_err(|v| format!("version {v}"))?;
-                    st.one_way.push(rt::now_ns() - m.header.stamp_ns);
-                    if m.pid == u32::MAX {
-                        break;
-                    }
-                }
-                if t.elapsed() > Duration::from_secs(120) {
-                    return Err("receiver timed out".into());
-                }
-                core::hint::spin_loop();
+            Box::new(move || {
+                let Ok(Some(x)) = s.receive() else { return Ok(None) };
+                let m = *x.payload();
+                m.validate().map_err(|v| format!("version {v}"))?;
+                Ok(Some(Taken { seq: m.header.seq, stamp: m.header.stamp_ns, stages: [0; 3], last: m.pid == u32::MAX }))
+            })
+        }
+        Kind::RawSmall | Kind::RawBig => {
+            fn sub<T: Blob>(node: &Node<ipc::Svc>, ns: &str, what: &str) -> Result<Poll, String> {
+                let f = open::<T>(node, ns, what, 4)?;
+                let s: Sub<T> = f.subscriber_builder().create().map_err(|e| format!("{e:?}"))?;
+                let mut sink = 0u64;
+                Ok(Box::new(move || {
+                    let Ok(Some(x)) = s.receive() else { return Ok(None) };
+                    let b = x.payload();
+                    sink = sink.wrapping_add(b.read());
+                    std::hint::black_box(sink);
+                    Ok(Some(Taken { seq: b.seq(), stamp: b.stamp(), stages: [0; 3], last: b.seq() == u64::MAX }))
+                }))
+            }
+            if kind == Kind::RawSmall {
+                sub::<RawSmall>(&node, ns, kind.service())?
+            } else {
+                sub::<RawBig>(&node, ns, kind.service())?
             }
         }
-        other => return Err(format!("unknown stamped kind {other}")),
+    };
+    let (delay0, wall0) = (run_delay_ns(), rt::now_ns());
+    let mut prev = rt::now_ns();
+    let mut last_gap_end = 0u64;
+    loop {
+        let now = rt::now_ns();
+        if now - prev > GAP_NS {
+            last_gap_end = now;
+        }
+        if let Some(Taken { seq, stamp, stages, last }) = poll()? {
+            let end = rt::now_ns();
+            if last {
+                break;
+            }
+            r.seq.push(seq);
+            r.one_way.push(end.saturating_sub(stamp));
+            r.work.push(end - now);
+            r.stages.push(stages);
+            r.gap.push(last_gap_end > stamp);
+            prev = rt::now_ns();
+            continue;
+        }
+        prev = now;
+        if started.elapsed() > Duration::from_secs(120) {
+            return Err("receiver timed out".into());
+        }
+        core::hint::spin_loop();
     }
-    Ok(st)
+    r.run_delay_ns = run_delay_ns() - delay0;
+    r.wall_ns = rt::now_ns() - wall0;
+    Ok(r)
+}
+
+/// Stamped one-way figures of one kind, over all its chunks.
+#[derive(Debug, Clone, Default)]
+struct Paced {
+    /// One way, every sample.
+    all: Vec<u64>,
+    /// One way, samples where neither side lost the CPU (no receiver poll gap after the
+    /// stamp, receiver work and sender stamp-to-send within 20 µs of their medians).
+    calm: Vec<u64>,
+    /// Per-sample stages (see [`Received::stages`]).
+    stages: Vec<[u64; 3]>,
+    /// Samples in all.
+    n: usize,
+    /// Receiver run delay / wall time, summed over chunks.
+    run_delay_ns: u64,
+    wall_ns: u64,
+}
+
+fn median_u64(v: &[u64]) -> u64 {
+    if v.is_empty() {
+        return 0;
+    }
+    let mut s = v.to_vec();
+    s.sort_unstable();
+    s[s.len() / 2]
+}
+
+impl Paced {
+    /// Adds one chunk: the receiver's records and the sender's stamp-to-send times (by seq);
+    /// the first `skip` samples (page faults, cold caches) are dropped.
+    fn add(&mut self, r: &Received, sent: &[u64], skip: usize) {
+        let (mw, ms) = (median_u64(&r.work), median_u64(sent));
+        for k in skip.min(r.seq.len())..r.seq.len() {
+            let own = sent.get(r.seq[k] as usize).copied().unwrap_or(0);
+            let calm = !r.gap[k] && r.work[k] <= mw + GAP_NS && own <= ms + GAP_NS;
+            self.all.push(r.one_way[k]);
+            if calm {
+                self.calm.push(r.one_way[k]);
+            }
+            self.stages.push(r.stages[k]);
+        }
+        self.n = self.all.len();
+        self.run_delay_ns += r.run_delay_ns;
+        self.wall_ns += r.wall_ns;
+    }
+
+    fn stats(&self) -> (Stats, Stats) {
+        let h = |v: &[u64]| {
+            let mut h = hist();
+            for &x in v {
+                let _ = h.record(x.max(1));
+            }
+            stats(&h)
+        };
+        (h(&self.all), h(&self.calm))
+    }
+}
+
+/// One chunk of stamped one-way messages: a receiver peer on CPU 1, this thread sending on
+/// CPU 0.
+#[allow(clippy::too_many_arguments)]
+fn paced_chunk(
+    cfg: &Config,
+    ns: &str,
+    kind: Kind,
+    joints: usize,
+    n_ctrl: usize,
+    n: usize,
+    pace_us: u64,
+    into: &mut Paced,
+) -> Result<(), String> {
+    let prefix = cfg.global.prefix.to_string();
+    let rx = peer(&["receive", kind.name(), ns, &prefix, &joints.to_string()])?;
+    let sent = send_paced(cfg, ns, kind, n, joints, n_ctrl, pace_us, 0, false);
+    let out = finish(rx)?;
+    let sent = sent?;
+    let r: Received = serde_json::from_str(&out).map_err(|e| format!("receiver output: {e}"))?;
+    into.add(&r, &sent, 20.min(n / 10));
+    Ok(())
+}
+
+/// A row of the link table.
+#[derive(Debug, Clone, Serialize)]
+pub struct LinkRow {
+    /// What was measured.
+    pub case: String,
+    /// Bytes of the message.
+    pub bytes: usize,
+    /// Our pipeline, one way, stamped and paced.
+    pub ours: Stats,
+    /// The same, samples where neither side lost the CPU.
+    pub ours_calm: Stats,
+    /// Raw iceoryx2 of the same size, written and read in full, one way, stamped and paced
+    /// like ours, same run: the baseline.
+    pub raw: Stats,
+    /// The same, samples where neither side lost the CPU.
+    pub raw_calm: Stats,
+    /// Raw iceoryx2 ping-pong of the same size, RTT/2, back to back, same run (the figure of
+    /// `IPC_NOTES.md`; samples only while both sides run, see the module docs).
+    pub pingpong: Stats,
+    /// ours / raw (paced): p50, p99.
+    pub ratio: [f64; 2],
+    /// ours / ping-pong: p50, p99.
+    pub ratio_pingpong: [f64; 2],
+    /// Share of our samples where a side lost the CPU (%), and the receiving thread's run
+    /// delay as a share of the wall time (%).
+    pub disturbed_pct: f64,
+    /// Receiver run delay / wall time (%), ours and raw.
+    pub run_delay_pct: [f64; 2],
+    /// Median receive-side stages (µs): validate / install / limits for the separate checks
+    /// (install and limits together), or the one-pass check.
+    pub stages_us: [f64; 3],
+    /// Samples of ours.
+    pub n: usize,
+}
+
+fn median_stage(v: &[[u64; 3]], k: usize) -> f64 {
+    median_u64(&v.iter().map(|s| s[k]).collect::<Vec<_>>()) as f64 / 1e3
+}
+
+fn link_row_from(case: &str, bytes: usize, ours: &Paced, raw: &Paced, pingpong: &Histogram<u64>) -> LinkRow {
+    let ((o, oc), (r, rc)) = (ours.stats(), raw.stats());
+    let pp = stats(pingpong);
+    let pct = |a: u64, b: u64| if b == 0 { 0.0 } else { 100.0 * a as f64 / b as f64 };
+    LinkRow {
+        case: case.into(),
+        bytes,
+        ratio: [o.p50_us / r.p50_us.max(1e-9), o.p99_us / r.p99_us.max(1e-9)],
+        ratio_pingpong: [o.p50_us / pp.p50_us.max(1e-9), o.p99_us / pp.p99_us.max(1e-9)],
+        disturbed_pct: pct((ours.n - ours.calm.len()) as u64, ours.n as u64),
+        run_delay_pct: [pct(ours.run_delay_ns, ours.wall_ns), pct(raw.run_delay_ns, raw.wall_ns)],
+        stages_us: [median_stage(&ours.stages, 0), median_stage(&ours.stages, 1), median_stage(&ours.stages, 2)],
+        n: ours.n,
+        ours: o,
+        ours_calm: oc,
+        raw: r,
+        raw_calm: rc,
+        pingpong: pp,
+    }
+}
+
+/// The link rows of one message size: ping-pong, then chunks of raw paced and each of
+/// `kinds` in turn (so that all see the same host), `n` samples of each in all.
+fn link_rows(cases: &[(&str, Kind)], joints: usize, n_ctrl: usize, n: usize, pace_us: u64) -> Result<Vec<LinkRow>, String> {
+    let ns = format!("bench{}", std::process::id());
+    let big = cases.iter().any(|c| c.1 != Kind::Heartbeat);
+    let cfg = bench_config(if big { "t" } else { "h" })?;
+    let prefix = cfg.global.prefix.to_string();
+    let pong = peer(&[if big { "pong-big" } else { "pong-small" }, &ns, &prefix])?;
+    let pp = if big { pingpong::<RawBig>(&cfg, &ns, n) } else { pingpong::<RawSmall>(&cfg, &ns, n) };
+    finish(pong)?;
+    let pp = pp?;
+    let raw_kind = if big { Kind::RawBig } else { Kind::RawSmall };
+    let chunks = 4;
+    let per = n / chunks;
+    let mut raw = Paced::default();
+    let mut ours: Vec<Paced> = vec![Paced::default(); cases.len()];
+    for _ in 0..chunks {
+        paced_chunk(&cfg, &ns, raw_kind, joints, n_ctrl, per, pace_us, &mut raw)?;
+        for (k, (_, kind)) in cases.iter().enumerate() {
+            paced_chunk(&cfg, &ns, *kind, joints, n_ctrl, per, pace_us, &mut ours[k])?;
+        }
+    }
+    let bytes = if big { core::mem::size_of::<Trajectory>() } else { core::mem::size_of::<Heartbeat>() };
+    Ok(cases.iter().zip(&ours).map(|((case, _), o)| link_row_from(case, bytes, o, &raw, &pp)).collect())
+}
+
+/// A row of the ingest table: the executor's ingest thread itself (`executor::ingest::run`),
+/// sleeping between polls as in the daemon, against raw iceoryx2 with the same wake-up.
+#[derive(Debug, Clone, Serialize)]
+pub struct IngestRow {
+    /// What was measured.
+    pub case: String,
+    /// Stamp (sender, start of fill) to the trajectory handed to the loop.
+    pub ours: Stats,
+    /// Waits of the ingest thread that ended with a notification, and at the poll period.
+    pub woken: u64,
+    /// Waits that ran to the poll period.
+    pub polled: u64,
+    /// Raw iceoryx2 of the same size, stamped, publish + notify, the receiver waiting on a
+    /// listener with the same timeout, then reading it in full; same run.
+    pub raw: Stats,
+    /// ours / raw: p50, p99.
+    pub ratio: [f64; 2],
+}
+
+/// Trajectory buffers with their pages touched (a full-size trajectory loaded once), as the
+/// daemon's are after its `mlockall`.
+#[allow(clippy::vec_box)] // the ingest thread's buffers travel as boxes between the threads
+fn prefaulted_buffers(k: usize) -> Result<Vec<Box<Prepared>>, String> {
+    let (dof, cp) = (shared::math::MAX_DOF, shared::msg::MAX_CTRL);
+    let (sp, names, timing) = sample_trajectory(dof, cp, &bench_limits(dof));
+    let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+    let mut msg = Trajectory::boxed();
+    msg.fill(&sp, &refs, timing, StartPolicy::Now).map_err(|e| e.to_string())?;
+    (0..k)
+        .map(|_| {
+            let mut b = Box::new(Prepared::with_capacity(cp));
+            b.load(&msg, &names).map_err(|e| format!("{e:?}"))?;
+            Ok(b)
+        })
+        .collect()
+}
+
+/// The ingest thread with its real wake-up, `n` paced trajectories from a sender process on
+/// CPU 1 (notifying or not); returns its delivery histogram and its wake-up counts.
+#[allow(clippy::too_many_arguments)]
+fn ingest_chunk(
+    cfg: &Config,
+    ns: &str,
+    joints: usize,
+    n_ctrl: usize,
+    n: usize,
+    pace_us: u64,
+    notify: bool,
+    poll_us: u64,
+) -> Result<executor::ingest::IngestReport, String> {
+    use crossbeam_queue::ArrayQueue;
+    use executor::controller::Inbound;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let prefix = cfg.global.prefix.to_string();
+    let names: Vec<String> = (0..joints).map(|j| format!("j{j}")).collect();
+    let setup = executor::ingest::IngestSetup {
+        ipc: cfg.clone(),
+        namespace: ns.to_string(),
+        joints: names,
+        limits: bench_limits(joints),
+        buffers: prefaulted_buffers(8)?,
+        poll_us,
+        speedup: 1.0,
+    };
+    let inbox = Arc::new(ArrayQueue::<Inbound>::new(32));
+    let returns = Arc::new(ArrayQueue::<Box<Prepared>>::new(16));
+    let stop = Arc::new(AtomicBool::new(false));
+    let ready = Arc::new(AtomicU64::new(0));
+    let ingest = {
+        let (inbox, returns, stop, ready) = (Arc::clone(&inbox), Arc::clone(&returns), Arc::clone(&stop), Arc::clone(&ready));
+        std::thread::spawn(move || {
+            // Where the daemon's helper threads run: off the loop's CPU (1).
+            pin(0);
+            executor::ingest::run(setup, inbox, returns, stop, Arc::new(AtomicU64::new(rt::now_ns())), ready)
+        })
+    };
+    // The loop's part: take what arrives once per millisecond and hand the buffers back.
+    let drain = {
+        let (inbox, returns, stop) = (Arc::clone(&inbox), Arc::clone(&returns), Arc::clone(&stop));
+        std::thread::spawn(move || {
+            pin(1);
+            while !stop.load(Ordering::Relaxed) {
+                while let Some(m) = inbox.pop() {
+                    if let Inbound::Trajectory(b, _) = m {
+                        let _ = returns.push(b);
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        })
+    };
+    let t = Instant::now();
+    while ready.load(Ordering::Acquire) == 0 && t.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let tx = peer(&[
+        "send-ingest",
+        ns,
+        &prefix,
+        &joints.to_string(),
+        &n_ctrl.to_string(),
+        &n.to_string(),
+        &pace_us.to_string(),
+        if notify { "notify" } else { "poll" },
+    ]);
+    let sent = tx.and_then(finish);
+    std::thread::sleep(Duration::from_millis(20));
+    stop.store(true, Ordering::Relaxed);
+    let report = ingest.join().map_err(|_| "the ingest thread panicked".to_string())?;
+    let _ = drain.join();
+    sent?;
+    report
+}
+
+/// Raw iceoryx2 with the ingest thread's wake-up: this thread (CPU 0) waits on a listener
+/// with the poll period as timeout, then takes and reads the payload; a sender process on
+/// CPU 1 publishes and notifies.
+fn raw_event_chunk(
+    cfg: &Config,
+    ns: &str,
+    n: usize,
+    pace_us: u64,
+    poll_us: u64,
+    into: &mut Histogram<u64>,
+) -> Result<(), String> {
+    pin(0);
+    let prefix = cfg.global.prefix.to_string();
+    let node = ipc::node(cfg, "bench-listener").map_err(|e| e.to_string())?;
+    let f = open::<RawBig>(&node, ns, "raw-event", 4)?;
+    let s: Sub<RawBig> = f.subscriber_builder().create().map_err(|e| format!("{e:?}"))?;
+    let ev = ipc::open_event(&node, ns, ipc::event::INGEST_WAKE).map_err(|e| e.to_string())?;
+    let listener = ev.listener_builder().create().map_err(|e| format!("{e:?}"))?;
+    let tx = peer(&["send-raw-event", ns, &prefix, &n.to_string(), &pace_us.to_string()])?;
+    let poll_ns = poll_us * 1000;
+    let started = Instant::now();
+    let mut sink = 0u64;
+    let mut k = 0usize;
+    'outer: loop {
+        while let Ok(Some(x)) = s.receive() {
+            let b = x.payload();
+            sink = sink.wrapping_add(b.read());
+            let end = rt::now_ns();
+            if b.seq() == u64::MAX {
+                break 'outer;
+            }
+            k += 1;
+            if k > 20 {
+                let _ = into.record(end.saturating_sub(b.stamp()).max(1));
+            }
+        }
+        // As the ingest thread waits: ppoll on the listener's descriptor, then consume.
+        if rt::wait_readable(listener.file_descriptor(), poll_ns) {
+            let _ = listener.try_wait(|_| {});
+        }
+        if started.elapsed() > Duration::from_secs(120) {
+            return Err("raw event receiver timed out".into());
+        }
+    }
+    std::hint::black_box(sink);
+    finish(tx).map(|_| ())
+}
+
+/// The ingest rows: the ingest thread woken by the sender's notification and polling only
+/// (the previous behaviour, and the fallback for a sender that does not notify), against raw
+/// iceoryx2 with the notification, in turns.
+fn ingest_rows(joints: usize, n_ctrl: usize, n: usize, pace_us: u64, poll_us: u64) -> Result<Vec<IngestRow>, String> {
+    let ns = format!("benching{}", std::process::id());
+    let cfg = bench_config("i")?;
+    let chunks = 4;
+    let per = n / chunks;
+    let mut raw = hist();
+    let mut woken = (hist(), 0, 0);
+    let mut polled = (hist(), 0, 0);
+    for _ in 0..chunks {
+        raw_event_chunk(&cfg, &ns, per, pace_us, poll_us, &mut raw)?;
+        for (notify, into) in [(true, &mut woken), (false, &mut polled)] {
+            let r = ingest_chunk(&cfg, &ns, joints, n_ctrl, per, pace_us, notify, poll_us)?;
+            into.0.add(&r.delivery).map_err(|e| e.to_string())?;
+            into.1 += r.woken;
+            into.2 += r.polled;
+        }
+    }
+    let raw = stats(&raw);
+    let row = |case: String, h: &(Histogram<u64>, u64, u64)| {
+        let ours = stats(&h.0);
+        IngestRow {
+            case,
+            ratio: [ours.p50_us / raw.p50_us.max(1e-9), ours.p99_us / raw.p99_us.max(1e-9)],
+            ours,
+            woken: h.1,
+            polled: h.2,
+            raw: raw.clone(),
+        }
+    };
+    Ok(vec![
+        row(format!("{joints} joints × {n_ctrl} cp, woken by the planner's notification"), &woken),
+        row(format!("{joints} joints × {n_ctrl} cp, no notification: polls every {poll_us} µs (before)"), &polled),
+    ])
+}
+
+/// The sender of [`ingest_chunk`] (a peer process): `n` trajectories on the cell's
+/// trajectory service, every `pace_us`, from CPU 1, notifying or not.
+fn send_ingest(cfg: &Config, ns: &str, joints: usize, n_ctrl: usize, n: usize, pace_us: u64, notify: bool) -> Result<(), String> {
+    send_paced(cfg, ns, Kind::Fused, n, joints, n_ctrl, pace_us, 1, notify).map(|_| ())
+}
+
+/// The sender of [`raw_event_chunk`] (a peer process).
+fn send_raw_event(cfg: &Config, ns: &str, n: usize, pace_us: u64) -> Result<(), String> {
+    pin(1);
+    let node = ipc::node(cfg, "bench-notifier").map_err(|e| e.to_string())?;
+    let f = open::<RawBig>(&node, ns, "raw-event", 4)?;
+    let p = f.publisher_builder().create().map_err(|e| format!("{e:?}"))?;
+    let wake = ipc::ingest_notifier(&node, ns).map_err(|e| e.to_string())?;
+    wait_for(&|| f.dynamic_config().number_of_subscribers(), "listener")?;
+    for i in 0..=n as u64 {
+        let mut s = p.loan().map_err(|e| format!("{e:?}"))?;
+        let t0 = rt::now_ns();
+        let b = s.payload_mut();
+        b.fill(if i == n as u64 { u64::MAX } else { i });
+        b.set_stamp(t0);
+        s.send().map_err(|e| format!("{e:?}"))?;
+        let _ = wake.notify();
+        std::thread::sleep(Duration::from_micros(pace_us));
+    }
+    Ok(())
 }
 
 /// The hidden `latency-peer` entry: `pong-small NS PREFIX`, `pong-big NS PREFIX`,
-/// `receive KIND NS PREFIX JOINTS` (prints the stages as JSON on stdout), `hog SECONDS`.
+/// `receive KIND NS PREFIX JOINTS` (prints what it received as JSON on stdout),
+/// `send-ingest NS PREFIX JOINTS NCTRL N PACE_US notify|poll`, `send-raw-event NS PREFIX N
+/// PACE_US`, `hog SECONDS`.
 pub fn peer_main(args: &[String]) -> Result<(), String> {
     let a = |i: usize| args.get(i).cloned().ok_or_else(|| format!("latency-peer: missing argument {i}"));
+    let num = |i: usize| -> Result<u64, String> { a(i)?.parse().map_err(|e| format!("latency-peer: argument {i}: {e}")) };
+    let cfg_with = |prefix: String| -> Result<Config, String> {
+        let mut cfg = bench_config("")?;
+        cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| format!("{e:?}"))?;
+        Ok(cfg)
+    };
     match a(0)?.as_str() {
         "pong-small" | "pong-big" => {
-            let mut cfg = bench_config("")?;
-            cfg.global.prefix = FileName::new(a(2)?.as_bytes()).map_err(|e| format!("{e:?}"))?;
+            let cfg = cfg_with(a(2)?)?;
             if a(0)? == "pong-small" { pong::<RawSmall>(&cfg, &a(1)?) } else { pong::<RawBig>(&cfg, &a(1)?) }
         }
         "receive" => {
-            let mut cfg = bench_config("")?;
-            cfg.global.prefix = FileName::new(a(3)?.as_bytes()).map_err(|e| format!("{e:?}"))?;
-            let joints: usize = a(4)?.parse().map_err(|e| format!("{e}"))?;
-            let st = receive_stamped(&cfg, &a(2)?, &a(1)?, joints)?;
-            println!("{}", serde_json::to_string(&st).map_err(|e| e.to_string())?);
+            let cfg = cfg_with(a(3)?)?;
+            let r = receive_paced(&cfg, &a(2)?, Kind::parse(&a(1)?)?, num(4)? as usize, 1)?;
+            println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
             Ok(())
+        }
+        "send-ingest" => {
+            let cfg = cfg_with(a(2)?)?;
+            send_ingest(&cfg, &a(1)?, num(3)? as usize, num(4)? as usize, num(5)? as usize, num(6)?, a(7)? == "notify")
+        }
+        "send-raw-event" => {
+            let cfg = cfg_with(a(2)?)?;
+            send_raw_event(&cfg, &a(1)?, num(3)? as usize, num(4)?)
         }
         "hog" => {
             pin(0);
@@ -474,68 +1027,12 @@ fn peer(args: &[&str]) -> Result<std::process::Child, String> {
 
 fn finish(mut c: std::process::Child) -> Result<String, String> {
     let mut out = String::new();
-    c.stdout.take().unwrap().read_to_string(&mut out).map_err(|e| e.to_string())?;
+    c.stdout.take().ok_or("a latency peer has no stdout")?.read_to_string(&mut out).map_err(|e| e.to_string())?;
     let st = c.wait().map_err(|e| e.to_string())?;
     if !st.success() {
         return Err(format!("a latency peer failed ({st})"));
     }
     Ok(out)
-}
-
-/// A row of the link table.
-#[derive(Debug, Clone, Serialize)]
-pub struct LinkRow {
-    /// What was measured.
-    pub case: String,
-    /// Bytes of the message.
-    pub bytes: usize,
-    /// Our pipeline, one way.
-    pub ours: Stats,
-    /// Raw iceoryx2 ping-pong of the same size, RTT/2, same run.
-    pub raw: Stats,
-    /// ours p50 / raw p50.
-    pub ratio_p50: f64,
-    /// Median receive-side stage times (µs): validate, limits, install.
-    pub stages_us: [f64; 3],
-}
-
-fn median(v: &[u64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let mut s = v.to_vec();
-    s.sort_unstable();
-    s[s.len() / 2] as f64 / 1e3
-}
-
-fn link_row(case: &str, what: &str, joints: usize, n_ctrl: usize, n: usize) -> Result<LinkRow, String> {
-    let ns = format!("bench{}", std::process::id());
-    let cfg = bench_config(what)?;
-    let prefix = cfg.global.prefix.to_string();
-    // Raw baseline of the same size.
-    let big = what == "trajectory";
-    let pong = peer(&[if big { "pong-big" } else { "pong-small" }, &ns, &prefix])?;
-    let raw = if big { pingpong::<RawBig>(&cfg, &ns, n)? } else { pingpong::<RawSmall>(&cfg, &ns, n)? };
-    finish(pong)?;
-    // Ours.
-    let rx = peer(&["receive", what, &ns, &prefix, &joints.to_string()])?;
-    send_stamped(&cfg, &ns, what, n, joints, n_ctrl)?;
-    let st: Stages = serde_json::from_str(&finish(rx)?).map_err(|e| format!("receiver output: {e}"))?;
-    let mut h = hist();
-    let skip = st.one_way.len() / 10;
-    for v in st.one_way.iter().skip(skip) {
-        let _ = h.record((*v).max(1));
-    }
-    let (ours, raw) = (stats(&h), stats(&raw));
-    let bytes = if big { core::mem::size_of::<Trajectory>() } else { core::mem::size_of::<Heartbeat>() };
-    Ok(LinkRow {
-        case: case.into(),
-        bytes,
-        ratio_p50: ours.p50_us / raw.p50_us.max(1e-9),
-        ours,
-        raw,
-        stages_us: [median(&st.validate), median(&st.limits), median(&st.install)],
-    })
 }
 
 /// A row of the loop-timing table.
@@ -810,8 +1307,12 @@ pub struct SuiteReport {
     pub date: String,
     /// Machine description.
     pub machine: String,
+    /// The 1-minute load average at the start and the end (other work on the machine).
+    pub load: String,
     /// Link rows.
     pub link: Vec<LinkRow>,
+    /// Ingest-thread rows.
+    pub ingest: Vec<IngestRow>,
     /// Loop timing rows.
     pub loop_timing: Vec<LoopRow>,
     /// Compute rows.
@@ -827,6 +1328,14 @@ pub struct SuiteOptions {
     pub out: std::path::PathBuf,
     /// Fewer samples and shorter loops (for tests).
     pub quick: bool,
+}
+
+/// The 1-minute load average (`/proc/loadavg`), or "?".
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|t| t.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "?".into())
 }
 
 fn date() -> String {
@@ -860,13 +1369,25 @@ pub fn run_suite(o: &SuiteOptions) -> Result<SuiteReport, String> {
     let n = if o.quick { 600 } else { 5000 };
     let secs = if o.quick { 1.0 } else { 5.0 };
     let say = |s: &str| eprintln!("latency: {s}");
+    let load_before = loadavg();
     let mut link = Vec::new();
-    say("link: 48 B heartbeat vs raw 64 B");
-    link.push(link_row("small message (heartbeat)", "heartbeat", 0, 0, n)?);
-    say("link: trajectory 13 joints × 85 control points (the default raster) vs raw of the same size");
-    link.push(link_row("trajectory, 13 joints × 85 cp (default raster)", "trajectory", 13, 85, n / 2)?);
-    say("link: trajectory 21 joints × 400 control points (near capacity)");
-    link.push(link_row("trajectory, 21 joints × 400 cp", "trajectory", 21, 400, n / 4)?);
+    say("link: 48 B heartbeat vs raw 64 B (ping-pong, then paced one way in turns)");
+    link.extend(link_rows(&[("heartbeat (48 B; raw 64 B)", Kind::Heartbeat)], 0, 0, n, 300)?);
+    for (joints, n_ctrl, what, k) in [(13, 85, "the default raster", n / 2), (21, 400, "near capacity", n / 4)] {
+        say(&format!("link: trajectory {joints} joints × {n_ctrl} control points ({what}) vs raw of the same size"));
+        link.extend(link_rows(
+            &[
+                (&format!("trajectory {joints} × {n_ctrl} ({what}), checks as separate passes"), Kind::Separate),
+                (&format!("trajectory {joints} × {n_ctrl} ({what}), checks in one pass (ingest)"), Kind::Fused),
+            ],
+            joints,
+            n_ctrl,
+            k,
+            700,
+        )?);
+    }
+    say("ingest: the executor's ingest thread, woken by notification and by polling, vs raw iceoryx2 with a listener");
+    let ingest = ingest_rows(13, 85, n / 2, 700, 200)?;
     let cfg = executor::config::ExecutorConfig::default();
     let mut loop_timing = Vec::new();
     for rate in [1000.0, 4000.0] {
@@ -885,7 +1406,8 @@ pub fn run_suite(o: &SuiteOptions) -> Result<SuiteReport, String> {
     }
     say("memory: both daemons running a short job");
     let memory = memory_row().ok();
-    let report = SuiteReport { date: date(), machine: shared::host::machine(), link, loop_timing, compute, memory };
+    let load = format!("1-minute load average {load_before} at the start, {} at the end", loadavg());
+    let report = SuiteReport { date: date(), machine: shared::host::machine(), load, link, ingest, loop_timing, compute, memory };
     std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
     std::fs::write(o.out.join("latency.json"), serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?)
         .map_err(|e| e.to_string())?;
@@ -897,24 +1419,38 @@ pub fn run_suite(o: &SuiteOptions) -> Result<SuiteReport, String> {
 /// The report as markdown tables.
 pub fn markdown(r: &SuiteReport) -> String {
     let mut s = format!("# Latency suite — {} — {}\n\n", r.date, r.machine);
-    s += "## Link: one way, planner → executor (µs)\n\n| case | bytes | ours p50 | p99 | p99.9 | max | raw ping-pong p50 | p99 | p99.9 | max | ratio p50 | validate / limits / install p50 |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    s += &format!("{}\n\n", r.load);
+    s += "## Link: one way, planner → executor (µs)\n\nStamped at the start of the fill, paced, receiver busy-polling on the other core; raw = iceoryx2 payload of the same size written and read in full, the same way, same run. Ping-pong = back-to-back RTT/2 (samples only while both sides run). Calm = samples where neither side lost the CPU.\n\n| case | ours p50 | p99 | calm p99 | raw p50 | p99 | calm p99 | ratio p50 / p99 | ping-pong p50 / p99 | ratio to ping-pong p50 / p99 | disturbed | receiver run delay ours / raw | stages p50 |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for l in &r.link {
         s += &format!(
-            "| {} | {} | {:.2} | {:.2} | {:.1} | {:.0} | {:.2} | {:.2} | {:.1} | {:.0} | **{:.2}** | {:.2} / {:.2} / {:.2} |\n",
+            "| {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | **{:.2} / {:.2}** | {:.2} / {:.2} | {:.2} / {:.2} | {:.1} % | {:.1} / {:.1} % | {:.2} / {:.2} / {:.2} |\n",
             l.case,
-            l.bytes,
             l.ours.p50_us,
             l.ours.p99_us,
-            l.ours.p999_us,
-            l.ours.max_us,
+            l.ours_calm.p99_us,
             l.raw.p50_us,
             l.raw.p99_us,
-            l.raw.p999_us,
-            l.raw.max_us,
-            l.ratio_p50,
+            l.raw_calm.p99_us,
+            l.ratio[0],
+            l.ratio[1],
+            l.pingpong.p50_us,
+            l.pingpong.p99_us,
+            l.ratio_pingpong[0],
+            l.ratio_pingpong[1],
+            l.disturbed_pct,
+            l.run_delay_pct[0],
+            l.run_delay_pct[1],
             l.stages_us[0],
             l.stages_us[1],
             l.stages_us[2]
+        );
+    }
+    s += "\nStages: validate / install / limits for separate passes; the whole one-pass check for ingest's.\n";
+    s += "\n## The ingest thread (µs): stamp to trajectory handed to the loop\n\n| case | ours p50 | p99 | raw (listener, same timeout) p50 | p99 | ratio p50 / p99 | waits woken / timed out |\n|---|---|---|---|---|---|---|\n";
+    for l in &r.ingest {
+        s += &format!(
+            "| {} | {:.1} | {:.1} | {:.1} | {:.1} | **{:.2} / {:.2}** | {} / {} |\n",
+            l.case, l.ours.p50_us, l.ours.p99_us, l.raw.p50_us, l.raw.p99_us, l.ratio[0], l.ratio[1], l.woken, l.polled
         );
     }
     s += "\n## Loop wake-up lateness and period error (µs)\n\n| rate | load | bare p50 | bare p99 | executor p50 | executor p99 | ratio p50 / p99 | period error bare p50 / executor p50 | compute p50 / p99 |\n|---|---|---|---|---|---|---|---|---|\n";
@@ -961,7 +1497,17 @@ type Series<'a> = (&'a str, &'a str, &'a Stats);
 pub fn svg(r: &SuiteReport) -> String {
     let mut panels: Vec<(String, Vec<Series<'_>>)> = Vec::new();
     for l in &r.link {
-        panels.push((format!("link: {}", l.case), vec![("ours", "#d62728", &l.ours), ("raw iceoryx2", "#1f77b4", &l.raw)]));
+        panels.push((
+            format!("link: {}", l.case),
+            vec![
+                ("ours", "#d62728", &l.ours),
+                ("raw iceoryx2, paced", "#1f77b4", &l.raw),
+                ("raw ping-pong", "#7f7f7f", &l.pingpong),
+            ],
+        ));
+    }
+    for l in &r.ingest {
+        panels.push((format!("ingest: {}", l.case), vec![("ours", "#d62728", &l.ours), ("raw, listener", "#1f77b4", &l.raw)]));
     }
     for l in &r.loop_timing {
         panels.push((

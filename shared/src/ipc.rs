@@ -16,6 +16,16 @@
 //! | `events` | `ExecutorEvent` | executor → planner | 0 | 64 | oldest dropped |
 //! | `feedback` | `Feedback` | executor → planner | 4 | 16 | oldest dropped |
 //!
+//! One event service (no payload) goes with them:
+//!
+//! | service | direction | notifiers / listeners | what |
+//! |---|---|---|---|
+//! | `ingest-wake` | planner → executor | 8 / 4 | notified after each trajectory or parameters sent: the executor's ingest thread, which waits on it, wakes at once instead of at its next poll (`--ingest-poll-us`, still the longest wait, so a sender that does not notify is served as before) |
+//!
+//! A notification costs the sender one `sendto` (13–15 µs measured here) only when the
+//! listener has consumed the previous one; until then it only sets a bit in shared memory.
+//! Heartbeats do not notify: the executor's watchdog works in hundreds of milliseconds.
+//!
 //! History only reaches a late subscriber when the publisher sends or calls
 //! `update_connections()` after it joined: publishers with history call it periodically.
 //!
@@ -38,6 +48,27 @@ pub type Svc = iceoryx2::service::ipc::Service;
 pub type Pub<T> = iceoryx2::port::publisher::Publisher<Svc, T, ()>;
 /// A subscriber of `T` on one of the cell's services.
 pub type Sub<T> = iceoryx2::port::subscriber::Subscriber<Svc, T, ()>;
+/// A notifier on one of the cell's event services.
+pub type Notifier = iceoryx2::port::notifier::Notifier<Svc>;
+/// A listener on one of the cell's event services.
+pub type Listener = iceoryx2::port::listener::Listener<Svc>;
+
+/// One event service's capacities. See the module table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EventQos {
+    /// Notifiers allowed.
+    pub notifiers: usize,
+    /// Listeners allowed.
+    pub listeners: usize,
+}
+
+/// The cell's event services.
+pub mod event {
+    use super::EventQos;
+
+    /// Wakes the executor's ingest thread after a trajectory or parameters were sent.
+    pub const INGEST_WAKE: (&str, EventQos) = ("ingest-wake", EventQos { notifiers: 8, listeners: 4 });
+}
 
 /// One service's quality of service. See the module table.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -187,6 +218,34 @@ pub fn open<T: Debug + ZeroCopySend + 'static>(
                 IpcError::Other { what: format!("open service '{name}'"), detail }
             }
         })
+}
+
+/// Opens (or creates) one of the cell's event services with its fixed capacities.
+pub fn open_event(
+    node: &Node<ipc::Service>,
+    namespace: &str,
+    svc: (&str, EventQos),
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+    let (what, q) = svc;
+    let name = service_name(namespace, what)?;
+    node.service_builder(&name).event().max_notifiers(q.notifiers).max_listeners(q.listeners).open_or_create().map_err(|e| {
+        let detail = format!("{e:?}");
+        if detail.contains("Incompatible") || detail.contains("DoesNotSupport") {
+            IpcError::Incompatible { service: name.to_string(), detail }
+        } else {
+            IpcError::Other { what: format!("open event service '{name}'"), detail }
+        }
+    })
+}
+
+/// A notifier on the executor's ingest wake-up ([`event::INGEST_WAKE`]), for a sender of
+/// trajectories and parameters: call `notify()` after each send (errors can be ignored — the
+/// executor then finds the message at its next poll).
+pub fn ingest_notifier(node: &Node<ipc::Service>, namespace: &str) -> Result<Notifier, IpcError> {
+    open_event(node, namespace, event::INGEST_WAKE)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| IpcError::Other { what: "ingest wake-up notifier".into(), detail: format!("{e:?}") })
 }
 
 /// Names and process ids of the live nodes whose name starts with `prefix`; dead ones are

@@ -130,6 +130,14 @@ fn trajectory_sampling_and_checks_do_not_allocate() {
         table.load(3, &msg.knots[..n_ctrl + 4], n_ctrl, 7, |j| &msg.ctrl[j][..n_ctrl]).unwrap();
         // Limits that send some joints through every tier.
         std::hint::black_box(table.check_within(TimeProfile::Quintic, 4.0, &lo, &hi, &vmax)).ok();
+        // The one-pass load and check of the executor's ingest, same limits.
+        msg.validate_head().unwrap();
+        msg.validate_tail().unwrap();
+        let limits =
+            shared::spline::ScreenLimits { profile: TimeProfile::Quintic, duration_s: 4.0, lower: &lo, upper: &hi, vmax: &vmax };
+        let mut screen = [shared::spline::RowScreen::default(); shared::math::MAX_DOF];
+        table.load_screened(3, &msg.knots[..n_ctrl + 4], n_ctrl, 7, |j| &msg.ctrl[j][..n_ctrl], &limits, &mut screen).unwrap();
+        std::hint::black_box(table.check_screened(&screen, &limits)).ok();
         for k in 0..4000 {
             let t = k as f64 * 0.001;
             msg.evaluate_t(t, 3, &mut out);

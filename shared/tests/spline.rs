@@ -364,6 +364,41 @@ proptest! {
         prop_assert_eq!(eager.is_ok(), lazy.is_ok(), "eager {:?} vs lazy {:?}", eager, lazy);
     }
 
+    /// The executor's one-pass load and check (`load_screened` + `check_screened`) returns
+    /// exactly what `load` + `check_within` return, limits around the curve's own extremes.
+    #[test]
+    fn one_pass_load_and_check_returns_what_check_within_returns(
+        sp in spline_strategy(3),
+        margin in prop::collection::vec(-0.2f64..0.4, 9),
+        profile in 0usize..3,
+    ) {
+        let profile = [TimeProfile::Linear, TimeProfile::Quintic, TimeProfile::Trapezoid { blend_fraction: 0.25 }][profile];
+        let pp = shared::spline::PiecewisePoly::from_bspline(&sp);
+        let (mut mn, mut mx, mut speed) = ([0.0; 3], [0.0; 3], [0.0; 3]);
+        pp.extremes(profile, &mut mn, &mut mx, &mut speed);
+        let lower: Vec<f64> = (0..3).map(|j| mn[j] - margin[j]).collect();
+        let upper: Vec<f64> = (0..3).map(|j| mx[j] + margin[3 + j]).collect();
+        let vmax: Vec<f64> = (0..3).map(|j| speed[j] * (1.0 + margin[6 + j]) / 1.5).collect();
+        let reference = table(&sp).check_within(profile, 1.5, &lower, &upper, &vmax);
+        let r = rows(&sp);
+        let mut t = shared::spline::ControlTable::with_capacity(sp.n_ctrl(), 3);
+        let limits = shared::spline::ScreenLimits { profile, duration_s: 1.5, lower: &lower, upper: &upper, vmax: &vmax };
+        let mut screen = [shared::spline::RowScreen::default(); shared::math::MAX_DOF];
+        t.load_screened(sp.degree(), sp.knots(), sp.n_ctrl(), 3, |j| &r[j], &limits, &mut screen).unwrap();
+        prop_assert!(screen[..3].iter().all(|s| s.non_finite.is_none()));
+        let one_pass = t.check_screened(&screen, &limits);
+        prop_assert_eq!(format!("{reference:?}"), format!("{one_pass:?}"));
+        // And it holds the same curve.
+        let (reference_table, mut ca, mut cb, mut a, mut b) =
+            (table(&sp), shared::spline::SpanCursor::new(), shared::spline::SpanCursor::new(), [0.0; 12], [0.0; 12]);
+        for k in 0..=20 {
+            let s = k as f64 / 20.0;
+            t.evaluate(s, 3, &mut a, &mut ca);
+            reference_table.evaluate(s, 3, &mut b, &mut cb);
+            prop_assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "s {s}: {a:?} vs {b:?}");
+        }
+    }
+
     /// Any degree, either profile: what the check accepts never breaks a limit at a dense
     /// sample. What it rejects breaks it by about the reported value for p ≤ 3 under the
     /// linear profile (under the quintic, span bound × largest rate on the span is

@@ -44,6 +44,8 @@ pub struct Link {
     state: Sub<RobotState>,
     events: Sub<ExecutorEvent>,
     feedback: Sub<Feedback>,
+    /// Wakes the executor's ingest after a trajectory or parameters (none: it polls).
+    wake: Option<ipc::Notifier>,
     seq: u64,
     next_id: u64,
 }
@@ -77,7 +79,8 @@ impl Link {
             .map_err(|e| other("feedback subscriber", format!("{e:?}")))?;
         // Trajectory ids unique across planner runs: pid in the high half.
         let next_id = (u64::from(std::process::id()) << 32) | 1;
-        Ok(Link { _node: node, traj_factory, traj, params, beat, state, events, feedback, seq: 0, next_id })
+        let wake = ipc::ingest_notifier(&node, namespace).ok();
+        Ok(Link { _node: node, traj_factory, traj, params, beat, state, events, feedback, wake, seq: 0, next_id })
     }
 
     /// Executors listening for trajectories.
@@ -101,6 +104,7 @@ impl Link {
         msg.header = Header { trajectory_id: id, ..header };
         msg.validate().map_err(|e| e.to_string())?;
         sample.send().map_err(|e| format!("send trajectory: {e:?}"))?;
+        self.wake_executor();
         Ok(id)
     }
 
@@ -109,7 +113,16 @@ impl Link {
         let trial = p.header.trial_id;
         p.header = Header { trial_id: trial, ..self.header() };
         p.validate().map_err(|e| e.to_string())?;
-        self.params.send_copy(p).map(|_| ()).map_err(|e| format!("send params: {e:?}"))
+        self.params.send_copy(p).map_err(|e| format!("send params: {e:?}"))?;
+        self.wake_executor();
+        Ok(())
+    }
+
+    /// Wakes the executor's ingest (best effort: without it the message waits for its poll).
+    fn wake_executor(&self) {
+        if let Some(w) = &self.wake {
+            let _ = w.notify();
+        }
     }
 
     /// Sends a heartbeat.

@@ -360,8 +360,28 @@ impl Trajectory {
 
     /// Checks everything that can be checked without the robot: version, counts, knots,
     /// finiteness, timing, start policy, attached parameters (as `ProcessParams::validate`),
-    /// names. Cost is linear in the used size.
+    /// names. Cost is linear in the used size. The same checks in three parts, in this order:
+    /// [`validate_head`](Self::validate_head), the control points, and
+    /// [`validate_tail`](Self::validate_tail) — so that a receiver can check the control
+    /// points while it copies them, reading them once (the executor's ingest does).
     pub fn validate(&self) -> Result<(), TrajectoryError> {
+        self.validate_head()?;
+        let (n, nc) = (self.n_joints as usize, self.n_ctrl as usize);
+        for j in 0..n {
+            let row = &self.ctrl[j][..nc];
+            if !all_finite(row) {
+                let point = row.iter().position(|v| !v.is_finite()).unwrap_or(0);
+                return Err(TrajectoryError::NonFiniteControl { joint: j, point });
+            }
+        }
+        self.validate_tail()
+    }
+
+    /// The first part of [`validate`](Self::validate): format version, joint, degree and
+    /// control-point counts, and the knot vector (finite, non-decreasing, clamped, no interior
+    /// multiplicity above p + 1). After it, `n_joints`, `degree`, `n_ctrl` and the used knots
+    /// may be relied on. Reads no control point.
+    pub fn validate_head(&self) -> Result<(), TrajectoryError> {
         self.header.check_version().map_err(TrajectoryError::Version)?;
         let n = self.n_joints as usize;
         if n == 0 || n > MAX_DOF {
@@ -377,6 +397,10 @@ impl Trajectory {
         }
         let nk = nc + p + 1;
         let k = &self.knots[..nk];
+        if knots_look_valid(k, p) {
+            return Ok(());
+        }
+        // Something is wrong: find the first fault, in this order.
         for (i, v) in k.iter().enumerate() {
             if !v.is_finite() {
                 return Err(TrajectoryError::NonFiniteKnot { index: i });
@@ -397,14 +421,14 @@ impl Trajectory {
                 return Err(TrajectoryError::KnotMultiplicity { index: i });
             }
         }
-        for j in 0..n {
-            let row = &self.ctrl[j][..nc];
-            // A non-short-circuit fold vectorizes; find the culprit only when there is one.
-            if !row.iter().fold(true, |ok, v| ok & v.is_finite()) {
-                let point = row.iter().position(|v| !v.is_finite()).unwrap_or(0);
-                return Err(TrajectoryError::NonFiniteControl { joint: j, point });
-            }
-        }
+        Ok(())
+    }
+
+    /// The last part of [`validate`](Self::validate): duration, time profile, start policy,
+    /// attached parameters and joint names. Reads no control point; assumes
+    /// [`validate_head`](Self::validate_head) passed (it reads `n_joints` names).
+    pub fn validate_tail(&self) -> Result<(), TrajectoryError> {
+        let n = (self.n_joints as usize).min(MAX_DOF);
         if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
             return Err(TrajectoryError::Duration(self.duration_s));
         }
@@ -550,6 +574,46 @@ impl Trajectory {
         }
         BSpline::new(p, n, self.knots[..nc + p + 1].to_vec(), ctrl)
     }
+}
+
+/// One branch-free pass deciding what `validate_head`'s knot loops decide: finite,
+/// non-decreasing, clamped (`p + 1` zeros and ones at the ends), and no interior knot repeated
+/// more than `p + 1` times — with non-decreasing knots that is `k[i] ≠ k[i − p − 1]` for
+/// every `i` whose run would be interior. False means "look closer", not which fault.
+fn knots_look_valid(k: &[f64], p: usize) -> bool {
+    let nk = k.len();
+    let mut bad = !all_finite(k);
+    for w in k.windows(2) {
+        bad |= w[1] < w[0];
+    }
+    for i in 0..=p {
+        bad |= k[i] != 0.0 || k[nk - 1 - i] != 1.0;
+    }
+    // The precise loop counts runs over i in p+2..nk−p−1; a run longer than p + 1 ending at
+    // i there has k[i] == k[i − p − 1] with i − p − 1 ≥ 1.
+    for i in (2 * p + 2)..nk.saturating_sub(p + 1) {
+        bad |= k[i] == k[i - p - 1];
+    }
+    !bad
+}
+
+/// Whether every value is finite: `0 · x` is ±0 for a finite x and NaN for ±∞ or NaN, and a
+/// sum of them stays 0 only if all are finite. Four independent sums over fixed chunks, so it
+/// compiles to packed multiplications and additions (a short-circuit `all(is_finite)` does not
+/// vectorize: it was 5 instructions a value).
+#[inline]
+fn all_finite(v: &[f64]) -> bool {
+    let chunks = v.chunks_exact(4);
+    let mut acc = chunks.remainder().iter().fold(0.0, |a, &x| a + x * 0.0);
+    let mut lanes = [0.0f64; 4];
+    for q in chunks {
+        let q: &[f64; 4] = q.try_into().expect("chunks of 4");
+        for l in 0..4 {
+            lanes[l] += q[l] * 0.0;
+        }
+    }
+    acc += lanes[0] + lanes[1] + lanes[2] + lanes[3];
+    acc == 0.0
 }
 
 /// One joint of a [`TrajectoryFile`].
@@ -812,4 +876,105 @@ impl TrajectoryFile {
 
 fn serde_json_parse(text: &str) -> Result<TrajectoryFile, TrajectoryFileError> {
     serde_json::from_str(text).map_err(|e| TrajectoryFileError::Parse(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    /// The knot loops of `validate_head` as they were before the branch-free pass: the
+    /// reference for it.
+    fn knots_ok_by_loops(k: &[f64], p: usize) -> bool {
+        let nk = k.len();
+        for (i, v) in k.iter().enumerate() {
+            if !v.is_finite() || (i > 0 && *v < k[i - 1]) {
+                return false;
+            }
+        }
+        if (0..=p).any(|i| k[i] != 0.0 || k[nk - 1 - i] != 1.0) {
+            return false;
+        }
+        let mut run = 1;
+        for i in p + 2..nk - p - 1 {
+            run = if k[i] == k[i - 1] { run + 1 } else { 1 };
+            if run > p + 1 {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// The branch-free knot check decides as the loops on random clamped vectors with runs of
+    /// repeated knots (up to p + 2 long, also next to the clamped ends) and planted faults,
+    /// and `validate_head` reports the loops' first fault.
+    #[test]
+    fn branch_free_knot_check_agrees_with_the_loops() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+        let mut msg = Trajectory::boxed();
+        let (mut valid, mut invalid) = (0, 0);
+        for _ in 0..20_000 {
+            let p = rng.random_range(1..=MAX_DEGREE);
+            let nc = rng.random_range(p + 1..=60);
+            let nk = nc + p + 1;
+            let mut k = vec![0.0; nk];
+            let inner = nc - p - 1;
+            let mut u: Vec<f64> = (0..inner).map(|_| rng.random_range(0.0..1.0)).collect();
+            u.sort_by(f64::total_cmp);
+            let mut i = 0;
+            while i < u.len() {
+                if rng.random_bool(0.2) {
+                    let run = rng.random_range(1..=p + 2).min(u.len() - i);
+                    let v = if rng.random_bool(0.1) {
+                        0.0
+                    } else if rng.random_bool(0.1) {
+                        1.0
+                    } else {
+                        u[i]
+                    };
+                    u[i..i + run].fill(v);
+                    i += run;
+                } else {
+                    i += 1;
+                }
+            }
+            u.sort_by(f64::total_cmp);
+            k[p + 1..p + 1 + inner].copy_from_slice(&u);
+            k[nk - p - 1..].fill(1.0);
+            match rng.random_range(0..8) {
+                0 => k[rng.random_range(0..nk)] = [f64::NAN, f64::INFINITY, -0.5][rng.random_range(0..3)],
+                1 => {
+                    let a = rng.random_range(0..nk);
+                    k[a] = rng.random_range(0.0..1.0);
+                }
+                _ => {}
+            }
+            msg.header.format_version = super::super::FORMAT_VERSION;
+            (msg.n_joints, msg.degree, msg.n_ctrl) = (1, p as u32, nc as u32);
+            msg.knots[..nk].copy_from_slice(&k);
+            let fast = knots_look_valid(&k, p);
+            let slow = knots_ok_by_loops(&k, p);
+            assert_eq!(fast, slow, "p {p} knots {k:?}");
+            assert_eq!(msg.validate_head().is_ok(), slow, "p {p} knots {k:?}: {:?}", msg.validate_head());
+            if slow { valid += 1 } else { invalid += 1 }
+        }
+        assert!(valid > 3000 && invalid > 3000, "valid {valid}, invalid {invalid}");
+    }
+
+    #[test]
+    fn all_finite_finds_every_kind_of_non_finite_value_anywhere() {
+        for len in [0usize, 1, 3, 4, 5, 17, 400] {
+            let mut v: Vec<f64> = (0..len).map(|i| (i as f64 - 7.0) * 1e300).collect();
+            assert!(all_finite(&v));
+            for i in 0..len {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let keep = v[i];
+                    v[i] = bad;
+                    assert!(!all_finite(&v), "len {len}, {bad} at {i}");
+                    v[i] = keep;
+                }
+            }
+        }
+    }
 }

@@ -24,7 +24,7 @@ pub use bspline::BSpline;
 pub use fit::{FitOptions, FitReport, fit, fit_segments, fit_with_knots};
 pub use multi::MultiSegment;
 pub use poly::PiecewisePoly;
-pub use table::{ControlTable, SpanCursor};
+pub use table::{ControlTable, RowScreen, ScreenLimits, SpanCursor};
 pub use timing::{TimeProfile, TimeScaling, apply_chain_rule, min_duration, speed_bounds, speed_bounds_with};
 
 /// What is wrong with a spline, a fit or a time scaling.

@@ -39,6 +39,9 @@ use super::poly::{horner, span_extremes, span_slope_max};
 use super::{SplineError, TimeProfile};
 use crate::math::MAX_DOF;
 
+mod screen;
+pub use screen::{RowScreen, ScreenLimits};
+
 /// Taylor matrix of a span: `m[k][r] = N^(k)_{span−p+r}(u_span) / k!`.
 type Taylor = [[f64; MAX_DEGREE + 1]; MAX_DEGREE + 1];
 
@@ -54,6 +57,8 @@ pub struct ControlTable {
     /// `p / (u_{i+p+1} − u_{i+1})`, the factor of the derivative's control point i
     /// (infinite where that knot interval is empty).
     dscale: Vec<f64>,
+    /// Scratch of [`ControlTable::load_screened`]: the span-rate bound of each derivative point.
+    sbound: Vec<f64>,
 }
 
 /// The power form of the span last evaluated, for all coordinates. One per running
@@ -95,6 +100,7 @@ impl ControlTable {
             knots: Vec::with_capacity(n_ctrl + MAX_DEGREE + 1),
             ctrl: Vec::with_capacity(n_ctrl * dim),
             dscale: Vec::with_capacity(n_ctrl),
+            sbound: Vec::with_capacity(n_ctrl),
             ..ControlTable::default()
         }
     }
@@ -109,6 +115,16 @@ impl ControlTable {
         dim: usize,
         row: impl Fn(usize) -> &'a [f64],
     ) -> Result<(), SplineError> {
+        self.load_knots(degree, knots, n_ctrl, dim)?;
+        self.ctrl.clear();
+        for j in 0..dim {
+            self.ctrl.extend_from_slice(&row(j)[..n_ctrl]);
+        }
+        Ok(())
+    }
+
+    /// Checks the sizes; sets degree, dimension, knots and the derivative-point factors.
+    fn load_knots(&mut self, degree: usize, knots: &[f64], n_ctrl: usize, dim: usize) -> Result<(), SplineError> {
         if degree == 0 || degree > MAX_DEGREE {
             return Err(SplineError::BadDegree { degree, max: MAX_DEGREE });
         }
@@ -127,10 +143,6 @@ impl ControlTable {
         self.n_ctrl = n_ctrl;
         self.knots.clear();
         self.knots.extend_from_slice(knots);
-        self.ctrl.clear();
-        for j in 0..dim {
-            self.ctrl.extend_from_slice(&row(j)[..n_ctrl]);
-        }
         self.dscale.clear();
         self.dscale.extend((0..n_ctrl - 1).map(|i| p as f64 / (knots[i + p + 1] - knots[i + 1])));
         Ok(())
