@@ -71,8 +71,9 @@ pub struct IngestSetup {
 /// What the ingest thread saw, for the daemon's report and the latency suite.
 #[derive(Debug, Clone)]
 pub struct IngestReport {
-    /// Per accepted trajectory: its header stamp (the sender's clock when it began filling
-    /// the message) to the moment it was handed to the loop (ns, CLOCK_MONOTONIC).
+    /// Per accepted trajectory with a stamp: its header stamp (the sender's clock when it
+    /// began filling the message) to the moment it was handed to the loop (ns,
+    /// CLOCK_MONOTONIC; a stamp of 0 is not measured).
     pub delivery: Histogram<u64>,
     /// Waits that ended with a wake-up notification.
     pub woken: u64,
@@ -303,9 +304,11 @@ pub fn run(
             };
             let stamp = msg.header.stamp_ns;
             match inbox.push(Inbound::Trajectory(buf, start_s)) {
-                Ok(()) => {
+                // A stamp of 0 is a sender that does not stamp: not measured.
+                Ok(()) if stamp != 0 => {
                     let _ = report.delivery.record(crate::rt::now_ns().saturating_sub(stamp).max(1));
                 }
+                Ok(()) => {}
                 Err(Inbound::Trajectory(b, _)) => {
                     reject(&ev_pub, id, event_code::QUEUE_FULL, u32::MAX, 0.0, 0.0);
                     free.push(b);

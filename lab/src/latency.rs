@@ -375,7 +375,8 @@ fn wait_for(count: &dyn Fn() -> usize, who: &str) -> Result<(), String> {
 }
 
 /// Sends `n` stamped messages of `kind` (then one that ends the receiver), one every
-/// `pace_us`, from CPU `cpu`; optionally notifies the ingest wake-up after each. Returns per
+/// `pace_us`, from CPU `cpu`; optionally notifies the ingest wake-up after each; trajectories
+/// before `warmup` go unstamped (stamp 0: for the ingest thread's own histogram). Returns per
 /// message the sender's own time from its stamp to the return of `send` (ns): a long one
 /// means the sender lost the CPU between stamping and sending.
 #[allow(clippy::too_many_arguments)]
@@ -389,6 +390,7 @@ fn send_paced(
     pace_us: u64,
     cpu: usize,
     notify: bool,
+    warmup: usize,
 ) -> Result<Vec<u64>, String> {
     pin(cpu);
     let node = ipc::node(cfg, "bench-sender").map_err(|e| e.to_string())?;
@@ -414,7 +416,9 @@ fn send_paced(
                 let t0 = rt::now_ns();
                 let m = s.payload_mut();
                 m.fill(&sp, &refs, timing, StartPolicy::Now).map_err(|e| e.to_string())?;
-                m.header = Header::new(i, t0);
+                // The first ones unstamped (0: the ingest thread does not measure them): the
+                // receiver maps the sender's memory on its first sample, a one-time cost.
+                m.header = Header::new(i, if (i as usize) < warmup { 0 } else { t0 });
                 m.header.trajectory_id = if i == n as u64 { u64::MAX } else { i + 1 };
                 s.send().map_err(|e| format!("{e:?}"))?;
                 done(t0);
@@ -579,8 +583,10 @@ fn receive_paced(cfg: &Config, ns: &str, kind: Kind, joints: usize, cpu: usize) 
 struct Paced {
     /// One way, every sample.
     all: Vec<u64>,
-    /// One way, samples where neither side lost the CPU (no receiver poll gap after the
-    /// stamp, receiver work and sender stamp-to-send within 20 µs of their medians).
+    /// One way, samples where neither side lost the CPU: no receiver poll gap after the stamp,
+    /// taken within 20 µs of becoming visible (a receiver stalled while working on the one
+    /// before leaves a queue behind it), receiver work and sender stamp-to-send within 20 µs of
+    /// their medians.
     calm: Vec<u64>,
     /// Per-sample stages (see [`Received::stages`]).
     stages: Vec<[u64; 3]>,
@@ -607,7 +613,9 @@ impl Paced {
         let (mw, ms) = (median_u64(&r.work), median_u64(sent));
         for k in skip.min(r.seq.len())..r.seq.len() {
             let own = sent.get(r.seq[k] as usize).copied().unwrap_or(0);
-            let calm = !r.gap[k] && r.work[k] <= mw + GAP_NS && own <= ms + GAP_NS;
+            // Visible to the receiver by stamp + own; taken `work` before the end.
+            let waited = r.one_way[k].saturating_sub(r.work[k]).saturating_sub(own);
+            let calm = !r.gap[k] && r.work[k] <= mw + GAP_NS && own <= ms + GAP_NS && waited <= GAP_NS;
             self.all.push(r.one_way[k]);
             if calm {
                 self.calm.push(r.one_way[k]);
@@ -646,7 +654,7 @@ fn paced_chunk(
 ) -> Result<(), String> {
     let prefix = cfg.global.prefix.to_string();
     let rx = peer(&["receive", kind.name(), ns, &prefix, &joints.to_string()])?;
-    let sent = send_paced(cfg, ns, kind, n, joints, n_ctrl, pace_us, 0, false);
+    let sent = send_paced(cfg, ns, kind, n, joints, n_ctrl, pace_us, 0, false, 0);
     let out = finish(rx)?;
     let sent = sent?;
     let r: Received = serde_json::from_str(&out).map_err(|e| format!("receiver output: {e}"))?;
@@ -677,9 +685,8 @@ pub struct LinkRow {
     pub ratio: [f64; 2],
     /// ours / ping-pong: p50, p99.
     pub ratio_pingpong: [f64; 2],
-    /// Share of our samples where a side lost the CPU (%), and the receiving thread's run
-    /// delay as a share of the wall time (%).
-    pub disturbed_pct: f64,
+    /// Share of the samples where a side lost the CPU (%), ours and raw.
+    pub disturbed_pct: [f64; 2],
     /// Receiver run delay / wall time (%), ours and raw.
     pub run_delay_pct: [f64; 2],
     /// Median receive-side stages (µs): validate / install / limits for the separate checks
@@ -702,7 +709,10 @@ fn link_row_from(case: &str, bytes: usize, ours: &Paced, raw: &Paced, pingpong: 
         bytes,
         ratio: [o.p50_us / r.p50_us.max(1e-9), o.p99_us / r.p99_us.max(1e-9)],
         ratio_pingpong: [o.p50_us / pp.p50_us.max(1e-9), o.p99_us / pp.p99_us.max(1e-9)],
-        disturbed_pct: pct((ours.n - ours.calm.len()) as u64, ours.n as u64),
+        disturbed_pct: [
+            pct((ours.n - ours.calm.len()) as u64, ours.n as u64),
+            pct((raw.n - raw.calm.len()) as u64, raw.n as u64),
+        ],
         run_delay_pct: [pct(ours.run_delay_ns, ours.wall_ns), pct(raw.run_delay_ns, raw.wall_ns)],
         stages_us: [median_stage(&ours.stages, 0), median_stage(&ours.stages, 1), median_stage(&ours.stages, 2)],
         n: ours.n,
@@ -941,10 +951,13 @@ fn ingest_rows(joints: usize, n_ctrl: usize, n: usize, pace_us: u64, poll_us: u6
     ])
 }
 
+/// Unstamped trajectories a sender of the ingest rows sends first.
+const INGEST_WARMUP: usize = 20;
+
 /// The sender of [`ingest_chunk`] (a peer process): `n` trajectories on the cell's
 /// trajectory service, every `pace_us`, from CPU 1, notifying or not.
 fn send_ingest(cfg: &Config, ns: &str, joints: usize, n_ctrl: usize, n: usize, pace_us: u64, notify: bool) -> Result<(), String> {
-    send_paced(cfg, ns, Kind::Fused, n, joints, n_ctrl, pace_us, 1, notify).map(|_| ())
+    send_paced(cfg, ns, Kind::Fused, n + INGEST_WARMUP, joints, n_ctrl, pace_us, 1, notify, INGEST_WARMUP).map(|_| ())
 }
 
 /// The sender of [`raw_event_chunk`] (a peer process).
@@ -1420,10 +1433,10 @@ pub fn run_suite(o: &SuiteOptions) -> Result<SuiteReport, String> {
 pub fn markdown(r: &SuiteReport) -> String {
     let mut s = format!("# Latency suite — {} — {}\n\n", r.date, r.machine);
     s += &format!("{}\n\n", r.load);
-    s += "## Link: one way, planner → executor (µs)\n\nStamped at the start of the fill, paced, receiver busy-polling on the other core; raw = iceoryx2 payload of the same size written and read in full, the same way, same run. Ping-pong = back-to-back RTT/2 (samples only while both sides run). Calm = samples where neither side lost the CPU.\n\n| case | ours p50 | p99 | calm p99 | raw p50 | p99 | calm p99 | ratio p50 / p99 | ping-pong p50 / p99 | ratio to ping-pong p50 / p99 | disturbed | receiver run delay ours / raw | stages p50 |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    s += "## Link: one way, planner → executor (µs)\n\nStamped at the start of the fill, paced, receiver busy-polling on the other core; raw = iceoryx2 payload of the same size written and read in full, the same way, same run. Ping-pong = back-to-back RTT/2 (samples only while both sides run). Calm = samples where neither side lost the CPU.\n\n| case | ours p50 | p99 | calm p99 | raw p50 | p99 | calm p99 | ratio p50 / p99 | ping-pong p50 / p99 | ratio to ping-pong p50 / p99 | disturbed ours / raw | receiver run delay ours / raw | stages p50 |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for l in &r.link {
         s += &format!(
-            "| {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | **{:.2} / {:.2}** | {:.2} / {:.2} | {:.2} / {:.2} | {:.1} % | {:.1} / {:.1} % | {:.2} / {:.2} / {:.2} |\n",
+            "| {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | **{:.2} / {:.2}** | {:.2} / {:.2} | {:.2} / {:.2} | {:.1} / {:.1} % | {:.1} / {:.1} % | {:.2} / {:.2} / {:.2} |\n",
             l.case,
             l.ours.p50_us,
             l.ours.p99_us,
@@ -1437,7 +1450,8 @@ pub fn markdown(r: &SuiteReport) -> String {
             l.pingpong.p99_us,
             l.ratio_pingpong[0],
             l.ratio_pingpong[1],
-            l.disturbed_pct,
+            l.disturbed_pct[0],
+            l.disturbed_pct[1],
             l.run_delay_pct[0],
             l.run_delay_pct[1],
             l.stages_us[0],

@@ -15,16 +15,20 @@
 //! - finiteness: `Σ 0 · x` is 0 exactly when every x is finite (±∞ and NaN give NaN);
 //! - positions: `min_i P_ij ≥ lower_j` and `max_i P_ij ≤ upper_j` (the convex hull, tier 1 of
 //!   `check_within`; for finite values the same decision as its comparisons);
-//! - speeds: `max_i |P_{i+1,j} − P_ij| · p / (u_{i+p+1} − u_{i+1}) · R_i ≤ vmax_j`, with
-//!   `R_i` the largest σ'/T on the spans where derivative point `D_i` is active — tier 2 of
-//!   `check_within`, computed with the same operations in the same order, so a derivative
-//!   point passes here exactly when it passes there. (Tier 1's coarser bound is skipped: this
-//!   pass costs the same and decides more.)
+//! - speeds, per block of 64 derivative points `D_i = p (P_{i+1} − P_i) / (u_{i+p+1} − u_{i+1})`:
+//!   `max_i |D_i| · R̂_b ≤ vmax_j`, with `R̂_b` the profile's largest σ'/T over the block's
+//!   s-range (one `peak_rate_on` per block: every profile's rate rises towards s = ½, so the
+//!   peak over a range is read at its end nearer ½). `R̂_b` is at least `R_i`, the largest
+//!   rate on the spans where `D_i` is active, and rounding is monotone, so a block that
+//!   passes passes `check_within`'s tier 2 (`|D_i| · R_i ≤ vmax_j` for each i) too. (Tier 1,
+//!   the profile's peak rate for the whole curve, is skipped: the block test costs the same.)
 //!
-//! [`ControlTable::check_screened`] then runs `check_within`'s exact tier only on the joints
-//! the screen could not clear, in the same order (blocks of derivative points, joints,
-//! spans), so it returns the same first violation. A derivative point whose knot interval
-//! is empty (`D_i` = ∞ · 0) has only empty spans, which both skip.
+//! Only for a block that fails are its spans' rates computed and tier 2 evaluated with
+//! `check_within`'s operations in its order, so a derivative point passes here exactly when
+//! it passes there. [`ControlTable::check_screened`] then runs `check_within`'s exact tier on
+//! the blocks tier 2 left open, in the same order (blocks, joints, spans), so it returns the
+//! same first violation. A derivative point whose knot interval is empty (`D_i` = ∞ · 0) has
+//! only empty spans, which both skip.
 //!
 //! Owns: the screen and its exact follow-up. Must not: change what `check_within` decides —
 //! `executor/src/ingest.rs` tests that the two paths reject exactly the same messages.
@@ -43,6 +47,9 @@ pub struct RowScreen {
     /// Every derivative point passes its span hull with the span rates (then the speed is
     /// within the limit everywhere).
     pub slow: bool,
+    /// Blocks of 64 derivative points where one fails (bit b: points 64 b ..; all bits when
+    /// the table has more than 64 blocks).
+    pub open_blocks: u64,
 }
 
 /// Limits of [`ControlTable::load_screened`], per coordinate, with the time scaling.
@@ -63,6 +70,9 @@ pub struct ScreenLimits<'a> {
 /// Lanes of the branch-free passes (two SSE2 registers of f64).
 const LANES: usize = 4;
 
+/// Derivative points per block (the block of `check_within`'s tiers 2 and 3).
+const BLOCK: usize = 64;
+
 impl ControlTable {
     /// [`ControlTable::load`] and the screen of the module docs in one pass over the control
     /// points, writing one [`RowScreen`] per coordinate into `out[..dim]`. The table holds the
@@ -81,30 +91,104 @@ impl ControlTable {
     ) -> Result<(), SplineError> {
         self.load_knots(degree, knots, n_ctrl, dim)?;
         let (p, n) = (degree, n_ctrl);
-        // R_i for each derivative point, computed as check_within computes it: the largest
-        // rate over spans i+1..=i+p inside [p, n−1] (0 for an empty span). In place: rate_k
-        // first, then R_i overwrites index i, which no later R reads.
-        let rate = |k: usize| -> f64 {
-            let (a, b) = if k >= p && k < n { (knots[k], knots[k + 1]) } else { (0.0, 0.0) };
-            if b > a { limits.profile.peak_rate_on(a, b) / limits.duration_s } else { 0.0 }
-        };
-        self.sbound.clear();
-        self.sbound.extend((0..n).map(rate));
-        let r = &mut self.sbound[..n];
-        for i in 0..n - 1 {
-            let mut m = 0.0f64;
-            for &v in &r[i + 1..=(i + p).min(n - 1)] {
-                m = m.max(v);
+        let (profile, duration_s) = (limits.profile, limits.duration_s);
+        let m = n - 1;
+        let blocks = m.div_ceil(BLOCK);
+        let peak = profile.peak_rate() / duration_s;
+        // R̂_b per block: the spans k = i0+1 ..= i0+len−1+p (inside [p, n−1]) of its points.
+        let mut rhat = [0.0f64; 64];
+        let few = blocks <= 64;
+        if few {
+            for (b, r) in rhat.iter_mut().enumerate().take(blocks) {
+                let i0 = b * BLOCK;
+                let len = BLOCK.min(m - i0);
+                let (k0, k1) = ((i0 + 1).max(p), (i0 + len - 1 + p).min(n - 1));
+                *r = if k0 <= k1 && knots[k1 + 1] > knots[k0] {
+                    profile.peak_rate_on(knots[k0], knots[k1 + 1]) / duration_s
+                } else {
+                    0.0
+                };
             }
-            r[i] = m;
         }
+        // Per row: copy, then (in level 1) finiteness, hull and the block test.
         self.ctrl.clear();
         for (j, o) in out.iter_mut().enumerate().take(dim) {
-            let src = &row(j)[..n];
             let start = self.ctrl.len();
-            self.ctrl.extend_from_slice(src);
+            self.ctrl.extend_from_slice(&row(j)[..n]);
             let c = &self.ctrl[start..];
-            *o = screen_row(c, &self.dscale[..n - 1], &self.sbound[..n - 1], limits.lower[j], limits.upper[j], limits.vmax[j]);
+            let (finite, lo, hi) = finite_min_max(c);
+            let (mut open, mut top_all) = (0u64, 0.0f64);
+            for b in 0..blocks {
+                let i0 = b * BLOCK;
+                let len = BLOCK.min(m - i0);
+                let top = slope_max(&c[i0..=i0 + len], &self.dscale[i0..i0 + len]);
+                top_all = if top > top_all { top } else { top_all };
+                // A NaN product (an empty interval: ∞ · 0) compares false and passes; its
+                // spans are empty.
+                if !few || top * rhat[b] > limits.vmax[j] {
+                    open |= if few { 1 << b } else { u64::MAX };
+                }
+            }
+            // check_within's tier 1 (the peak rate over the whole curve) clears a joint as well.
+            if top_all <= limits.vmax[j] / peak {
+                open = 0;
+            }
+            *o = RowScreen {
+                non_finite: if finite { None } else { c.iter().position(|v| !v.is_finite()) },
+                within: lo >= limits.lower[j] && hi <= limits.upper[j],
+                slow: open == 0,
+                open_blocks: open,
+            };
+        }
+        // Tier 2 on the blocks that failed: R_i as check_within computes it — the largest
+        // rate over spans i+1..=i+p inside [p, n−1] (0 for an empty span) — for those blocks
+        // only, then each point with check_within's operations.
+        let wanted = out[..dim].iter().fold(0u64, |a, o| a | o.open_blocks);
+        if wanted == 0 {
+            return Ok(());
+        }
+        let rate = |k: usize| -> f64 {
+            let (a, b) = if k >= p && k < n { (knots[k], knots[k + 1]) } else { (0.0, 0.0) };
+            if b > a { profile.peak_rate_on(a, b) / duration_s } else { 0.0 }
+        };
+        self.sbound.clear();
+        self.sbound.resize(m, 0.0);
+        for b in (0..blocks).filter(|&b| !few || wanted & (1 << b) != 0) {
+            let i0 = b * BLOCK;
+            let len = BLOCK.min(m - i0);
+            // Rates of spans i0+1 ..= i0+len−1+p into a window, then R_i.
+            let mut win = [0.0f64; BLOCK + super::MAX_DEGREE];
+            for (r, w) in win.iter_mut().enumerate().take(len + p - 1) {
+                *w = rate(i0 + 1 + r);
+            }
+            for r in 0..len {
+                let mut mx = 0.0f64;
+                for &v in &win[r..r + p] {
+                    mx = mx.max(v);
+                }
+                self.sbound[i0 + r] = mx;
+            }
+        }
+        for (j, o) in out.iter_mut().enumerate().take(dim) {
+            if o.slow {
+                continue;
+            }
+            let c = &self.ctrl[j * n..(j + 1) * n];
+            let mut open = 0u64;
+            for b in (0..blocks).filter(|&b| !few || o.open_blocks & (1 << b) != 0) {
+                let i0 = b * BLOCK;
+                let len = BLOCK.min(m - i0);
+                if !super::all_slow_rated(
+                    &c[i0..=i0 + len],
+                    &self.dscale[i0..i0 + len],
+                    &self.sbound[i0..i0 + len],
+                    limits.vmax[j],
+                ) {
+                    open |= if few { 1 << b } else { u64::MAX };
+                }
+            }
+            o.open_blocks = open;
+            o.slow = open == 0;
         }
         Ok(())
     }
@@ -123,11 +207,11 @@ impl ControlTable {
         if screen[..d].iter().any(|s| !s.slow) {
             // As check_within's tiers 2 and 3: blocks of derivative points, the joints, the
             // failing points' spans, each span tested once per joint.
-            const BLOCK: usize = 64;
             let mut checked_to = [0usize; MAX_DOF];
             for i0 in (0..n - 1).step_by(BLOCK) {
                 let len = BLOCK.min(n - 1 - i0);
-                for j in (0..d).filter(|&j| !screen[j].slow) {
+                let b = i0 / BLOCK;
+                for j in (0..d).filter(|&j| !screen[j].slow && (b >= 64 || screen[j].open_blocks & (1 << b) != 0)) {
                     let c = &self.ctrl[j * n + i0..j * n + i0 + len + 1];
                     let sc = &self.dscale[i0..i0 + len];
                     let bound = &self.sbound[i0..i0 + len];
@@ -177,19 +261,28 @@ impl ControlTable {
     }
 }
 
-/// One row's screen (module docs): `c[..n]`, `scale[i]` = p / (u_{i+p+1} − u_{i+1}),
-/// `bound[i]` = R_i, both of length n − 1. Two branch-free passes over the row (in level 1
-/// by now), each over fixed lanes so that it compiles to packed arithmetic (one fused loop
-/// did not vectorize). NaN products (an empty knot interval: ∞ · 0) are dropped by the max,
-/// as their spans are empty.
+/// `max_i |c[i+1] − c[i]| · scale[i]` (`c` one longer than `scale`), multiplied as
+/// `check_within`'s tier 1. Branch-free over fixed lanes so that it compiles to packed
+/// arithmetic; NaN products (an empty knot interval: ∞ · 0) are dropped by the max, as their
+/// spans are empty.
 #[inline]
-fn screen_row(c: &[f64], scale: &[f64], bound: &[f64], lo: f64, hi: f64, vmax: f64) -> RowScreen {
-    let (finite, lo_v, hi_v) = finite_min_max(c);
-    RowScreen {
-        non_finite: if finite { None } else { c.iter().position(|v| !v.is_finite()) },
-        within: lo_v >= lo && hi_v <= hi,
-        slow: rated_slope_max(c, scale, bound) <= vmax,
+fn slope_max(c: &[f64], scale: &[f64]) -> f64 {
+    let m = scale.len();
+    let (a, b) = (&c[..m], &c[1..=m]);
+    let mut sp = [0.0f64; LANES];
+    let (ac, bc, sc) = (a.chunks_exact(LANES), b.chunks_exact(LANES), scale.chunks_exact(LANES));
+    let mut top = 0.0f64;
+    for ((x, y), s) in ac.remainder().iter().zip(bc.remainder()).zip(sc.remainder()) {
+        let v = (y - x).abs() * s;
+        top = if v > top { v } else { top };
     }
+    for ((x, y), s) in ac.zip(bc).zip(sc) {
+        for l in 0..LANES {
+            let v = (y[l] - x[l]).abs() * s[l];
+            sp[l] = if v > sp[l] { v } else { sp[l] };
+        }
+    }
+    sp.iter().fold(top, |t, &v| if v > t { v } else { t })
 }
 
 /// (all finite, min, max) of `c`: `Σ 0 · x` is 0 exactly when every x is finite.
@@ -219,25 +312,4 @@ fn finite_min_max(c: &[f64]) -> (bool, f64, f64) {
         f += x * 0.0;
     }
     (f == 0.0, lo, hi)
-}
-
-/// `max_i |c[i+1] − c[i]| · scale[i] · bound[i]`, multiplied in `check_within`'s order.
-#[inline]
-fn rated_slope_max(c: &[f64], scale: &[f64], bound: &[f64]) -> f64 {
-    let m = scale.len();
-    let (a, b) = (&c[..m], &c[1..=m]);
-    let mut sp = [0.0f64; LANES];
-    let (ac, bc, sc, rc) = (a.chunks_exact(LANES), b.chunks_exact(LANES), scale.chunks_exact(LANES), bound.chunks_exact(LANES));
-    let mut top = 0.0f64;
-    for (((x, y), s), r) in ac.remainder().iter().zip(bc.remainder()).zip(sc.remainder()).zip(rc.remainder()) {
-        let v = (y - x).abs() * s * r;
-        top = if v > top { v } else { top };
-    }
-    for (((x, y), s), r) in ac.zip(bc).zip(sc).zip(rc) {
-        for l in 0..LANES {
-            let v = (y[l] - x[l]).abs() * s[l] * r[l];
-            sp[l] = if v > sp[l] { v } else { sp[l] };
-        }
-    }
-    sp.iter().fold(top, |t, &v| if v > t { v } else { t })
 }
