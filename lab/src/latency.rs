@@ -2,12 +2,23 @@
 //! baseline measured in the same run (the machine is shared and noisy: ratios, not absolute
 //! numbers, carry over).
 //!
-//! 1. **Link**: one-way latency planner → executor of a full trajectory message (fill on the
-//!    sender, send, receive, validate, limit check, install into a loop buffer) and of a small
-//!    message (a heartbeat: fill, send, receive, validate), against raw iceoryx2 ping-pong of the
-//!    same size (payload written and read in full, RTT/2). Both sides busy-poll on their own
-//!    CPU, as in `IPC_NOTES.md`. One-way times come from CLOCK_MONOTONIC stamps, which all
-//!    processes of a host share.
+//! 1. **Link**: one-way latency planner → executor of a heartbeat (fill, send, receive,
+//!    validate) and of trajectories of two sizes (fill, send, receive, the ingest thread's checks
+//!    and install — as separate passes, the previous ingest, and in one pass, the current), each
+//!    stamped at the start of the fill and sent at a fixed pace to a receiver busy-polling on the
+//!    other core. The baseline is raw iceoryx2 measured the same way (a payload of the same size,
+//!    written and read in full), in turns with ours in the same run. Raw ping-pong (RTT/2) is kept
+//!    as a second reference, but its tail is not comparable: it samples only while both sides
+//!    run, so a stall of either side is one sample among hundreds of thousands, while a paced
+//!    measurement samples on the clock and shows whatever share of the time the receiver is off
+//!    its core. Per sample the suite also records whether either side lost its core (receiver
+//!    poll gaps, a queue behind a stalled message, sender or receiver work far above its median)
+//!    and the receiver's run delay (`/proc/thread-self/schedstat`), so that the machine's share
+//!    of a tail is visible. One-way times come from CLOCK_MONOTONIC stamps, which all processes
+//!    of a host share.
+//!    **Ingest**: the executor's ingest thread itself (`executor::ingest::run`), woken by the
+//!    planner's notification and, as before, by its poll period only, against raw iceoryx2 with
+//!    a listener waiting the same way.
 //! 2. **Loop timing**: wake-up lateness and period error of the executor's loop (the real
 //!    daemon, simulator attached) at 1 kHz and 4 kHz, idle and with a CPU hog on the other
 //!    core, against a bare `clock_nanosleep` loop with the same scheduling in the same run; the

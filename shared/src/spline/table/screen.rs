@@ -11,7 +11,8 @@
 //!
 //! # What this does
 //! [`ControlTable::load_screened`] copies each row (the one read of the sender's memory) and,
-//! while the row is still in level 1, screens it in one branch-free pass:
+//! while the row is still in level 1, screens it in two branch-free passes (one loop doing
+//! both did not vectorize):
 //! - finiteness: `Σ 0 · x` is 0 exactly when every x is finite (±∞ and NaN give NaN);
 //! - positions: `min_i P_ij ≥ lower_j` and `max_i P_ij ≤ upper_j` (the convex hull, tier 1 of
 //!   `check_within`; for finite values the same decision as its comparisons);
@@ -20,8 +21,9 @@
 //!   s-range (one `peak_rate_on` per block: every profile's rate rises towards s = ½, so the
 //!   peak over a range is read at its end nearer ½). `R̂_b` is at least `R_i`, the largest
 //!   rate on the spans where `D_i` is active, and rounding is monotone, so a block that
-//!   passes passes `check_within`'s tier 2 (`|D_i| · R_i ≤ vmax_j` for each i) too. (Tier 1,
-//!   the profile's peak rate for the whole curve, is skipped: the block test costs the same.)
+//!   passes passes `check_within`'s tier 2 (`|D_i| · R_i ≤ vmax_j` for each i) too. The
+//!   blocks' maxima also give `check_within`'s tier 1 (the profile's peak rate over the whole
+//!   curve), which clears a joint as it does there.
 //!
 //! Only for a block that fails are its spans' rates computed and tier 2 evaluated with
 //! `check_within`'s operations in its order, so a derivative point passes here exactly when
