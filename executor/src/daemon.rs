@@ -160,12 +160,6 @@ impl From<IpcError> for StartError {
 }
 
 /// For callers that still report errors as text (`lab`'s latency suite).
-impl From<StartError> for String {
-    fn from(e: StartError) -> Self {
-        e.to_string()
-    }
-}
-
 /// Sets a flag when the thread holding it ends with an error or a panic, so the loop stops
 /// rather than run on without a helper.
 struct FailFlag(Arc<AtomicBool>);

@@ -26,11 +26,12 @@
 //! - [`rt`]: clock, absolute-deadline sleep, SCHED_FIFO, pinning, mlockall (the only unsafe code);
 //! - [`safety`]: the supervisor (tolerances, force, overruns, stale planner);
 //! - [`timing`]: absolute deadlines, re-anchoring after overruns, the overrun budget;
+//! - [`ingest`]: iceoryx2 subscribers, the one-pass check and preparation off the loop, its
+//!   wake-up (public for the latency suite, which measures it);
 //! - [`cli`]: the command line.
 //!
-//! Private: `ingest` (iceoryx2 subscribers, validation and preparation off the loop),
-//! `telemetry` (histograms, publishing, the status line; its pure part is shared with the
-//! offline cell), `dry_run` (`executor dry-run`).
+//! Private: `telemetry` (histograms, publishing, the status line; its pure part is shared with
+//! the offline cell), `dry_run` (`executor dry-run`).
 
 #![deny(unsafe_code)]
 
@@ -41,7 +42,7 @@ pub mod controller;
 pub mod daemon;
 pub mod driver;
 mod dry_run;
-mod ingest;
+pub mod ingest;
 pub mod interpolator;
 pub mod offline;
 pub mod patches;

@@ -426,7 +426,7 @@ pub fn run(
         .create()
         .map_err(|e| format!("feedback publisher: {e:?}"))?;
     // "Something was published": planners sleep on it instead of polling (shared::ipc).
-    let notifier = ipc::open_event(&node, ns, service::NOTIFY)
+    let notifier = ipc::open_event(&node, ns, ipc::event::NOTIFY)
         .map_err(|e| e.to_string())?
         .notifier_builder()
         .create()

@@ -45,6 +45,8 @@ pub struct Link {
     events: Sub<ExecutorEvent>,
     feedback: Sub<Feedback>,
     notified: iceoryx2::port::listener::Listener<Svc>,
+    /// Wakes the executor's ingest after a trajectory or parameters (none: it polls).
+    wake: Option<ipc::Notifier>,
     seq: u64,
     next_id: u64,
     opened: std::time::Instant,
@@ -77,12 +79,13 @@ impl Link {
             .subscriber_builder()
             .create()
             .map_err(|e| other("feedback subscriber", format!("{e:?}")))?;
-        let notified = ipc::open_event(&node, namespace, service::NOTIFY)?
+        let notified = ipc::open_event(&node, namespace, ipc::event::NOTIFY)?
             .listener_builder()
             .create()
             .map_err(|e| other("notify listener", format!("{e:?}")))?;
         // Trajectory ids unique across planner runs: pid in the high half.
         let next_id = (u64::from(std::process::id()) << 32) | 1;
+        let wake = ipc::ingest_notifier(&node, namespace).ok();
         Ok(Link {
             _node: node,
             traj_factory,
@@ -93,6 +96,7 @@ impl Link {
             events,
             feedback,
             notified,
+            wake,
             seq: 0,
             next_id,
             opened: std::time::Instant::now(),
@@ -126,6 +130,7 @@ impl Link {
         msg.header = Header { trajectory_id: id, ..header };
         msg.validate().map_err(|e| SendError::Invalid(e.to_string()))?;
         sample.send().map_err(|e| SendError::Transport(format!("send trajectory: {e:?}")))?;
+        self.wake_executor();
         Ok(id)
     }
 
@@ -134,7 +139,16 @@ impl Link {
         let trial = p.header.trial_id;
         p.header = Header { trial_id: trial, ..self.header() };
         p.validate().map_err(|e| SendError::Invalid(e.to_string()))?;
-        self.params.send_copy(p).map(|_| ()).map_err(|e| SendError::Transport(format!("send params: {e:?}")))
+        self.params.send_copy(p).map_err(|e| SendError::Transport(format!("send params: {e:?}")))?;
+        self.wake_executor();
+        Ok(())
+    }
+
+    /// Wakes the executor's ingest (best effort: without it the message waits for its poll).
+    fn wake_executor(&self) {
+        if let Some(w) = &self.wake {
+            let _ = w.notify();
+        }
     }
 
     /// Waits up to `timeout` for the executor to signal that it published something (returns

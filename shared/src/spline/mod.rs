@@ -27,7 +27,7 @@ pub use bspline::BSpline;
 pub use fit::{FitOptions, FitReport, fit, fit_segments, fit_with_knots};
 pub use multi::MultiSegment;
 pub use poly::PiecewisePoly;
-pub use table::{ControlTable, SpanCursor};
+pub use table::{ControlTable, RowScreen, ScreenLimits, SpanCursor};
 pub use timing::{
     MinDuration, ProfileKind, Quantity, TimeProfile, TimeScaling, accel_bounds, apply_chain_rule, min_duration,
     min_duration_detail, speed_bounds, speed_bounds_with,
