@@ -130,6 +130,7 @@ pub fn exit_code(e: &StartError) -> u8 {
         | StartError::Cell(_)
         | StartError::Ipc(_)
         | StartError::AlreadyRunning { .. }
+        | StartError::Lock { .. }
         | StartError::Driver { .. }
         | StartError::Signals(_)
         | StartError::Spawn { .. }
@@ -281,7 +282,7 @@ mod tests {
 
     #[test]
     fn refusals_to_start_exit_2_failed_runs_1() {
-        let ns = StartError::AlreadyRunning { namespace: "c".into() };
+        let ns = StartError::AlreadyRunning { namespace: "c".into(), pid: Some(7), lock: "/tmp/x.lock".into() };
         assert_eq!(exit_code(&ns), 2);
         assert_eq!(exit_code(&StartError::Panicked { thread: "loop" }), 1);
         let e = crate::config::ExecutorConfig {

@@ -29,7 +29,7 @@ use shared::msg::ProcessParams;
 use crate::control::ImpedanceLaw;
 use crate::driver::{DriverFault, JointCommand, JointState};
 use crate::interpolator::{Interpolator, MAX_HELD, Motion, Prepared, Rejection, Setpoint};
-use crate::safety::{Fault, Notice, Supervisor};
+use crate::safety::{Fault, Notice, StalePolicy, Supervisor};
 use crate::timing::Wake;
 
 /// The most trajectory slots a controller can have (running, blending from, timed, and the
@@ -46,8 +46,16 @@ pub enum Inbound {
     Trajectory(Box<Prepared>, f64),
     /// New process parameters (validated).
     Params(ProcessParams),
-    /// The planner is alive.
-    Heartbeat,
+    /// A client's heartbeat (`shared::msg::Heartbeat`): its lease id, process id, and whether
+    /// it gives the lease up.
+    Heartbeat {
+        /// Lease id (`header.owner`).
+        owner: u64,
+        /// Process id.
+        pid: u32,
+        /// It gives the lease up.
+        release: bool,
+    },
     /// Stop (controlled) and hold.
     Stop,
 }
@@ -103,8 +111,16 @@ pub enum Event {
     StopRequested,
     /// The robot came to rest after a stop.
     Stopped,
-    /// Planner heartbeat lost / back.
-    Planner(Notice),
+    /// The lease was granted or ended.
+    Lease(Notice),
+    /// Parameters refused: their sender does not hold the lease (`held`: another client
+    /// does).
+    ParamsRefused {
+        /// Their trial id.
+        trial: u64,
+        /// Whether another client holds the lease.
+        held: bool,
+    },
 }
 
 /// One cycle's telemetry, for the non-real-time side. `Copy`.
@@ -132,6 +148,8 @@ pub struct Sample {
     pub trial_id: u64,
     /// Normal-force set point in force (N; 0 in free motion).
     pub force_setpoint_n: f64,
+    /// The lease holder's lease id and process id ((0, 0): nobody).
+    pub lease: (u64, u32),
 }
 
 /// The cycle logic. See the module docs.
@@ -256,6 +274,25 @@ impl Controller {
         }
     }
 
+    /// Reports a lease change; when a lease ended, nothing its holder sent runs on unless
+    /// the policy lets the running move finish (`safety` module docs): a stop (a fault,
+    /// whose cancellations name it) or, under `finish`, the pending moves cancelled.
+    fn lease_notice(&mut self, t: f64, n: Notice, events: &ArrayQueue<Event>) {
+        let _ = events.push(Event::Lease(n));
+        if let Notice::LeaseEnded { .. } = n {
+            if !self.interp.busy() || self.interp.busy_stopping() {
+                return;
+            }
+            match self.safety.config().stale_policy {
+                StalePolicy::Stop => self.raise(t, Fault::StalePlanner, events),
+                StalePolicy::Finish => {
+                    self.interp.cancel_pending();
+                    self.report_dropped(Cancel::Fault(Fault::StalePlanner), events);
+                }
+            }
+        }
+    }
+
     /// The driver failed this cycle.
     pub fn driver_fault(&mut self, t: f64, f: DriverFault, events: &ArrayQueue<Event>) {
         self.raise(t, Fault::Driver(f), events);
@@ -265,6 +302,12 @@ impl Controller {
         match msg {
             Inbound::Trajectory(mut p, start_s) => {
                 let id = p.id;
+                if !self.safety.holds(p.owner) {
+                    let held = self.safety.lease().is_some();
+                    let _ = events.push(Event::Rejected(id, Rejection::NotOwner { held }));
+                    give_back(returns, p);
+                    return;
+                }
                 let Some(slot) = (0..self.slots.len()).find(|&s| !self.in_use[s]) else {
                     // Cannot happen while slots = what the interpolator can hold; refused, not
                     // lost, if it ever did.
@@ -300,11 +343,20 @@ impl Controller {
                 give_back(returns, p);
             }
             Inbound::Params(p) => {
+                if !self.safety.holds(p.header.owner) {
+                    let held = self.safety.lease().is_some();
+                    let _ = events.push(Event::ParamsRefused { trial: p.header.trial_id, held });
+                    return;
+                }
                 self.law.set_params(&p);
                 self.params_version += 1;
                 let _ = events.push(Event::ParamsApplied { trial: p.header.trial_id, trajectory: 0 });
             }
-            Inbound::Heartbeat => self.safety.heartbeat(t),
+            Inbound::Heartbeat { owner, pid, release } => {
+                if let Some(n) = self.safety.heartbeat(owner, pid, release, t) {
+                    self.lease_notice(t, n, events);
+                }
+            }
             Inbound::Stop => {
                 self.interp.stop(t);
                 self.safety.clear_goal();
@@ -365,7 +417,7 @@ impl Controller {
         self.was_stopping = stopping;
         let (fault, notice) = self.safety.check(t, self.cycle, wake, &sp, meas);
         if let Some(n) = notice {
-            let _ = events.push(Event::Planner(n));
+            self.lease_notice(t, n, events);
         }
         if let Some(f) = fault {
             self.raise(t, f, events);
@@ -387,6 +439,7 @@ impl Controller {
             } else {
                 0.0
             },
+            lease: self.safety.lease().map_or((0, 0), |l| (l.owner, l.pid)),
         });
         &self.cmd
     }

@@ -76,6 +76,17 @@ pub enum StartError {
     AlreadyRunning {
         /// The services' namespace (`cell/<namespace>/*`).
         namespace: String,
+        /// The holder's pid, as it wrote it in the lock file.
+        pid: Option<u32>,
+        /// The cell's lock file (`cell_lock`).
+        lock: std::path::PathBuf,
+    },
+    /// The cell's lock file could not be made or locked.
+    Lock {
+        /// The lock file.
+        path: std::path::PathBuf,
+        /// Why.
+        error: std::io::Error,
     },
     /// The driver could not be made or activated.
     Driver {
@@ -120,10 +131,13 @@ impl core::fmt::Display for StartError {
             Self::Config(e) => write!(f, "{e}"),
             Self::Cell(e) => write!(f, "{e}"),
             Self::Ipc(e) => write!(f, "{e}"),
-            Self::AlreadyRunning { namespace } => write!(
+            Self::AlreadyRunning { namespace, pid, lock } => write!(
                 f,
-                "an executor is already running on cell/{namespace}/*: one per cell (stop it, or give this one another --namespace)"
+                "an executor is already running on cell/{namespace}/*{} (lock {}): one per cell (stop it, or give this one another --namespace)",
+                pid.map_or(String::new(), |p| format!(", pid {p}")),
+                lock.display()
             ),
+            Self::Lock { path, error } => write!(f, "cannot lock the cell ({}): {error}", path.display()),
             Self::Driver { driver, error } => write!(f, "driver '{driver}' did not start: {}", error.0),
             Self::Signals(e) => write!(f, "install signal handler: {e}"),
             Self::Spawn { thread, error } => write!(f, "start the {thread} thread: {error}"),
@@ -251,14 +265,22 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, StartError> {
     let cell = Cell::load(&opts.cell).map_err(StartError::Cell)?;
     let ipc_cfg = shared::ipc::load_config(&opts.ipc)?;
     let namespace = opts.namespace.clone().unwrap_or_else(|| cell.config.name.clone());
+    // One executor per cell, atomically (`cell_lock`), before the driver or a service is
+    // touched; held until this function returns.
+    let _cell_lock = crate::cell_lock::lock_cell(&ipc_cfg, &namespace).map_err(|e| match e {
+        crate::cell_lock::LockError::Held { path, pid } => {
+            StartError::AlreadyRunning { namespace: namespace.clone(), pid, lock: path }
+        }
+        crate::cell_lock::LockError::Io { path, error } => StartError::Lock { path, error },
+    })?;
     {
-        // One executor per cell: refuse to start beside a live one (a dead one's leftovers
-        // are cleaned when this node is created).
+        // And beside an executor of a build without the lock, refuse as before (a dead one's
+        // leftovers are cleaned when this node is created).
         use iceoryx2::service::port_factory::PortFactory as _;
         let probe = shared::ipc::node(&ipc_cfg, "executor-probe")?;
         let f = shared::ipc::open::<shared::msg::Trajectory>(&probe, &namespace, shared::ipc::service::TRAJECTORY)?;
         if f.dynamic_config().number_of_subscribers() > 0 {
-            return Err(StartError::AlreadyRunning { namespace });
+            return Err(StartError::AlreadyRunning { namespace, pid: None, lock: _cell_lock.path.clone() });
         }
     }
     let n = cell.ensemble.dof();

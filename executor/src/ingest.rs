@@ -206,6 +206,7 @@ impl Checker {
             return Err(Rejection::UnknownJoint { index });
         }
         buf.id = msg.header.trajectory_id;
+        buf.owner = msg.header.owner;
         buf.n = n;
         buf.timing = timing;
         buf.start = msg.start();
@@ -290,6 +291,16 @@ pub fn run(
             free.push(b);
         }
         let mut worked = false;
+        // Heartbeats first: a client's first beat, sent before its first move, reaches the
+        // loop ahead of it whenever both arrived by this pass (it still should wait for
+        // LEASE_GRANTED before sending: a move that overtakes its beat is refused).
+        while let Ok(Some(sample)) = beat_sub.receive() {
+            worked = true;
+            let b: &Heartbeat = sample.payload();
+            if b.validate().is_ok() {
+                let _ = inbox.push(Inbound::Heartbeat { owner: b.header.owner, pid: b.pid, release: b.releases() });
+            }
+        }
         // Only with a buffer to prepare into: otherwise the move waits in iceoryx2's buffer
         // until the loop hands one back (within a cycle or two).
         while let Some(mut buf) = free.pop() {
@@ -348,12 +359,7 @@ pub fn run(
                 }
             }
         }
-        while let Ok(Some(sample)) = beat_sub.receive() {
-            worked = true;
-            if sample.payload().validate().is_ok() {
-                let _ = inbox.push(Inbound::Heartbeat);
-            }
-        }
+
         if last_scan.elapsed().as_millis() >= 500 {
             last_scan = std::time::Instant::now();
             let (_, cleaned) = ipc::scan_nodes(&s.ipc, "planner");
@@ -547,6 +553,7 @@ mod tests {
         let n = a.n;
         let fields = (
             a.id,
+            a.owner,
             a.n,
             &a.map[..n],
             a.timing,
@@ -559,6 +566,7 @@ mod tests {
         );
         let other = (
             b.id,
+            b.owner,
             b.n,
             &b.map[..n],
             b.timing,

@@ -58,6 +58,8 @@ pub const MAX_HELD: usize = MAX_QUEUE_DEPTH + 3;
 pub struct Prepared {
     /// The planner's trajectory id.
     pub id: u64,
+    /// The sender's lease id (`header.owner`): runs only while it holds the cell's lease.
+    pub owner: u64,
     /// The joint splines (trajectory joint order).
     pub spline: ControlTable,
     /// Its time scaling.
@@ -85,6 +87,7 @@ impl Prepared {
     pub fn with_capacity(max_ctrl: usize) -> Prepared {
         Prepared {
             id: 0,
+            owner: 0,
             spline: ControlTable::with_capacity(max_ctrl, MAX_DOF),
             timing: TimeScaling { profile: shared::spline::TimeProfile::Linear, duration_s: 1.0 },
             start: StartPolicy::Now,
@@ -116,6 +119,7 @@ impl Prepared {
         let nc = msg.n_ctrl as usize;
         self.spline.load(p, &msg.knots[..nc + p + 1], nc, n, |j| &msg.ctrl[j][..nc]).map_err(|_| PrepareError::Spline)?;
         self.id = msg.header.trajectory_id;
+        self.owner = msg.header.owner;
         self.n = n;
         self.timing = msg.timing();
         self.start = msg.start();
@@ -260,6 +264,12 @@ pub enum Rejection {
     StartTimePassed,
     /// The executor is stopping or faulted.
     NotReady,
+    /// The sender does not hold the cell's lease (`held`: another client does); decided by the
+    /// controller before the interpolator sees the move (`safety` module docs).
+    NotOwner {
+        /// Whether another client holds it.
+        held: bool,
+    },
 }
 
 /// Tolerances for starting trajectories.
@@ -825,5 +835,19 @@ impl Interpolator {
             self.release_later(s);
         }
         self.ramp = Some(Ramp { q0: cur.q, v0: cur.qd, a, t0: now });
+    }
+
+    /// Drops what waits (the queue and a timed start) and lets what runs finish: listed in
+    /// [`take_dropped`](Self::take_dropped) as not started. For a lease that ended under the
+    /// `finish` policy.
+    pub fn cancel_pending(&mut self) {
+        while let Some(q) = self.queue.pop_front() {
+            self.dropped.push(q, false);
+            self.release_later(q);
+        }
+        if let Some((s, _)) = self.timed.take() {
+            self.dropped.push(s, false);
+            self.release_later(s);
+        }
     }
 }

@@ -28,6 +28,7 @@
 //! - [`timing`]: absolute deadlines, re-anchoring after overruns, the overrun budget;
 //! - [`ingest`]: iceoryx2 subscribers, the one-pass check and preparation off the loop, its
 //!   wake-up (public for the latency suite, which measures it);
+//! - [`cell_lock`]: one executor per cell, by an advisory lock taken at start-up;
 //! - [`cli`]: the command line.
 //!
 //! Private: `telemetry` (histograms, publishing, the status line; its pure part is shared with
@@ -35,6 +36,7 @@
 
 #![deny(unsafe_code)]
 
+pub mod cell_lock;
 pub mod cli;
 pub mod config;
 pub mod control;

@@ -77,6 +77,9 @@ impl core::fmt::Display for OfflineError {
 
 impl core::error::Error for OfflineError {}
 
+/// The lease id of the offline cell's one client (its caller).
+pub const OFFLINE_OWNER: u64 = 1;
+
 /// The cell, its controller and simulator, stepped in line. See the module docs.
 pub struct OfflineCell {
     cell: Cell,
@@ -138,7 +141,7 @@ impl OfflineCell {
         let depth = cfg.start.queue_depth;
         let buffers = crate::daemon::ingest_buffers(depth);
         let period_ns = (1e9 / cfg.loop_.rate_hz).round() as u64;
-        Ok(OfflineCell {
+        let mut offline = OfflineCell {
             cell: cell.clone(),
             kind,
             reporter: Reporter::new(cell, cfg.telemetry.state_every, period_ns),
@@ -154,7 +157,10 @@ impl OfflineCell {
             period_s: 1.0 / cfg.loop_.rate_hz,
             cycle: 0,
             params_seen: 0,
-        })
+        };
+        // Its caller holds the lease from the first cycle, and keeps it by beating.
+        offline.heartbeat();
+        Ok(offline)
     }
 
     /// The measured joint positions now.
@@ -181,14 +187,16 @@ impl OfflineCell {
         Ok(())
     }
 
-    /// The owner is alive (the daemon's heartbeat message).
+    /// The owner is alive (the daemon's heartbeat message). The offline cell has one client,
+    /// its caller: the lease it holds is [`OFFLINE_OWNER`]'s, and what it offers is stamped so.
     pub fn heartbeat(&mut self) {
-        let _ = self.inbox.push(Inbound::Heartbeat);
+        let _ = self.inbox.push(Inbound::Heartbeat { owner: OFFLINE_OWNER, pid: std::process::id(), release: false });
     }
 
     /// Process parameters to take effect at once (the daemon's parameters message, validated
     /// as ingest validates it; a move's own travel with it). Returns whether they were taken.
-    pub fn params(&mut self, p: shared::msg::ProcessParams) -> bool {
+    pub fn params(&mut self, mut p: shared::msg::ProcessParams) -> bool {
+        p.header.owner = OFFLINE_OWNER;
         p.validate().is_ok() && self.inbox.push(Inbound::Params(p)).is_ok()
     }
 
@@ -219,6 +227,7 @@ impl OfflineCell {
                 self.spare.push(buf);
                 return Some(reject(v.event_code(), v.joint as u32, v.value, v.limit));
             }
+            buf.owner = OFFLINE_OWNER;
             match self.inbox.push(Inbound::Trajectory(buf, 0.0)) {
                 Ok(()) => None,
                 Err(Inbound::Trajectory(b, _)) => {

@@ -3,9 +3,19 @@
 //!
 //! Checks, in order: driver faults; tracking error beyond `path_tolerance` while moving; the
 //! goal not reached within `goal_tolerance` after a trajectory ends (`goal_settle_s` later);
-//! measured force beyond `force_limit_n`; more than the overrun budget; a planner that stopped
-//! sending heartbeats (`heartbeat_timeout_s`: either finish what is running, or stop). All
-//! state is fixed-size; `check` allocates nothing.
+//! measured force beyond `force_limit_n`; more than the overrun budget; the lease holder going
+//! quiet. All state is fixed-size; `check` allocates nothing.
+//!
+//! # The lease
+//! Motion has an owner. The cell has one exclusive lease; a client's heartbeat
+//! ([`shared::msg::Heartbeat`], its random lease id in `header.owner`) takes it when nobody
+//! holds it and keeps it while the next arrives within `heartbeat_timeout_s`. The controller
+//! takes trajectories and parameters only from the holder. Takeover rules: a held lease is
+//! never taken over — another client's heartbeats neither take nor refresh it (so a second
+//! planner cannot keep a dead one's motion alive); it passes on only when its holder releases
+//! it ([`shared::msg::Heartbeat::RELEASE`]) or goes quiet, and then to the first client that
+//! beats. When it ends, everything its holder queued or timed that has not started is
+//! cancelled, and what runs is stopped or finished by `stale_policy` ([`LeaseEnd`]).
 
 use shared::math::MAX_DOF;
 
@@ -87,17 +97,48 @@ pub enum Fault {
         /// Overruns in the window.
         missed: u64,
     },
-    /// The planner stopped sending heartbeats (and the policy is Stop).
+    /// The lease holder stopped sending heartbeats or gave the lease up, with motion running
+    /// or pending (and the policy is Stop).
     StalePlanner,
+}
+
+/// How a lease ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LeaseEnd {
+    /// No heartbeat within `heartbeat_timeout_s`.
+    Silent,
+    /// The holder gave it up.
+    Released,
 }
 
 /// Something the supervisor noticed that is not a fault.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Notice {
-    /// The planner went quiet.
-    PlannerStale,
-    /// It is back.
-    PlannerBack,
+    /// A client took the free lease.
+    LeaseGranted {
+        /// Its lease id.
+        owner: u64,
+        /// Its process id (as its heartbeats say).
+        pid: u32,
+    },
+    /// The lease ended: the controller cancels what its holder left pending.
+    LeaseEnded {
+        /// The holder's lease id.
+        owner: u64,
+        /// How.
+        why: LeaseEnd,
+    },
+}
+
+/// The cell's lease (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lease {
+    /// The holder's lease id (never 0).
+    pub owner: u64,
+    /// Its process id, as its heartbeats say.
+    pub pid: u32,
+    /// Executor time of its last heartbeat (s).
+    pub last_beat_s: f64,
 }
 
 /// The supervisor. See the module docs.
@@ -105,8 +146,7 @@ pub enum Notice {
 pub struct Supervisor {
     cfg: SafetyConfig,
     budget: OverrunBudget,
-    last_heartbeat: Option<f64>,
-    stale: bool,
+    lease: Option<Lease>,
     goal: Option<([f64; MAX_DOF], f64)>,
     window_missed: u64,
 }
@@ -117,8 +157,7 @@ impl Supervisor {
         Supervisor {
             budget: OverrunBudget::new(cfg.overrun_max, cfg.overrun_window),
             cfg,
-            last_heartbeat: None,
-            stale: false,
+            lease: None,
             goal: None,
             window_missed: 0,
         }
@@ -129,14 +168,40 @@ impl Supervisor {
         &self.cfg
     }
 
-    /// A heartbeat arrived at `t`.
-    pub fn heartbeat(&mut self, t: f64) {
-        self.last_heartbeat = Some(t);
+    /// A heartbeat of client `owner` (process `pid`) arrived at `t`; `release`: it gives the
+    /// lease up. Takes a free lease, refreshes the holder's, ignores anyone else's (module
+    /// docs). Lease id 0 is nobody's and is ignored.
+    pub fn heartbeat(&mut self, owner: u64, pid: u32, release: bool, t: f64) -> Option<Notice> {
+        if owner == 0 {
+            return None;
+        }
+        match &mut self.lease {
+            None if release => None,
+            None => {
+                self.lease = Some(Lease { owner, pid, last_beat_s: t });
+                Some(Notice::LeaseGranted { owner, pid })
+            }
+            Some(l) if l.owner == owner => {
+                if release {
+                    self.lease = None;
+                    Some(Notice::LeaseEnded { owner, why: LeaseEnd::Released })
+                } else {
+                    l.last_beat_s = t;
+                    None
+                }
+            }
+            Some(_) => None,
+        }
     }
 
-    /// Whether the planner is currently considered gone.
-    pub fn planner_stale(&self) -> bool {
-        self.stale
+    /// The lease, if a client holds it.
+    pub fn lease(&self) -> Option<&Lease> {
+        self.lease.as_ref()
+    }
+
+    /// Whether `owner` holds the lease.
+    pub fn holds(&self, owner: u64) -> bool {
+        self.lease.is_some_and(|l| l.owner == owner)
     }
 
     /// A trajectory ended at `t` with its last set point `goal`: check it after settling.
@@ -160,15 +225,13 @@ impl Supervisor {
     ) -> (Option<Fault>, Option<Notice>) {
         let n = sp.n;
         let mut notice = None;
-        if let Some(h) = self.last_heartbeat {
-            let stale = t - h > self.cfg.heartbeat_timeout_s;
-            if stale != self.stale {
-                self.stale = stale;
-                notice = Some(if stale { Notice::PlannerStale } else { Notice::PlannerBack });
-                if stale && self.cfg.stale_policy == StalePolicy::Stop && sp.motion != Motion::Idle {
-                    return (Some(Fault::StalePlanner), notice);
-                }
-            }
+        // The lease ends on silence whatever moves: the controller then cancels what its
+        // holder left pending (a timed start waits while idle) and stops or finishes the rest.
+        if let Some(l) = self.lease
+            && t - l.last_beat_s > self.cfg.heartbeat_timeout_s
+        {
+            self.lease = None;
+            notice = Some(Notice::LeaseEnded { owner: l.owner, why: LeaseEnd::Silent });
         }
         // Overruns count always; they stop the robot only while it moves (a stop while holding
         // changes nothing, and start-up or an idle host stall should not latch a fault).

@@ -21,7 +21,7 @@ use shared::msg::{ExecutorEvent, Feedback, Header, Mode, RobotState, event_code,
 
 use crate::controller::{Cancel, Event, Sample};
 use crate::interpolator::{Motion, Rejection};
-use crate::safety::{Fault, Notice};
+use crate::safety::{Fault, LeaseEnd, Notice};
 
 /// What the telemetry thread needs.
 pub struct TelemetrySetup {
@@ -226,6 +226,7 @@ impl Reporter {
             }
             rs.path_s = smp.setpoint.s;
             rs.time_s = smp.t;
+            (rs.lease_owner, rs.lease_pid) = smp.lease;
             out(Output::State(rs));
         }
         self.last = Some(*smp);
@@ -303,7 +304,16 @@ fn event_line(ev: &ExecutorEvent, names: &[String]) -> String {
         }
         event_kind::STARTED | event_kind::FINISHED => format!("trajectory {id:#x} {}", ev.kind_name()),
         event_kind::CANCELLED => format!("trajectory {id:#x} cancelled, {}", ev.describe(names)),
+        event_kind::REJECTED if id == 0 => {
+            format!("process parameters of trial {} rejected: {}", ev.header.trial_id, ev.describe(names))
+        }
         event_kind::REJECTED => format!("trajectory {id:#x} rejected: {}", ev.describe(names)),
+        event_kind::LEASE_GRANTED => format!("lease granted to client {:#x} (pid {:.0})", ev.header.owner, ev.value),
+        event_kind::PLANNER_STALE => format!(
+            "lease of client {:#x} ended: its heartbeat was lost (what it queued is cancelled, what runs stops or finishes by safety.stale_policy)",
+            ev.header.owner
+        ),
+        event_kind::LEASE_RELEASED => format!("client {:#x} released the lease", ev.header.owner),
         event_kind::FAULT if ev.code == event_code::STOP_REQUESTED => format!("stopping: {}", ev.describe(names)),
         event_kind::FAULT => format!("fault, stopping: {}", ev.describe(names)),
         _ => ev.kind_name().to_string(),
@@ -361,6 +371,7 @@ fn event_message(e: &Event) -> ExecutorEvent {
                 Rejection::BlendTooFast { joint, speed, limit } => (event_code::BLEND_TOO_FAST, joint as u32, speed, limit),
                 Rejection::StartTimePassed => (event_code::START_TIME_PASSED, u32::MAX, 0.0, 0.0),
                 Rejection::NotReady => (event_code::NOT_READY, u32::MAX, 0.0, 0.0),
+                Rejection::NotOwner { held } => (event_code::NOT_OWNER, u32::MAX, if held { 1.0 } else { 0.0 }, 0.0),
             };
             (event_kind::REJECTED, c, j, v, l)
         }
@@ -392,8 +403,22 @@ fn event_message(e: &Event) -> ExecutorEvent {
         }
         Event::StopRequested => (event_kind::FAULT, event_code::STOP_REQUESTED, u32::MAX, 0.0, 0.0),
         Event::Stopped => (event_kind::STOPPED, event_code::NONE, u32::MAX, 0.0, 0.0),
-        Event::Planner(Notice::PlannerStale) => (event_kind::PLANNER_STALE, event_code::NONE, u32::MAX, 0.0, 0.0),
-        Event::Planner(Notice::PlannerBack) => (event_kind::PLANNER_BACK, event_code::NONE, u32::MAX, 0.0, 0.0),
+        Event::Lease(Notice::LeaseGranted { owner, pid }) => {
+            h.owner = owner;
+            (event_kind::LEASE_GRANTED, event_code::NONE, u32::MAX, f64::from(pid), 0.0)
+        }
+        Event::Lease(Notice::LeaseEnded { owner, why }) => {
+            h.owner = owner;
+            let kind = match why {
+                LeaseEnd::Silent => event_kind::PLANNER_STALE,
+                LeaseEnd::Released => event_kind::LEASE_RELEASED,
+            };
+            (kind, event_code::NONE, u32::MAX, 0.0, 0.0)
+        }
+        Event::ParamsRefused { trial, held } => {
+            h.trial_id = trial;
+            (event_kind::REJECTED, event_code::NOT_OWNER, u32::MAX, if held { 1.0 } else { 0.0 }, 0.0)
+        }
     };
     ExecutorEvent { header: h, kind, code, joint, reserved: 0, value, limit }
 }
@@ -612,7 +637,7 @@ mod tests {
             Event::Fault(f),
             Event::Fault(Fault::StalePlanner),
             Event::Cancelled { id: 2, started: true, why: Cancel::Fault(f) },
-            Event::Planner(Notice::PlannerStale),
+            Event::Lease(Notice::LeaseEnded { owner: 9, why: LeaseEnd::Silent }),
         ] {
             assert!(warn(e), "{e:?}");
         }
@@ -624,7 +649,8 @@ mod tests {
             Event::Stopped,
             Event::Cancelled { id: 2, started: false, why: Cancel::Stop },
             Event::Cancelled { id: 3, started: true, why: Cancel::Replaced },
-            Event::Planner(Notice::PlannerBack),
+            Event::Lease(Notice::LeaseGranted { owner: 9, pid: 77 }),
+            Event::Lease(Notice::LeaseEnded { owner: 9, why: LeaseEnd::Released }),
         ] {
             assert!(!warn(e), "{e:?}");
         }

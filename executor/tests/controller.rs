@@ -76,7 +76,7 @@ fn admittance_and_torque_laws_hold_the_normal_force_in_contact() {
     let q0 = ys[..c.ensemble.dof()].to_vec();
     for mode in [SimMode::Position, SimMode::Torque] {
         let mut rig = Rig::new(&q0, SimConfig { mode, ..SimConfig::default() }, SafetyConfig::default());
-        rig.inbox.push(Inbound::Params(params(15.0, 300.0))).unwrap();
+        rig.inbox.push(Inbound::Params(owned(params(15.0, 300.0)))).unwrap();
         rig.run(0.8, |_| {}); // press and settle
         let msg = message(&c, &s, &ys, 4.0, 21, StartPolicy::Now);
         rig.inbox.push(Inbound::Trajectory(prepare(&c, &msg), 0.0)).unwrap();
@@ -100,7 +100,7 @@ fn stiffer_impedance_rejects_a_registration_error_less() {
     for kz in [200.0, 3000.0] {
         let contact = executor::driver::sim::ContactConfig { registration_xyz_m: [0.0, 0.0, 0.0015], ..Default::default() };
         let mut rig = Rig::new(&q0, SimConfig { contact: Some(contact), ..SimConfig::default() }, SafetyConfig::default());
-        rig.inbox.push(Inbound::Params(params(10.0, kz))).unwrap();
+        rig.inbox.push(Inbound::Params(owned(params(10.0, kz)))).unwrap();
         rig.run(0.5, |_| {});
         let msg = message(&c, &s, &ys, 2.0, 1, StartPolicy::Now);
         rig.inbox.push(Inbound::Trajectory(prepare(&c, &msg), 0.0)).unwrap();
@@ -117,7 +117,7 @@ fn the_supervisor_stops_on_force_overruns_and_a_silent_planner() {
     let q0 = ys[..c.ensemble.dof()].to_vec();
     // Force limit: 15 N set point, 12 N limit.
     let mut rig = Rig::new(&q0, SimConfig::default(), SafetyConfig { force_limit_n: 12.0, ..SafetyConfig::default() });
-    rig.inbox.push(Inbound::Params(params(15.0, 300.0))).unwrap();
+    rig.inbox.push(Inbound::Params(owned(params(15.0, 300.0)))).unwrap();
     rig.run(1.0, |_| {});
     assert!(rig.log.iter().any(|e| matches!(e, Event::Fault(Fault::ForceLimit { .. }))), "{:?}", rig.log);
     assert!(rig.ctrl.fault().is_some());
@@ -146,7 +146,8 @@ fn the_supervisor_stops_on_force_overruns_and_a_silent_planner() {
         SafetyConfig { stale_policy: StalePolicy::Stop, heartbeat_timeout_s: 0.2, ..SafetyConfig::default() },
     );
     let msg = message(&c, &s, &ys, 3.0, 3, StartPolicy::Now);
-    rig.inbox.push(Inbound::Heartbeat).unwrap();
+    rig.beating = false;
+    rig.inbox.push(beat()).unwrap();
     rig.inbox.push(Inbound::Trajectory(prepare(&c, &msg), 0.0)).unwrap();
     rig.run(1.5, |_| {});
     assert!(rig.log.iter().any(|e| matches!(e, Event::Fault(Fault::StalePlanner))), "{:?}", rig.log);
@@ -166,8 +167,8 @@ fn a_cycle_allocates_nothing() {
     let mut prepared: Vec<_> = msgs.iter().map(|m| prepare(&c, m)).collect();
     let p = params(10.0, 500.0);
     let before = allocs();
-    rig.inbox.push(Inbound::Params(p)).unwrap();
-    rig.inbox.push(Inbound::Heartbeat).unwrap();
+    rig.inbox.push(Inbound::Params(owned(p))).unwrap();
+    rig.inbox.push(beat()).unwrap();
     for k in 0..3000 {
         if k == 100 || k == 600 || k == 900 {
             rig.inbox.push(Inbound::Trajectory(prepared.remove(0), 0.0)).unwrap();
@@ -214,17 +215,17 @@ fn a_process_trial_allocates_nothing_and_sands_its_patch() {
     let free = ProcessParams { mode: shared::msg::params_mode::FREE, ..ProcessParams::default() };
     let mut prepared = Some(prepared);
     let before = allocs();
-    rig.inbox.push(Inbound::Params(p)).unwrap();
-    rig.inbox.push(Inbound::Heartbeat).unwrap();
+    rig.inbox.push(Inbound::Params(owned(p))).unwrap();
+    rig.inbox.push(beat()).unwrap();
     for k in 0..4500 {
         if k == 50 {
             rig.inbox.push(Inbound::Trajectory(prepared.take().unwrap(), 0.0)).unwrap();
         }
         if k == 4400 {
-            rig.inbox.push(Inbound::Params(free)).unwrap();
+            rig.inbox.push(Inbound::Params(owned(free))).unwrap();
         }
         if k % 500 == 0 {
-            rig.inbox.push(Inbound::Heartbeat).unwrap();
+            rig.inbox.push(beat()).unwrap();
         }
         rig.cycle_once(0);
         while rig.events.pop().is_some() {}
@@ -401,7 +402,7 @@ fn a_moves_parameters_apply_in_the_cycle_it_starts_as_a_message_then_would() {
                 r.inbox.push(Inbound::Trajectory(b.take().unwrap(), 0.0)).unwrap();
             }
             if k == at {
-                r.inbox.push(Inbound::Params(contact)).unwrap();
+                r.inbox.push(Inbound::Params(owned(contact))).unwrap();
             }
         })
     };
@@ -590,7 +591,7 @@ fn a_full_queue_of_short_moves_with_parameters_and_its_stop_allocate_nothing() {
     let (mut cancelled, mut started, mut applied, mut faults) = (0, 0, 0, 0);
     let mut first_fault = None;
     let before = allocs();
-    rig.inbox.push(Inbound::Heartbeat).unwrap();
+    rig.inbox.push(beat()).unwrap();
     for k in 0..2200 {
         match k {
             10 => {
@@ -607,7 +608,7 @@ fn a_full_queue_of_short_moves_with_parameters_and_its_stop_allocate_nothing() {
             _ => {}
         }
         if k % 200 == 0 {
-            rig.inbox.push(Inbound::Heartbeat).unwrap();
+            rig.inbox.push(beat()).unwrap();
         }
         rig.cycle_once(0);
         while let Some(e) = rig.events.pop() {
@@ -659,7 +660,7 @@ fn a_queued_process_trial_with_parameters_on_its_moves_allocates_nothing_and_san
         .collect();
     let mut finished = 0;
     let before = allocs();
-    rig.inbox.push(Inbound::Heartbeat).unwrap();
+    rig.inbox.push(beat()).unwrap();
     for k in 0..8600 {
         if k == 50 {
             for p in moves.drain(..) {
@@ -667,7 +668,7 @@ fn a_queued_process_trial_with_parameters_on_its_moves_allocates_nothing_and_san
             }
         }
         if k % 500 == 0 {
-            rig.inbox.push(Inbound::Heartbeat).unwrap();
+            rig.inbox.push(beat()).unwrap();
         }
         rig.cycle_once(0);
         while let Some(e) = rig.events.pop() {

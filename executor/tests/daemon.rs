@@ -74,7 +74,11 @@ fn a_second_executor_on_a_served_cell_is_refused_already_running() {
     }
     let second = daemon::run(options(&ns, quiet_config(), Some(0.5), None));
     let e = second.expect_err("a second executor started beside the first");
-    assert!(matches!(&e, StartError::AlreadyRunning { namespace } if *namespace == ns), "{e:?}");
+    // Refused on the cell's lock, naming the holder (this process: the lock is per open file).
+    assert!(
+        matches!(&e, StartError::AlreadyRunning { namespace, pid, .. } if *namespace == ns && *pid == Some(std::process::id())),
+        "{e:?}"
+    );
     assert!(e.to_string().contains("already running") && e.to_string().contains(&format!("cell/{ns}/*")), "{e}");
     assert_eq!(executor::cli::exit_code(&e), 2);
     // The first one is unharmed by the refusal and stops cleanly.

@@ -443,7 +443,7 @@ fn send_paced(
                 let mut s = p.loan().map_err(|e| format!("{e:?}"))?;
                 let t0 = rt::now_ns();
                 *s.payload_mut() =
-                    Heartbeat { header: Header::new(i, t0), pid: if i == n as u64 { u32::MAX } else { 1 }, reserved: 0 };
+                    Heartbeat { header: Header::new(i, t0), pid: if i == n as u64 { u32::MAX } else { 1 }, flags: 0 };
                 s.send().map_err(|e| format!("{e:?}"))?;
                 done(t0);
             }

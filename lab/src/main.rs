@@ -79,6 +79,20 @@ enum Command {
         #[arg(long)]
         job: Option<String>,
     },
+    /// The fault-injection suite: hostile clients against a real executor (timed starts
+    /// left behind, no heartbeats, two owners, releases, two executors at once); prints the
+    /// table and writes attacks.json and attacks.md.
+    Attacks {
+        /// Runs of each attack.
+        #[arg(long, default_value_t = 10)]
+        runs: usize,
+        /// Only these attacks (default: all).
+        #[arg(long, value_enum, value_delimiter = ',')]
+        only: Vec<lab::attacks::Attack>,
+        /// Output folder (the executors' logs go under it too).
+        #[arg(long, default_value = "out/attacks")]
+        out: String,
+    },
     /// A helper process of the latency suite.
     #[command(name = "latency-peer", hide = true)]
     LatencyPeer {
@@ -110,6 +124,20 @@ fn main() -> ExitCode {
             })
         }
         Command::LatencyPeer { args } => lab::latency::peer_main(&args),
+        Command::Attacks { runs, only, out } => {
+            let attacks = if only.is_empty() { lab::attacks::Attack::ALL.to_vec() } else { only };
+            let dir = std::path::PathBuf::from(&out);
+            let exe = lab::attacks::lab_executor(&dir.join("logs"));
+            lab::attacks::run_suite(&attacks, runs, &exe, true).and_then(|o| {
+                let md = lab::attacks::markdown(&o);
+                print!("{md}");
+                let json = serde_json::to_string_pretty(&o).map_err(|e| e.to_string())?;
+                std::fs::write(dir.join("attacks.json"), json).map_err(|e| format!("{out}/attacks.json: {e}"))?;
+                std::fs::write(dir.join("attacks.md"), &md).map_err(|e| format!("{out}/attacks.md: {e}"))?;
+                println!("\nwrote {out}/attacks.json and attacks.md");
+                if o.iter().all(|x| x.held) { Ok(()) } else { Err("an attack broke through (see the table)".into()) }
+            })
+        }
         Command::LearnVsGrid { process, trials, seeds, budget, grid_levels, threads, out, fresh, job } => {
             let run = GridRun {
                 process,

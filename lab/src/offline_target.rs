@@ -65,6 +65,10 @@ impl MoveTarget for OfflineTarget {
         self.cell.heartbeat();
     }
 
+    fn owner(&self) -> u64 {
+        executor::offline::OFFLINE_OWNER
+    }
+
     fn connected(&self) -> bool {
         true
     }

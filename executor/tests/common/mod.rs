@@ -78,10 +78,26 @@ pub fn joint_line(c: &Cell, qa: &[f64], qb: &[f64], duration: f64, id: u64, star
     message(c, &s, &ys, duration, id, start)
 }
 
-/// The message as the ingest thread prepares it.
+/// The lease id of the rig's client: its heartbeats hold the lease, its moves and
+/// parameters carry it.
+pub const OWNER: u64 = 0x5eed;
+
+/// A heartbeat of the rig's client.
+pub fn beat() -> Inbound {
+    Inbound::Heartbeat { owner: OWNER, pid: 1, release: false }
+}
+
+/// Parameters from the rig's client.
+pub fn owned(mut p: shared::msg::ProcessParams) -> shared::msg::ProcessParams {
+    p.header.owner = OWNER;
+    p
+}
+
+/// The message as the ingest thread prepares it, from the rig's client.
 pub fn prepare(c: &Cell, msg: &Trajectory) -> Box<Prepared> {
     let mut p = Box::new(Prepared::with_capacity(512));
     p.load(msg, c.ensemble.joint_names()).unwrap();
+    p.owner = OWNER;
     p
 }
 
@@ -101,6 +117,8 @@ pub struct Rig {
     pub log: Vec<Event>,
     /// Parameter changes already passed to the driver (as the daemon's loop does).
     pub params_seen: u64,
+    /// Whether the rig's client beats (every 100 cycles; it beat once before the first).
+    pub beating: bool,
 }
 
 impl Rig {
@@ -131,13 +149,23 @@ impl Rig {
             ticks: 0,
             log: Vec::new(),
             params_seen: 0,
+            beating: true,
         }
+        .with_lease()
+    }
+
+    fn with_lease(self) -> Rig {
+        self.inbox.push(beat()).unwrap();
+        self
     }
 
     /// One cycle: read, step, write (events stay queued until `drain`). The clock counts
     /// periods (t = periods · 1 ms, no accumulated rounding), as the daemon's virtual clock.
     pub fn cycle_once(&mut self, missed: u64) {
         self.cycle += 1;
+        if self.beating && self.cycle.is_multiple_of(100) {
+            let _ = self.inbox.push(beat());
+        }
         self.ticks += 1 + missed;
         self.t = self.ticks as f64 * 1e-3;
         let wake = Wake { deadline_ns: (self.t * 1e9) as u64, lateness_ns: 0, period_ns: 1_000_000, missed };

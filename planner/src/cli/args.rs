@@ -55,9 +55,10 @@ pub enum Command {
         /// Start policy: now, queued, blend:SECONDS (default: the file's `start`).
         #[arg(long)]
         start: Option<String>,
-        /// Return once accepted instead of waiting for the end. Heartbeats end with this
-        /// process: an executor with `stale_policy = "stop"` (the default) then stops the
-        /// motion after `heartbeat_timeout_s` if a planner had been beating before.
+        /// Return once accepted instead of waiting for the end. The cell's lease ends with
+        /// this process (it releases it as it exits): an executor with `stale_policy =
+        /// "stop"` (the default) then stops the motion at once; with "finish" the running
+        /// move ends and nothing queued after it starts.
         #[arg(long)]
         no_wait: bool,
         /// First move from where the robot is to the trajectory's start (a joint-space move

@@ -6,8 +6,11 @@
 //! job, every learning trial, `planner send`); [`connect`] reaches the cell's executor or
 //! starts one as a separate process.
 
+mod lease;
 mod runner;
 mod spawn;
+
+pub use lease::{BEAT_PERIOD, Keepalive, new_owner_id};
 
 pub use runner::{Approach, ExecError, ExecOptions, ExecReport, MoveTarget, SendError, Step, Until, run_moves};
 pub use spawn::{ConnectError, ConnectOptions, ExecutorChild, ExecutorLauncher, connect, ipc_settings};
@@ -17,9 +20,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use shared::ipc::{self, IpcError, Pub, Sub, Svc, service};
-use shared::msg::{
-    ExecutorEvent, Feedback, Header, Heartbeat, ProcessParams, RobotState, StartPolicy, Trajectory, TrajectoryFile,
-};
+use shared::msg::{ExecutorEvent, Feedback, Header, ProcessParams, RobotState, StartPolicy, Trajectory, TrajectoryFile};
 
 /// What arrived since the last poll.
 #[derive(Debug, Default, Clone)]
@@ -40,7 +41,6 @@ pub struct Link {
     traj_factory: PortFactory<Svc, Trajectory, ()>,
     traj: Pub<Trajectory>,
     params: Pub<ProcessParams>,
-    beat: Pub<Heartbeat>,
     state: Sub<RobotState>,
     events: Sub<ExecutorEvent>,
     feedback: Sub<Feedback>,
@@ -50,6 +50,10 @@ pub struct Link {
     seq: u64,
     next_id: u64,
     opened: std::time::Instant,
+    /// This client's lease id, in every message it sends.
+    owner: u64,
+    /// Beats for `owner` while the link lives; releases the lease when dropped.
+    _keepalive: Keepalive,
 }
 
 impl Link {
@@ -63,10 +67,6 @@ impl Link {
             .publisher_builder()
             .create()
             .map_err(|e| other("params publisher", format!("{e:?}")))?;
-        let beat = ipc::open::<Heartbeat>(&node, namespace, service::HEARTBEAT)?
-            .publisher_builder()
-            .create()
-            .map_err(|e| other("heartbeat publisher", format!("{e:?}")))?;
         let state = ipc::open::<RobotState>(&node, namespace, service::STATE)?
             .subscriber_builder()
             .create()
@@ -86,12 +86,13 @@ impl Link {
         // Trajectory ids unique across planner runs: pid in the high half.
         let next_id = (u64::from(std::process::id()) << 32) | 1;
         let wake = ipc::ingest_notifier(&node, namespace).ok();
+        let owner = new_owner_id();
+        let keepalive = Keepalive::start(cfg, namespace, node_name, owner)?;
         Ok(Link {
             _node: node,
             traj_factory,
             traj,
             params,
-            beat,
             state,
             events,
             feedback,
@@ -100,7 +101,14 @@ impl Link {
             seq: 0,
             next_id,
             opened: std::time::Instant::now(),
+            owner,
+            _keepalive: keepalive,
         })
+    }
+
+    /// This client's lease id (`Header::owner` of everything it sends).
+    pub fn owner(&self) -> u64 {
+        self.owner
     }
 
     /// Executors listening for trajectories.
@@ -110,7 +118,7 @@ impl Link {
 
     fn header(&mut self) -> Header {
         self.seq += 1;
-        Header::new(self.seq, shared::clock::now_ns())
+        Header { owner: self.owner, ..Header::new(self.seq, shared::clock::now_ns()) }
     }
 
     /// Sends a trajectory file with a start policy; returns its id.
@@ -161,12 +169,6 @@ impl Link {
         self.poll()
     }
 
-    /// Sends a heartbeat.
-    pub fn beat(&mut self) {
-        let header = self.header();
-        let _ = self.beat.send_copy(Heartbeat { header, pid: std::process::id(), reserved: 0 });
-    }
-
     /// Takes what arrived, validated.
     pub fn poll(&mut self) -> Received {
         let mut r = Received::default();
@@ -204,8 +206,11 @@ impl MoveTarget for Link {
         Link::wait(self, timeout)
     }
 
-    fn beat(&mut self) {
-        Link::beat(self);
+    /// Nothing to do: the link's lease thread beats (module `lease`).
+    fn beat(&mut self) {}
+
+    fn owner(&self) -> u64 {
+        self.owner
     }
 
     fn connected(&self) -> bool {

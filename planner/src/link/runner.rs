@@ -34,8 +34,12 @@ pub trait MoveTarget {
     /// Waits up to `timeout` of this target's time for messages (returns early when some
     /// arrive), and returns what arrived, validated.
     fn wait(&mut self, timeout: Duration) -> Received;
-    /// Tells the executor that its owner is alive.
+    /// Tells the executor that its owner is alive (a target whose heartbeats come from
+    /// elsewhere, as the link's lease thread, does nothing).
     fn beat(&mut self);
+    /// This client's lease id: the executor runs its moves only while it holds the cell's
+    /// lease (`RobotState::lease_owner`).
+    fn owner(&self) -> u64;
     /// Whether an executor listens.
     fn connected(&self) -> bool;
     /// This target's clock (wall time for the link; loop time for an offline cell).
@@ -94,6 +98,11 @@ pub enum ExecError {
     NoAnswer(u64),
     /// Planning a connecting move failed.
     Plan(MoveError),
+    /// Another client held the cell's lease for the whole wait (its process id).
+    LeaseHeld {
+        /// The holder's process id, as its heartbeats say.
+        pid: u32,
+    },
     /// Interrupted by a signal.
     Interrupted,
 }
@@ -107,6 +116,10 @@ impl core::fmt::Display for ExecError {
             Self::Fault { reason, .. } => write!(f, "executor fault: {reason}"),
             Self::NoAnswer(id) => write!(f, "no answer about trajectory {id:#x}"),
             Self::Plan(e) => write!(f, "{e}"),
+            Self::LeaseHeld { pid } => write!(
+                f,
+                "the cell is leased to another client (pid {pid}): one planner moves a cell at a time; it passes on when that one ends or goes quiet"
+            ),
             Self::Interrupted => write!(f, "interrupted"),
         }
     }
@@ -245,6 +258,8 @@ pub fn run_moves(
         // Wait for an executor and its state.
         let mut deadline = secs(target.now()) + opts.executor_timeout_s;
         let mut waiting_for_other = false;
+        // Another client holds the cell's lease (its pid): our moves would be refused.
+        let mut held_by: Option<u32> = None;
         let mut state: Option<RobotState> = None;
         while state.is_none() {
             if interrupted() {
@@ -252,6 +267,9 @@ pub fn run_moves(
             }
             let now = secs(target.now());
             if now > deadline {
+                if let Some(pid) = held_by {
+                    return Err(ExecError::LeaseHeld { pid });
+                }
                 return Err(ExecError::NoExecutor(format!(
                     "none answered within {:.0} s (start one with `executor`, or let the planner start it)",
                     opts.executor_timeout_s
@@ -267,6 +285,17 @@ pub fn run_moves(
                 && target.connected()
                 && s.n_joints as usize == n
             {
+                // Ours once our heartbeat took the lease (within a beat when it is free).
+                if s.lease_owner != target.owner() {
+                    if s.lease_owner != 0 && held_by.is_none() {
+                        say(&format!(
+                            "the cell's lease is held by another client (pid {}); waiting for it to release it or go quiet",
+                            s.lease_pid
+                        ));
+                        held_by = Some(s.lease_pid);
+                    }
+                    continue;
+                }
                 // Someone else's motion (a `planner send`, or what a killed planner left
                 // queued) runs to its end or stop first: our first move starts from rest.
                 if matches!(Mode::from_u32(s.mode), Some(Mode::Following | Mode::Stopping)) {

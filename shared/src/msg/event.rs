@@ -31,10 +31,14 @@ pub mod kind {
     pub const FAULT: u32 = 6;
     /// The robot came to rest after a stop.
     pub const STOPPED: u32 = 7;
-    /// The planner's heartbeat was lost.
+    /// The lease holder's heartbeat was lost: its lease ended (`header.owner` names it).
+    /// What it had queued or timed is cancelled, what runs is stopped or finished by
+    /// `safety.stale_policy`.
     pub const PLANNER_STALE: u32 = 8;
-    /// The planner's heartbeat is back.
-    pub const PLANNER_BACK: u32 = 9;
+    /// A client took the cell's free lease with its heartbeat (`header.owner` is its lease
+    /// id, `value` its process id): from now on only its trajectories and parameters are
+    /// taken.
+    pub const LEASE_GRANTED: u32 = 9;
     /// The executor started (its loop is running); `value` is the loop rate (Hz).
     pub const ONLINE: u32 = 10;
     /// The executor is shutting down.
@@ -44,8 +48,11 @@ pub mod kind {
     /// 0). `code` is the reason: [`super::code::STOP_REQUESTED`], the fault's code, or
     /// [`super::code::REPLACED`].
     pub const CANCELLED: u32 = 12;
+    /// The lease holder gave the lease up (a heartbeat with [`super::Heartbeat::RELEASE`];
+    /// `header.owner` names it): handled as its silence would be, at once.
+    pub const LEASE_RELEASED: u32 = 13;
     /// Highest kind defined.
-    pub const MAX: u32 = 12;
+    pub const MAX: u32 = 13;
 }
 
 /// Reason codes ([`ExecutorEvent::code`]) for rejections and faults.
@@ -77,6 +84,10 @@ pub mod code {
     /// A joint acceleration limit would be broken (`joint`, `value` = peak, `limit`; the
     /// value is ∞ where the velocity jumps).
     pub const ACCELERATION_LIMIT: u32 = 11;
+    /// Not from the lease holder: a trajectory or parameters from a client that does not
+    /// hold the cell's lease (`value` = 1: another client holds it; 0: nobody does — the
+    /// sender has not announced itself with heartbeats, or its lease ended).
+    pub const NOT_OWNER: u32 = 15;
     /// Fault: tracking error (`joint`, `value`).
     pub const PATH_DEVIATION: u32 = 20;
     /// Fault: goal missed (`joint`, `value`).
@@ -97,7 +108,7 @@ pub mod code {
 
 /// An event of the executor.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::ExecutorEvent/v3")]
+#[type_name("finishing_cell::ExecutorEvent/v4")]
 #[repr(C)]
 pub struct ExecutorEvent {
     /// Header (`trajectory_id`, `trial_id` where they apply).
@@ -162,8 +173,9 @@ impl ExecutorEvent {
             kind::PARAMS_APPLIED => "parameters applied",
             kind::FAULT => "fault",
             kind::STOPPED => "stopped",
-            kind::PLANNER_STALE => "planner heartbeat lost",
-            kind::PLANNER_BACK => "planner heartbeat back",
+            kind::PLANNER_STALE => "lease holder's heartbeat lost",
+            kind::LEASE_GRANTED => "lease granted",
+            kind::LEASE_RELEASED => "lease released",
             kind::ONLINE => "online",
             kind::OFFLINE => "offline",
             kind::CANCELLED => "cancelled",
@@ -217,6 +229,12 @@ impl ExecutorEvent {
             code::VELOCITY_MISMATCH => format!("{joint}: start velocity differs by {value:.4} from the previous end"),
             code::BLEND_TOO_FAST => format!("{joint}: the blend would reach {value:.3}, limit {limit:.3}"),
             code::START_TIME_PASSED => "the start time has passed".into(),
+            code::NOT_OWNER if value > 0.0 => {
+                "another client holds the cell's lease (it passes on when that one releases it or goes quiet)".into()
+            }
+            code::NOT_OWNER => {
+                "the sender does not hold the cell's lease (send heartbeats first and wait for LEASE_GRANTED)".into()
+            }
             code::NOT_READY => "the executor is stopping".into(),
             code::ACCELERATION_LIMIT => {
                 format!("{joint} would accelerate at {value:.4}, above its acceleration limit {limit:.4}")
@@ -234,20 +252,36 @@ impl ExecutorEvent {
     }
 }
 
-/// The planner is alive (sent periodically; the executor acts on silence).
+/// A client is alive and holds, or asks for, the cell's lease (sent periodically; the executor
+/// acts on silence). The lease is exclusive: a heartbeat takes it when nobody holds it and
+/// keeps it while it arrives within `safety.heartbeat_timeout_s`; another client's heartbeats
+/// neither take nor keep it. It ends when its holder goes quiet or sends [`Heartbeat::RELEASE`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::Heartbeat/v3")]
+#[type_name("finishing_cell::Heartbeat/v4")]
 #[repr(C)]
 pub struct Heartbeat {
     /// Header (seq increases).
     pub header: Header,
-    /// Sender's process id.
+    /// Sender's process id (reported with the lease, for people).
     pub pid: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// [`Heartbeat::RELEASE`] or 0.
+    pub flags: u32,
 }
 
 impl Heartbeat {
+    /// Flag: the sender gives its lease up (it is done; nothing it sent may run on).
+    pub const RELEASE: u32 = 1;
+
+    /// A heartbeat of the client `owner` (its lease id) from process `pid`.
+    pub fn new(header: Header, owner: u64, pid: u32) -> Heartbeat {
+        Heartbeat { header: Header { owner, ..header }, pid, flags: 0 }
+    }
+
+    /// Whether it gives the lease up.
+    pub fn releases(&self) -> bool {
+        self.flags & Self::RELEASE != 0
+    }
+
     /// Checks the version.
     pub fn validate(&self) -> Result<(), u32> {
         self.header.check_version()

@@ -24,7 +24,7 @@ pub mod flags {
 
 /// Outcome of a trial or pass. Roughness in metres (10 µm = 1e-5).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::Feedback/v3")]
+#[type_name("finishing_cell::Feedback/v4")]
 #[repr(C)]
 pub struct Feedback {
     /// Header (trajectory and trial ids).

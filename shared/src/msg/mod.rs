@@ -2,7 +2,7 @@
 //!
 //! Every payload is `#[repr(C)]`, `Copy`, pointer-free and of fixed capacity, so iceoryx2 can
 //! hand the executor the planner's memory in place (`#[derive(ZeroCopySend)]`). Each type
-//! carries a versioned iceoryx2 type name (`finishing_cell::Trajectory/v3`, ...): a daemon
+//! carries a versioned iceoryx2 type name (`finishing_cell::Trajectory/v4`, ...): a daemon
 //! built with another layout fails to open the service with `IncompatibleTypes` instead of
 //! misreading bytes. Bump [`FORMAT_VERSION`] and every `/vN` together when a layout changes.
 //!
@@ -11,7 +11,11 @@
 //!
 //! Format history: v2 added the process measurement to `Feedback`; v3 lets a `Trajectory`
 //! carry the `ProcessParams` of its move (`has_params`, `params`) and adds the `CANCELLED`
-//! event kind (queued moves a stop or fault dropped) and the queue's room in `ACCEPTED`.
+//! event kind (queued moves a stop or fault dropped) and the queue's room in `ACCEPTED`; v4
+//! gives every message its sender's lease id ([`Header::owner`]: the executor runs motion
+//! only for the client holding the cell's lease), a release flag to [`Heartbeat`], the holder
+//! to [`RobotState`], and the lease events (`LEASE_GRANTED`, `LEASE_ENDED`, code
+//! `NOT_OWNER`).
 //!
 //! | type | direction | content |
 //! |---|---|---|
@@ -20,7 +24,7 @@
 //! | [`Feedback`] | executor → planner | per trial/pass: force statistics, tracking error, Ra before/after, damage, timing |
 //! | [`RobotState`] | executor → planner | q, q̇, τ, wrench, TCP pose, mode, fault |
 //! | [`ExecutorEvent`] | executor → planner | accepted (with the queue's room) / rejected (with the reason) / started / finished / cancelled by a stop / faults |
-//! | [`Heartbeat`] | planner → executor | the planner is alive |
+//! | [`Heartbeat`] | planner → executor | the client holding (or asking for) the cell's lease is alive; or it gives the lease up |
 
 mod event;
 mod feedback;
@@ -42,7 +46,7 @@ use iceoryx2::prelude::ZeroCopySend;
 pub use crate::math::MAX_DOF;
 
 /// Layout version written into every header; matches the `/vN` suffix of the type names.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 /// Control points per joint a [`Trajectory`] can carry.
 pub const MAX_CTRL: usize = 512;
 /// Knots a [`Trajectory`] can carry (`MAX_CTRL + MAX_DEGREE + 1`).
@@ -66,12 +70,17 @@ pub struct Header {
     pub trajectory_id: u64,
     /// Learning trial the message belongs to (0 = none).
     pub trial_id: u64,
+    /// The sender's lease id: a random, non-zero number a client picks once per run and puts
+    /// in every message it sends (0 = none). The executor takes trajectories and parameters
+    /// only from the client whose heartbeats hold the cell's lease; in executor → planner
+    /// messages it names the client concerned (the holder, in `RobotState`).
+    pub owner: u64,
 }
 
 impl Header {
     /// A header of the current format version.
     pub const fn new(seq: u64, stamp_ns: u64) -> Self {
-        Header { format_version: FORMAT_VERSION, reserved: 0, seq, stamp_ns, trajectory_id: 0, trial_id: 0 }
+        Header { format_version: FORMAT_VERSION, reserved: 0, seq, stamp_ns, trajectory_id: 0, trial_id: 0, owner: 0 }
     }
 
     /// Checks the format version.

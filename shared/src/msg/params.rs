@@ -17,7 +17,7 @@ use super::{Header, first_non_finite};
 /// `[rx, ry, rz]` rotational (N·m/rad, N·m·s/rad). The force overlay adds
 /// `A_x sin(2π f_x t)` and `A_y sin(2π f_y t)` in the tool's x and y (the scrubbing motion).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("finishing_cell::ProcessParams/v3")]
+#[type_name("finishing_cell::ProcessParams/v4")]
 #[repr(C)]
 pub struct ProcessParams {
     /// Header (trial id in `header.trial_id`).

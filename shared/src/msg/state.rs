@@ -36,7 +36,7 @@ impl Mode {
 
 /// Joint and Cartesian state of the robot at one cycle.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("finishing_cell::RobotState/v3")]
+#[type_name("finishing_cell::RobotState/v4")]
 #[repr(C)]
 pub struct RobotState {
     /// Header (active trajectory id).
@@ -47,8 +47,8 @@ pub struct RobotState {
     pub mode: u32,
     /// Fault code (0 = none).
     pub fault: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// Process id the lease holder's heartbeats name (0: no client holds the lease).
+    pub lease_pid: u32,
     /// Measured joint positions (rad or m).
     pub q: [f64; MAX_DOF],
     /// Measured joint velocities.
@@ -65,6 +65,8 @@ pub struct RobotState {
     pub path_s: f64,
     /// Executor time since start (s).
     pub time_s: f64,
+    /// The lease id ([`Header::owner`]) of the client holding the cell's lease (0: none).
+    pub lease_owner: u64,
 }
 
 impl Default for RobotState {
@@ -74,7 +76,7 @@ impl Default for RobotState {
             n_joints: 0,
             mode: Mode::Idle as u32,
             fault: 0,
-            reserved: 0,
+            lease_pid: 0,
             q: [0.0; MAX_DOF],
             qd: [0.0; MAX_DOF],
             tau: [0.0; MAX_DOF],
@@ -83,6 +85,7 @@ impl Default for RobotState {
             tcp_orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
             path_s: 0.0,
             time_s: 0.0,
+            lease_owner: 0,
         }
     }
 }

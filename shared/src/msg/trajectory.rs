@@ -62,7 +62,7 @@ impl StartPolicy {
 
 /// A joint trajectory on the wire. See the module docs.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("finishing_cell::Trajectory/v3")]
+#[type_name("finishing_cell::Trajectory/v4")]
 #[repr(C)]
 pub struct Trajectory {
     /// Header (`trajectory_id` identifies it).

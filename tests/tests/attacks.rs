@@ -1,0 +1,53 @@
+//! The fault-injection suite (issue 12), one test per attack: hostile clients (`lab::attacks`)
+//! against a real executor process, each checked on the executor's own events and state as a
+//! client sees them. Each was a way to move the robot with nobody in charge before leases and
+//! the cell lock; `lab attacks --runs 10` measures the same attacks for BENCHMARKS.md.
+
+use cell_tests::{bin, daemon_lock};
+use lab::attacks::{Attack, ExecutorProgram, Outcome, run_once};
+
+fn exe() -> ExecutorProgram {
+    let logs = std::env::temp_dir().join(format!("cell-attacks-{}", std::process::id()));
+    ExecutorProgram { program: bin("executor"), prefix: Vec::new(), logs }
+}
+
+fn attack(a: Attack, k: usize) -> Outcome {
+    let _one_at_a_time = daemon_lock();
+    let ns = format!("attacktest{}x{}x{k}", std::process::id(), a as u8);
+    let o = run_once(a, &exe(), &ns).unwrap_or_else(|e| panic!("{}: {e}", a.name()));
+    assert!(o.held, "{} broke through: {}", a.name(), o.executor_did);
+    o
+}
+
+#[test]
+fn a_timed_move_left_by_a_client_that_went_quiet_never_starts() {
+    let o = attack(Attack::TimedStartThenSilence, 0);
+    // Cancelled on the heartbeat timeout (1 s), well before its start time (2 s).
+    let t = o.reaction_s.unwrap();
+    assert!((0.9..1.8).contains(&t), "cancelled {t:.3} s after the last beat");
+}
+
+#[test]
+fn a_client_that_never_beats_cannot_move_the_robot() {
+    attack(Attack::NeverBeats, 0);
+}
+
+#[test]
+fn a_second_client_cannot_keep_a_dead_holders_motion_alive() {
+    let o = attack(Attack::SecondOwnerBeats, 0);
+    let t = o.reaction_s.unwrap();
+    assert!((0.9..1.8).contains(&t), "stopped {t:.3} s after the holder's last beat");
+}
+
+#[test]
+fn a_released_lease_stops_the_motion_at_once() {
+    let o = attack(Attack::ReleaseMidMove, 0);
+    assert!(o.reaction_s.unwrap() < 0.3, "{o:?}");
+}
+
+#[test]
+fn two_executors_started_together_twenty_times_exactly_one_serves_each_time() {
+    for k in 0..20 {
+        attack(Attack::TwoExecutors, k);
+    }
+}
