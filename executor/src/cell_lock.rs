@@ -4,8 +4,11 @@
 //! driver or opens a service and held for its whole life. Two executors started at the same
 //! instant cannot both pass, unlike a check of the services' subscriber count followed by
 //! subscribing (check-then-act). The kernel releases the lock when the process dies however
-//! it dies, so a killed executor never blocks its successor; the file itself stays (it holds
-//! the last holder's pid, for the loser's message).
+//! it dies, so a killed executor never blocks its successor. The file holds the holder's pid
+//! (for the loser's message); a clean exit removes it. Removing a lock file invites the known
+//! race — a second process opened the old file before it was removed and locks the removed
+//! inode while a third makes and locks a new one — so a lock counts only if the path still
+//! names the locked inode afterwards; otherwise it is taken again.
 //!
 //! It owns the lock file; it does not know about drivers (a real driver that talks to
 //! hardware another cell could reach should hold its own device lock).
@@ -51,25 +54,43 @@ pub fn lock_path(cfg: &iceoryx2::config::Config, namespace: &str) -> PathBuf {
 
 /// Takes the cell's lock without waiting, and writes this process's pid into it.
 pub fn lock_cell(cfg: &iceoryx2::config::Config, namespace: &str) -> Result<CellLock, LockError> {
+    use std::os::unix::fs::MetadataExt;
     let path = lock_path(cfg, namespace);
     let io = |error| LockError::Io { path: path.clone(), error };
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(io)?;
     }
-    let mut file = OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(io)?;
-    match file.try_lock() {
-        Ok(()) => {}
-        Err(TryLockError::WouldBlock) => {
-            let mut text = String::new();
-            let pid = file.read_to_string(&mut text).ok().and_then(|_| text.trim().parse().ok());
-            return Err(LockError::Held { path, pid });
+    for _ in 0..8 {
+        let mut file = OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(io)?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(TryLockError::WouldBlock) => {
+                let mut text = String::new();
+                let pid = file.read_to_string(&mut text).ok().and_then(|_| text.trim().parse().ok());
+                return Err(LockError::Held { path, pid });
+            }
+            Err(TryLockError::Error(e)) => return Err(io(e)),
         }
-        Err(TryLockError::Error(e)) => return Err(io(e)),
+        // Still the file at the path (not one a holder removed as it exited)?
+        let locked = file.metadata().map_err(io)?;
+        match std::fs::metadata(&path) {
+            Ok(m) if m.ino() == locked.ino() && m.dev() == locked.dev() => {}
+            _ => continue,
+        }
+        file.set_len(0).map_err(io)?;
+        file.rewind().map_err(io)?;
+        writeln!(file, "{}", std::process::id()).map_err(io)?;
+        return Ok(CellLock { _file: file, path });
     }
-    file.set_len(0).map_err(io)?;
-    file.rewind().map_err(io)?;
-    writeln!(file, "{}", std::process::id()).map_err(io)?;
-    Ok(CellLock { _file: file, path })
+    Err(io(std::io::Error::other("the lock file kept being replaced while it was taken")))
+}
+
+impl Drop for CellLock {
+    /// Removes the file while still holding the lock (see the module docs for why a
+    /// successor checks the inode).
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
 }
 
 #[cfg(test)]
@@ -97,7 +118,9 @@ mod tests {
         let other = lock_cell(&c, "other").unwrap();
         drop(first);
         let again = lock_cell(&c, "a/b c").unwrap();
+        let path = again.path.clone();
         drop((again, other));
+        assert!(!path.exists(), "a released lock removes its file");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

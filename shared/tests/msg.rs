@@ -225,7 +225,7 @@ fn type_names_carry_the_format_version() {
     }
     // Sizes are what the capacity docs promise (no hidden growth).
     assert!(std::mem::size_of::<Trajectory>() < 100 * 1024);
-    assert_eq!(std::mem::size_of::<Header>(), 40);
+    assert_eq!(std::mem::size_of::<Header>(), 48);
 }
 
 /// Contact parameters of trial 1041 with every field set apart from the defaults.

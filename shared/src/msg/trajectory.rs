@@ -900,8 +900,18 @@ impl TrajectoryFile {
     }
 }
 
+/// Parses, naming the field a type or value error is in (`joints[0].control_points[3]: invalid
+/// type: string "0.5", expected f64 at line 1 column 124`).
 fn serde_json_parse(text: &str) -> Result<TrajectoryFile, TrajectoryFileError> {
-    serde_json::from_str(text).map_err(|e| TrajectoryFileError::Parse(e.to_string()))
+    let mut de = serde_json::Deserializer::from_str(text);
+    let parsed: TrajectoryFile = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        TrajectoryFileError::Parse(if path == "." || path.is_empty() { inner.to_string() } else { format!("{path}: {inner}") })
+    })?;
+    // Nothing but whitespace after the value (as serde_json::from_str checks).
+    de.end().map_err(|e| TrajectoryFileError::Parse(e.to_string()))?;
+    Ok(parsed)
 }
 
 #[cfg(test)]
