@@ -225,7 +225,15 @@ pub fn main_from(name: &'static str, args: impl IntoIterator<Item = std::ffi::Os
                     return ExitCode::from(2);
                 }
             };
-            return match crate::dry_run::dry_run(&text, &cell, rate) {
+            // The daemon's settings: the same duration bounds as ingest.
+            let cfg = match ExecutorConfig::load(&file(&args.run.config, FileRef::default_executor())) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("{name}: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            return match crate::dry_run::dry_run(&text, &cell, cfg.duration_bounds(), rate) {
                 Ok(r) => {
                     println!(
                         "trajectory accepted: {} joints, {:.3} s, {} cycles at {rate} Hz; evaluation {:.0} ns median, {:.0} ns p99 per cycle",
@@ -235,6 +243,9 @@ pub fn main_from(name: &'static str, args: impl IntoIterator<Item = std::ffi::Os
                         r.eval_median_ns,
                         r.eval_p99_ns
                     );
+                    if r.stride > 1 {
+                        println!("(every {}th cycle evaluated: at most {} per dry run)", r.stride, crate::dry_run::MAX_EVAL_CYCLES);
+                    }
                     println!("{:<24} {:>10} {:>10} {:>11} {:>11} {:>11}", "joint", "min", "max", "|q̇| peak", "limit", "|q̈| peak");
                     for j in &r.joints {
                         println!(

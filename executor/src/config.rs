@@ -446,6 +446,31 @@ pub struct ExecutorConfig {
     pub sim: SimSection,
     /// `[telemetry]`.
     pub telemetry: TelemetrySection,
+    /// `[limits]`.
+    pub limits: LimitsSection,
+}
+
+/// `[limits]`: what a trajectory must satisfy beyond the cell's joint limits, checked on
+/// receipt (`ingest::Checker`) and by `executor dry-run`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsSection {
+    /// Shortest trajectory duration accepted (s). Below about a period a move is one sample;
+    /// far below, its time scaling divides by almost zero (1e-300 s made NaN set points).
+    pub min_duration_s: f64,
+    /// Longest trajectory duration accepted (s): a move holds the cell for its whole duration
+    /// and the dry run interpolates every cycle of it.
+    pub max_duration_s: f64,
+}
+
+/// The largest `limits.max_duration_s` the settings accept (s): a day.
+pub const MAX_DURATION_CAP_S: f64 = 86_400.0;
+
+impl Default for LimitsSection {
+    fn default() -> Self {
+        let d = crate::ingest::DurationBounds::default();
+        LimitsSection { min_duration_s: d.min_s, max_duration_s: d.max_s }
+    }
 }
 
 /// `[driver]`: which [`crate::driver::RobotDriver`] the daemon runs.
@@ -517,7 +542,18 @@ impl ExecutorConfig {
         if self.telemetry.state_every == 0 {
             return Err(bad("telemetry.state_every", Value::Int(0), Rule::AtLeastOne));
         }
+        let d = &self.limits;
+        positive("limits.min_duration_s", d.min_duration_s)?;
+        if !(d.max_duration_s > d.min_duration_s && d.max_duration_s <= MAX_DURATION_CAP_S) {
+            let rule = Rule::Within(d.min_duration_s, MAX_DURATION_CAP_S);
+            return Err(bad("limits.max_duration_s", Value::Real(d.max_duration_s), rule));
+        }
         Ok(())
+    }
+
+    /// The trajectory duration bounds (`[limits]`).
+    pub fn duration_bounds(&self) -> crate::ingest::DurationBounds {
+        crate::ingest::DurationBounds { min_s: self.limits.min_duration_s, max_s: self.limits.max_duration_s }
     }
 
     /// The supervisor's settings.
@@ -688,6 +724,14 @@ mod tests {
         assert_eq!(e.to_string(), "sim.speedup = 0.5 must be within [1, 100]");
         let e = value_error("[sim]\nprocess_origin_xy_m = [0.0, nan]\n");
         assert_eq!((e.field, e.rule), ("sim.process_origin_xy_m", Rule::Finite));
+        let e = value_error("[limits]\nmin_duration_s = 0.0\n");
+        assert_eq!(e.to_string(), "limits.min_duration_s = 0 must be positive");
+        let e = value_error("[limits]\nmax_duration_s = 1e9\n");
+        assert_eq!(e.to_string(), "limits.max_duration_s = 1000000000 must be within [0.001, 86400]");
+        let e = value_error("[limits]\nmin_duration_s = 5.0\nmax_duration_s = 2.0\n");
+        assert_eq!((e.field, e.value), ("limits.max_duration_s", Value::Real(2.0)));
+        let d = parse("[limits]\nmin_duration_s = 0.01\nmax_duration_s = 60.0\n").unwrap().duration_bounds();
+        assert_eq!((d.min_s, d.max_s), (0.01, 60.0));
         let e = value_error("[telemetry]\nstate_every = 0\n");
         assert_eq!(e.to_string(), "telemetry.state_every = 0 must be at least 1");
         let e = value_error("[safety]\nforce_limit_n = 0.0\n");

@@ -21,6 +21,11 @@
 //! each one as [`Event::Cancelled`] (the running one with `started = true`, then the queue in
 //! order), so every accepted trajectory ends in `Finished`, `Cancelled` or (a timed start that
 //! could not start) `Rejected`.
+//!
+//! **Finite commands only.** A set point the interpolator finds non-finite comes back as the
+//! last finite one (`Transitions::non_finite`), and a command the law makes non-finite is
+//! replaced by the previous cycle's; either raises [`Fault::NonFinite`] and a controlled stop
+//! from the last finite set point. The driver never receives NaN or ∞.
 
 use crossbeam_queue::ArrayQueue;
 use shared::math::MAX_DOF;
@@ -164,6 +169,12 @@ pub struct Controller {
 fn give_back(returns: &ArrayQueue<Box<Prepared>>, p: Box<Prepared>) {
     let r = returns.push(p);
     debug_assert!(r.is_ok(), "the return queue has room for every trajectory buffer in circulation");
+}
+
+/// The first joint whose command (q, q̇, q̈, τ) is not finite.
+fn non_finite_joint(c: &JointCommand) -> Option<usize> {
+    let n = c.n.min(MAX_DOF);
+    (0..n).find(|&j| !(c.q[j].is_finite() && c.qd[j].is_finite() && c.qdd[j].is_finite() && c.tau[j].is_finite()))
 }
 
 impl Controller {
@@ -341,6 +352,10 @@ impl Controller {
         for &s in tr.released.as_slice() {
             self.in_use[s] = false;
         }
+        if let Some(joint) = tr.non_finite {
+            // `sp` is already the last finite set point; the stop ramps from it.
+            self.raise(t, Fault::NonFinite { joint }, events);
+        }
         // A queued trajectory ends and the next starts in the same cycle: report the end first.
         if let Some(id) = tr.finished {
             let _ = events.push(Event::Finished(id));
@@ -370,7 +385,13 @@ impl Controller {
         if let Some(f) = fault {
             self.raise(t, f, events);
         }
+        let previous = self.cmd;
         self.law.compute(t, dt, &sp, meas, &mut self.cmd);
+        if let Some(joint) = non_finite_joint(&self.cmd) {
+            // The driver never gets a non-finite number: the last command again, then the stop.
+            self.cmd = previous;
+            self.raise(t, Fault::NonFinite { joint }, events);
+        }
         self.last_sample = Some(Sample {
             t,
             cycle: self.cycle,

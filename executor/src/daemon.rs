@@ -305,6 +305,7 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, StartError> {
             buffers: (0..ingest_buffers(depth)).map(|_| Box::new(Prepared::with_capacity(MAX_CTRL_PER_JOINT))).collect(),
             poll_us: opts.ingest_poll_us,
             speedup: cfg.speedup(),
+            durations: cfg.duration_bounds(),
         };
         let (inbox, returns, rt_done, t0) = (Arc::clone(&inbox), Arc::clone(&returns), Arc::clone(&rt_done), Arc::clone(&t0));
         let (ready, fail) = (Arc::clone(&ready), FailFlag(Arc::clone(&failed)));

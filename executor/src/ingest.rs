@@ -68,6 +68,8 @@ pub struct IngestSetup {
     pub poll_us: u64,
     /// Loop time per wall time (sim.speedup; 1 for real time), for `at time` starts.
     pub speedup: f64,
+    /// Trajectory durations accepted (`[limits]`).
+    pub durations: DurationBounds,
 }
 
 /// What the ingest thread saw, for the daemon's report and the latency suite.
@@ -97,6 +99,43 @@ pub enum Rejection {
     Unloadable,
     /// A joint limit would be broken (`joint` in the message's order).
     Limit(LimitViolation),
+    /// `duration_s` is outside the configured bounds (`[limits] min_duration_s`,
+    /// `max_duration_s`); `bound_s` is the bound it breaks.
+    Duration {
+        /// The message's duration (s).
+        duration_s: f64,
+        /// The bound it breaks (s): the minimum if `duration_s` is below it, else the maximum.
+        bound_s: f64,
+    },
+}
+
+/// The trajectory durations ingest accepts (`[limits] min_duration_s`, `max_duration_s`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DurationBounds {
+    /// Shortest accepted (s).
+    pub min_s: f64,
+    /// Longest accepted (s).
+    pub max_s: f64,
+}
+
+impl Default for DurationBounds {
+    /// 1 ms (a cycle at 1 kHz) to 1 h.
+    fn default() -> Self {
+        DurationBounds { min_s: 1e-3, max_s: 3600.0 }
+    }
+}
+
+impl DurationBounds {
+    /// Whether `duration_s` (finite and positive after validation) is within the bounds.
+    pub fn check(&self, duration_s: f64) -> Result<(), Rejection> {
+        if duration_s < self.min_s {
+            Err(Rejection::Duration { duration_s, bound_s: self.min_s })
+        } else if duration_s > self.max_s || !duration_s.is_finite() {
+            Err(Rejection::Duration { duration_s, bound_s: self.max_s })
+        } else {
+            Ok(())
+        }
+    }
 }
 
 impl Rejection {
@@ -106,6 +145,7 @@ impl Rejection {
             Rejection::Invalid(_) | Rejection::Unloadable => (event_code::INVALID, u32::MAX, 0.0, 0.0),
             Rejection::UnknownJoint { index } => (event_code::UNKNOWN_JOINT, index as u32, 0.0, 0.0),
             Rejection::Limit(v) => (v.event_code(), v.joint as u32, v.value, v.limit),
+            Rejection::Duration { duration_s, bound_s } => (event_code::DURATION, u32::MAX, duration_s, bound_s),
         }
     }
 
@@ -119,6 +159,12 @@ impl Rejection {
             }
             Rejection::Unloadable => "the spline table refused the validated message".into(),
             Rejection::Limit(v) => format!("joint '{}': {v}", msg.joint_name(v.joint)),
+            Rejection::Duration { duration_s, bound_s } if duration_s < bound_s => {
+                format!("duration_s = {duration_s:e} is below the shortest accepted, {bound_s} s ([limits] min_duration_s)")
+            }
+            Rejection::Duration { duration_s, bound_s } => {
+                format!("duration_s = {duration_s:e} is above the longest accepted, {bound_s} s ([limits] max_duration_s)")
+            }
         }
     }
 }
@@ -128,6 +174,7 @@ impl Rejection {
 pub struct Checker {
     joints: Vec<String>,
     limits: Vec<JointLimits>,
+    durations: DurationBounds,
 }
 
 /// Rounding slack of the limit checks, as `Prepared::check_limits` (1e-12 rad, 1e-9 relative).
@@ -145,7 +192,18 @@ impl Checker {
         if joints.len() > MAX_DOF {
             return Err(format!("{} joints, at most {MAX_DOF}", joints.len()));
         }
-        Ok(Checker { joints, limits })
+        Ok(Checker { joints, limits, durations: DurationBounds::default() })
+    }
+
+    /// The same with these duration bounds (default [`DurationBounds::default`]).
+    pub fn with_durations(mut self, durations: DurationBounds) -> Checker {
+        self.durations = durations;
+        self
+    }
+
+    /// The duration bounds in force.
+    pub fn durations(&self) -> DurationBounds {
+        self.durations
     }
 
     /// Checks `msg` and prepares it into `buf`, reading the control points once (module
@@ -160,6 +218,11 @@ impl Checker {
             // Invalid anyway: report what `validate` reports (a non-finite control point
             // comes before the tail's checks there).
             return Err(Rejection::Invalid(msg.validate().err().unwrap_or(tail)));
+        }
+        // After everything `validate` checks (the separate path's order), before any work.
+        if let Err(e) = self.durations.check(msg.duration_s) {
+            // A non-finite control point is reported first, as `validate` reports it.
+            return Err(msg.validate().err().map_or(e, Rejection::Invalid));
         }
         let n = msg.n_joints as usize;
         let (p, nc) = (msg.degree as usize, msg.n_ctrl as usize);
@@ -221,6 +284,7 @@ impl Checker {
     /// [`Checker::prepare`] (tests, latency suite).
     pub fn prepare_separate(&self, msg: &Trajectory, buf: &mut Prepared) -> Result<(), Rejection> {
         msg.validate().map_err(Rejection::Invalid)?;
+        self.durations.check(msg.duration_s)?;
         buf.load(msg, &self.joints).map_err(|e| match e {
             PrepareError::UnknownJoint { index } => Rejection::UnknownJoint { index },
             PrepareError::Spline => Rejection::Unloadable,
@@ -274,7 +338,7 @@ pub fn run(
     let beat_sub = beats.subscriber_builder().create().map_err(|e| format!("heartbeat subscriber: {e:?}"))?;
     let ev_pub = events.publisher_builder().create().map_err(|e| format!("events publisher: {e:?}"))?;
     let listener = wake.listener_builder().create().map_err(|e| format!("ingest wake-up listener: {e:?}"))?;
-    let checker = Checker::new(s.joints.clone(), s.limits.clone())?;
+    let checker = Checker::new(s.joints.clone(), s.limits.clone())?.with_durations(s.durations);
     ready.fetch_add(1, Ordering::Release);
     let speedup = s.speedup;
     let poll_ns = s.poll_us.saturating_mul(1000);
@@ -539,6 +603,16 @@ mod tests {
                 msg.ctrl[j][i] = if rng.random_bool(0.5) { lo - delta } else { hi + delta };
                 "end point at a limit"
             }
+            15 => {
+                msg.duration_s = [1e-300, 1e-4, 2e5, 1e9, 1e300][rng.random_range(0..5)];
+                "duration out of bounds"
+            }
+            16 => {
+                // Out of bounds and a non-finite point: the point comes first, as in validate.
+                msg.duration_s = [1e-300, 1e300][rng.random_range(0..2)];
+                msg.ctrl[rng.random_range(0..n)][rng.random_range(0..nc)] = bad;
+                "duration out of bounds and non-finite point"
+            }
             _ => "none",
         }
     }
@@ -621,6 +695,7 @@ mod tests {
             "invalid NonFiniteControl",
             "invalid NonFiniteKnot",
             "invalid Duration",
+            "Duration",
             "invalid TimeProfile",
             "invalid ControlCount",
             "UnknownJoint",
@@ -629,11 +704,61 @@ mod tests {
         }
     }
 
+    /// Durations outside `[limits]` are refused on receipt by both paths, naming the field,
+    /// the value and the bound (issue 12, item 8: 1e-300 s made NaN set points; 2e5, 1e9 and
+    /// 1e300 s held the cell); the bounds themselves are accepted, and configured bounds apply.
+    #[test]
+    fn durations_outside_the_bounds_are_refused_naming_value_and_bound() {
+        let c = checker();
+        let names: Vec<String> = (0..DRIVER_JOINTS).map(|j| format!("joint{j}")).collect();
+        let mut msg = Trajectory::boxed();
+        let mut buf = Prepared::with_capacity(shared::msg::MAX_CTRL);
+        // A no-motion move (every control point the same) over one driver joint.
+        let sp = BSpline::new(3, 1, BSpline::uniform_knots(3, 6), vec![0.1; 6]).unwrap();
+        let fill = |msg: &mut Trajectory, d: f64| {
+            msg.fill(&sp, &["joint0"], TimeScaling::new(TimeProfile::Quintic, 1.0).unwrap(), StartPolicy::Now).unwrap();
+            msg.duration_s = d;
+        };
+        let d = DurationBounds::default();
+        assert_eq!((d.min_s, d.max_s), (1e-3, 3600.0));
+        for (value, bound, which) in [
+            (1e-300, 1e-3, "min_duration_s"),
+            (9.99e-4, 1e-3, "min_duration_s"),
+            (3600.001, 3600.0, "max_duration_s"),
+            (2e5, 3600.0, "max_duration_s"),
+            (1e9, 3600.0, "max_duration_s"),
+            (1e300, 3600.0, "max_duration_s"),
+        ] {
+            fill(&mut msg, value);
+            for r in [c.prepare(&msg, &mut buf), c.prepare_separate(&msg, &mut buf)] {
+                let r = r.unwrap_err();
+                assert_eq!(r, Rejection::Duration { duration_s: value, bound_s: bound }, "{value}");
+                assert_eq!(r.event(), (event_code::DURATION, u32::MAX, value, bound));
+                let text = r.describe(&msg, &names);
+                assert!(text.contains("duration_s") && text.contains(which) && text.contains(&format!("{value:e}")), "{text}");
+                let ev = ExecutorEvent { code: r.event().0, value, limit: bound, ..Default::default() };
+                assert!(ev.describe(&names).contains(which), "{}", ev.describe(&names));
+            }
+        }
+        for ok in [1e-3, 1.0, 3600.0] {
+            fill(&mut msg, ok);
+            c.prepare(&msg, &mut buf).unwrap();
+            c.prepare_separate(&msg, &mut buf).unwrap();
+        }
+        // Configured bounds.
+        let c = c.with_durations(DurationBounds { min_s: 0.5, max_s: 2.0 });
+        fill(&mut msg, 0.4);
+        assert_eq!(c.prepare(&msg, &mut buf), Err(Rejection::Duration { duration_s: 0.4, bound_s: 0.5 }));
+        fill(&mut msg, 2.5);
+        assert_eq!(c.prepare_separate(&msg, &mut buf), Err(Rejection::Duration { duration_s: 2.5, bound_s: 2.0 }));
+    }
+
     /// Independent of the separate path: what the one-pass check accepts stays within every
     /// limit at 4000 samples of the timed motion, and a planted non-finite point is named.
     #[test]
     fn one_pass_check_is_sound_against_dense_samples() {
-        let c = checker();
+        // Long random moves (hours) are valid here: this test is about the joint limits.
+        let c = checker().with_durations(DurationBounds { min_s: 1e-3, max_s: 1e6 });
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(12);
         let mut msg = Trajectory::boxed();
         let mut buf = Box::new(Prepared::with_capacity(shared::msg::MAX_CTRL));

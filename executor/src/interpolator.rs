@@ -406,6 +406,9 @@ pub struct Transitions {
     pub finished: Option<u64>,
     /// A timed trajectory could not start when its time came.
     pub rejected: Option<(u64, Rejection)>,
+    /// The set point of this driver joint came out non-finite (q, q̇ or q̈); the returned set
+    /// point is the last finite one instead. The caller must fault and stop.
+    pub non_finite: Option<usize>,
     /// Slots to give back.
     pub released: Released,
 }
@@ -717,6 +720,7 @@ impl Interpolator {
             } else {
                 sp.motion = Motion::Stopping;
             }
+            self.keep_finite(&mut sp, &mut tr);
             self.last = sp;
             return (sp, tr);
         }
@@ -790,8 +794,21 @@ impl Interpolator {
                 self.blend_from = None;
             }
         }
+        self.keep_finite(&mut sp, &mut tr);
         self.last = sp;
         (sp, tr)
+    }
+
+    /// A non-finite set point never leaves: it is replaced by the last one (finite by
+    /// induction: every `last` passed this check), and the joint is reported.
+    fn keep_finite(&self, sp: &mut Setpoint, tr: &mut Transitions) {
+        let bad = (0..self.n).find(|&j| !(sp.q[j].is_finite() && sp.qd[j].is_finite() && sp.qdd[j].is_finite()));
+        if let Some(j) = bad {
+            tr.non_finite = Some(j);
+            sp.q = self.last.q;
+            sp.qd = self.last.qd;
+            sp.qdd = self.last.qdd;
+        }
     }
 
     /// Starts a controlled stop from the last set point; gives back every slot and lists the

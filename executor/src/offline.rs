@@ -96,6 +96,7 @@ pub struct OfflineCell {
     period_s: f64,
     cycle: u64,
     params_seen: u64,
+    durations: crate::ingest::DurationBounds,
 }
 
 impl core::fmt::Debug for OfflineCell {
@@ -154,6 +155,7 @@ impl OfflineCell {
             period_s: 1.0 / cfg.loop_.rate_hz,
             cycle: 0,
             params_seen: 0,
+            durations: cfg.duration_bounds(),
         })
     }
 
@@ -206,6 +208,10 @@ impl OfflineCell {
         let refusal = (|| {
             if msg.validate().is_err() {
                 return Some(reject(event_code::INVALID, u32::MAX, 0.0, 0.0));
+            }
+            if let Err(r) = self.durations.check(msg.duration_s) {
+                let (code, joint, value, limit) = r.event();
+                return Some(reject(code, joint, value, limit));
             }
             if let StartPolicy::AtTime { .. } = msg.start() {
                 return Some(reject(event_code::INVALID, u32::MAX, 0.0, 0.0));

@@ -89,6 +89,12 @@ pub enum Fault {
     },
     /// The planner stopped sending heartbeats (and the policy is Stop).
     StalePlanner,
+    /// The set point or the command of `joint` was not finite: the last finite one went to
+    /// the driver instead, and the motion is stopped from it.
+    NonFinite {
+        /// Driver joint.
+        joint: usize,
+    },
 }
 
 /// Something the supervisor noticed that is not a fault.

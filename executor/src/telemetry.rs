@@ -339,6 +339,7 @@ fn fault_code(f: &Fault) -> (u32, u32, f64) {
         Fault::ForceLimit { force_n } => (event_code::FORCE_LIMIT, u32::MAX, force_n),
         Fault::Overruns { missed } => (event_code::OVERRUNS, u32::MAX, missed as f64),
         Fault::StalePlanner => (event_code::STALE_PLANNER, u32::MAX, 0.0),
+        Fault::NonFinite { joint } => (event_code::NON_FINITE, joint as u32, 0.0),
     }
 }
 

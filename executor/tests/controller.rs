@@ -688,3 +688,55 @@ fn a_queued_process_trial_with_parameters_on_its_moves_allocates_nothing_and_san
     assert!(fb.ra_after_m < 0.95 * fb.ra_before_m && fb.ra_after_m > 0.0, "Ra {} → {}", fb.ra_before_m, fb.ra_after_m);
     assert!(fb.peak_temperature_c > 30.0, "{}", fb.peak_temperature_c);
 }
+
+/// A non-finite set point never reaches the driver (issue 12, item 8): a move with a NaN
+/// control point past its start (planted behind ingest's back), and a no-motion move of
+/// 1e-300 s (which ingest now refuses; its time scaling divides by ~0), each end in a
+/// `NonFinite` fault and a controlled stop, with every command the simulator receives finite
+/// (the simulator itself faults on a non-finite command) and no allocation in the loop.
+#[test]
+fn a_non_finite_set_point_faults_and_stops_with_finite_commands_only() {
+    let c = cell();
+    let q0 = c.home.clone();
+    let n = c.ensemble.dof();
+    let mut qb = q0.clone();
+    qb[1] += 0.05;
+    let mut nan_point = joint_line(&c, &q0, &qb, 1.0, 41, StartPolicy::Now);
+    nan_point.ctrl[1][6] = f64::NAN;
+    let mut tiny = joint_line(&c, &q0, &q0, 1.0, 42, StartPolicy::Now);
+    tiny.duration_s = 1e-300;
+    for (msg, id) in [(nan_point, 41), (tiny, 42)] {
+        let mut rig = Rig::new(&q0, SimConfig::default(), SafetyConfig::default());
+        let p = prepare(&c, &msg);
+        let mut worst_cmd = 0.0f64;
+        rig.log.reserve(1024);
+        let before = allocs();
+        rig.inbox.push(Inbound::Trajectory(p, 0.0)).unwrap();
+        for _ in 0..1500 {
+            rig.cycle_once(0);
+            let s = rig.ctrl.last_sample().unwrap();
+            for j in 0..n {
+                assert!(s.q_cmd[j].is_finite() && s.setpoint.q[j].is_finite() && s.setpoint.qd[j].is_finite(), "{id}: {s:?}");
+                worst_cmd = worst_cmd.max((s.q_cmd[j] - q0[j]).abs());
+            }
+            while let Some(e) = rig.events.pop() {
+                rig.log.push(e); // within its reserve
+            }
+            while rig.returns.pop().is_some() {}
+        }
+        let allocated = allocs() - before;
+        assert!(rig.log.contains(&Event::Accepted { id, waiting: 0, depth: 16 }), "{id}: {:?}", rig.log);
+        assert!(rig.log.iter().any(|e| matches!(e, Event::Fault(Fault::NonFinite { .. }))), "{id}: {:?}", rig.log);
+        assert!(!rig.log.iter().any(|e| matches!(e, Event::Fault(Fault::Driver(_)))), "{id}: {:?}", rig.log);
+        assert!(
+            rig.log.iter().any(|e| matches!(e, Event::Cancelled { id: i, .. } | Event::Finished(i) if *i == id)),
+            "{id}: {:?}",
+            rig.log
+        );
+        // The NaN point is met in motion: a ramp to rest; the 1e-300 s move never moved.
+        assert_eq!(rig.log.contains(&Event::Stopped), id == 41, "{id}: {:?}", rig.log);
+        assert!(worst_cmd < 0.06, "{id}: the command left the move's range: {worst_cmd}");
+        assert!(rig.ctrl.idle() || rig.ctrl.interpolator().last().motion == Motion::Idle, "{id}: still moving");
+        assert_eq!(allocated, 0, "{id}: allocations in the loop");
+    }
+}

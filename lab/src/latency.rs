@@ -825,6 +825,7 @@ fn ingest_chunk(
         buffers: prefaulted_buffers(8)?,
         poll_us,
         speedup: 1.0,
+        durations: executor::ingest::DurationBounds::default(),
     };
     let inbox = Arc::new(ArrayQueue::<Inbound>::new(32));
     let returns = Arc::new(ArrayQueue::<Box<Prepared>>::new(16));

@@ -77,6 +77,13 @@ pub mod code {
     /// A joint acceleration limit would be broken (`joint`, `value` = peak, `limit`; the
     /// value is ∞ where the velocity jumps).
     pub const ACCELERATION_LIMIT: u32 = 11;
+    /// The duration is outside the executor's bounds (`value` = duration (s), `limit` = the
+    /// bound it breaks: `[limits] min_duration_s` if `value` is below it, else
+    /// `max_duration_s`).
+    pub const DURATION: u32 = 12;
+    /// The blend would accelerate a joint beyond its limit (`joint`, `value` = bound on the
+    /// blended command's |q̈|, `limit`).
+    pub const BLEND_TOO_HARD: u32 = 13;
     /// Fault: tracking error (`joint`, `value`).
     pub const PATH_DEVIATION: u32 = 20;
     /// Fault: goal missed (`joint`, `value`).
@@ -93,6 +100,9 @@ pub mod code {
     pub const STOP_REQUESTED: u32 = 26;
     /// Cancelled: a blend replaced the trajectory (or the queue it waited in).
     pub const REPLACED: u32 = 27;
+    /// Fault: the set point or command was not finite (`joint`); the last finite one was
+    /// kept and the motion stopped.
+    pub const NON_FINITE: u32 = 28;
 }
 
 /// An event of the executor.
@@ -191,6 +201,7 @@ impl ExecutorEvent {
                 code::OVERRUNS => "missed deadlines stopped the motion",
                 code::STALE_PLANNER => "the planner's heartbeat was lost",
                 code::DRIVER => "the robot driver failed",
+                code::NON_FINITE => "a non-finite set point stopped the motion",
                 _ => "the motion was stopped",
             };
             let when = if self.value > 0.0 { "ended while running" } else { "dropped before it started" };
@@ -221,6 +232,12 @@ impl ExecutorEvent {
             code::ACCELERATION_LIMIT => {
                 format!("{joint} would accelerate at {value:.4}, above its acceleration limit {limit:.4}")
             }
+            code::DURATION if value < limit => {
+                format!("duration {value:e} s is below the shortest accepted, {limit} s ([limits] min_duration_s)")
+            }
+            code::DURATION => format!("duration {value:e} s is above the longest accepted, {limit} s ([limits] max_duration_s)"),
+            code::BLEND_TOO_HARD => format!("{joint}: the blend would accelerate at {value:.3}, limit {limit:.3}"),
+            code::NON_FINITE => format!("{joint}: the set point was not finite (the motion was stopped)"),
             code::PATH_DEVIATION => format!("{joint} lagged its command by {value:.4}"),
             code::GOAL_MISSED => format!("{joint} missed its goal by {value:.4}"),
             code::FORCE_LIMIT => format!("force {value:.1} N above the limit"),
