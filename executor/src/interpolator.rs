@@ -25,9 +25,34 @@
 //! - **blend**: replaces the active trajectory in mid-motion. Over the blend time B the set
 //!   point is `(1 − β) · old(t) + β · new(t)` with β the quintic smoothstep of (t − t_s)/B:
 //!   β, β' vanish at both ends, so position **and** velocity are continuous at the switch and
-//!   at the end of the blend; the extra speed is at most `1.875 · |Δq| / B`, checked against
-//!   the joint speed limits before the blend is accepted. A blend empties the queue (the
-//!   queued moves continued the replaced trajectory, not the new one).
+//!   at the end of the blend. Accepted only if the blended command provably stays within every
+//!   joint's speed and acceleration limit (*Blend check* below; refused with
+//!   [`Rejection::BlendTooFast`] / [`Rejection::BlendTooHard`], naming the joint, the value
+//!   and the limit). Positions need no check: a convex combination of two positions within
+//!   a joint's range is within it. A blend empties the queue (the queued moves continued the
+//!   replaced trajectory, not the new one). A blend while another is under way is refused
+//!   ([`Rejection::Blending`]): blending out of the mixture would jump to its target.
+//!
+//! # Blend check
+//! With `d = new − old`, `e = new' − old'` (per joint, t in the window [t_s, t_s + B]) the
+//! command is `q̇ = (1−β)old' + βnew' + β'd` and `q̈ = (1−β)old'' + βnew'' + 2β'e + β''d`;
+//! the difference d grows during the blend, so the speed is not bounded by the start values
+//! (an old move at +0.9·limit blended over 0.6 s into one at −0.9·limit reaches 2.3× the
+//! limit). The check, on the real-time thread when the move is offered, cuts the window at
+//! the breakpoints where q̇ or q̈ of either move may jump (a move's end, a trapezoid's phase
+//! changes) and into [`BLEND_PIECES`] uniform pieces, evaluates the exact command at the
+//! piece ends (one-sided at breakpoints), and bounds it inside each piece of length h:
+//! `|q̇| ≤ max(|q̇₀|, |q̇₀ + q̈₀h/2|, |q̇₁|, |q̇₁ − q̈₁h/2|) + L₂h²/8` and
+//! `|q̈| ≤ (|q̈₀| + |q̈₁|)/2 + L₂h/2` (each also ≤ its first-order bound), where `L₂` bounds
+//! |q⃛| of the blend from the moves' own bounds on |q̇|, |q̈|, |q⃛| ([`Prepared::bounds`],
+//! made on ingest), |β'| ≤ 1.875/B, |β''| ≤ 5.774/B², |β'''| ≤ 60/B³ and the piece's |d|, |e|.
+//! A piece whose bound breaks a limit is halved (depth ≤ 10, about [`BLEND_EVALS`]
+//! evaluations at most); an evaluated value above a limit refuses at once with that value;
+//! a bound that cannot be brought under the limit refuses with the bound. Measured (random
+//! pairs, `tests/interpolator.rs`): every refused blend's true peak is above its limit (the
+//! test allows 2 % below for speed, 10 % for acceleration), and accepted ones stay within at
+//! dense samples. Cost (`cargo run --release -p cell-lab --example blend_cost`): an
+//! accepted blend ≈ 7–11 µs, a refused one ≈ 1 µs; no allocation.
 //!
 //! A timed start waits alone: refused while moves are queued, and a queued move is refused
 //! while a timed one waits.
@@ -78,6 +103,11 @@ pub struct Prepared {
     pub qd_end: [f64; MAX_DOF],
     /// Process parameters to apply when it starts (validated with the message).
     pub params: Option<ProcessParams>,
+    /// Per trajectory joint, bounds over the whole motion on |q̇|, |q̈| and |q⃛| (rad/s,
+    /// rad/s², rad/s³; ∞ where the derivative below jumps at a knot), from the hulls of the
+    /// derivative control points and the profile's peak rates: [`Prepared::compute_endpoints`]
+    /// fills them (off the real-time thread); the blend check uses them.
+    pub bounds: [[f64; 3]; MAX_DOF],
 }
 
 impl Prepared {
@@ -95,6 +125,7 @@ impl Prepared {
             q_end: [0.0; MAX_DOF],
             qd_end: [0.0; MAX_DOF],
             params: None,
+            bounds: [[0.0; 3]; MAX_DOF],
         }
     }
 
@@ -157,8 +188,10 @@ impl Prepared {
         })
     }
 
-    /// Fills the endpoint values from the spline (call after `spline` is set).
+    /// Fills the endpoint values and the motion [`bounds`](Self::bounds) from the spline and
+    /// timing (call after both are set). O(joints · control points).
     pub fn compute_endpoints(&mut self) {
+        self.compute_bounds();
         let n = self.n;
         let mut out = [0.0; 3 * MAX_DOF];
         let mut cursor = SpanCursor::new();
@@ -172,6 +205,83 @@ impl Prepared {
             qd[..n].copy_from_slice(&out[n..2 * n]);
         }
     }
+}
+
+impl Prepared {
+    /// [`Prepared::bounds`]: with `D_k = max |d^k q/ds^k|` over the hull of the k-th
+    /// derivative's control points and `ṡ ≤ σ'_max/T`, `|s̈| ≤ σ''_max/T²`, `|s⃛| ≤ σ'''_max/T³`
+    /// (the chain rule of `shared::spline::timing`): `|q̇| ≤ D₁ṡ`, `|q̈| ≤ D₂ṡ² + D₁|s̈|`,
+    /// `|q⃛| ≤ D₃ṡ³ + 3D₂ṡ|s̈| + D₁|s⃛|`. Where q' (q'') jumps at a knot (interior multiplicity
+    /// ≥ p (p − 1)), |q̈| (|q⃛|) is unbounded: ∞. Within a trapezoid's phases s⃛ = 0 (the
+    /// blend check splits at the phase ends).
+    fn compute_bounds(&mut self) {
+        use shared::spline::TimeProfile;
+        let (p, nc, t) = (self.spline.degree(), self.spline.n_ctrl(), self.timing.duration_s);
+        let knots = self.spline.knots();
+        let prof = self.timing.profile;
+        let s3 = if matches!(prof, TimeProfile::Quintic) { 60.0 } else { 0.0 };
+        let (sd, sdd, sddd) = (prof.peak_rate() / t, prof.peak_accel() / (t * t), s3 / (t * t * t));
+        // Largest interior knot multiplicity.
+        let (mut mult, mut run) = (0usize, 0usize);
+        for i in p + 1..nc {
+            run = if i > p + 1 && knots[i] == knots[i - 1] { run + 1 } else { 1 };
+            mult = mult.max(run);
+        }
+        let (v_cont, a_cont) = (mult < p, mult + 2 <= p);
+        const M: usize = shared::msg::MAX_CTRL;
+        if nc > M {
+            self.bounds = [[f64::INFINITY; 3]; MAX_DOF];
+            return;
+        }
+        // The factors of D^(r)_i = (p − r + 1)(D^(r−1)_{i+1} − D^(r−1)_i) / (u_{i+p+1} − u_{i+r}),
+        // i < nc − r, once for all joints; a point over an empty knot interval has no
+        // support (factor 0).
+        let orders = p.min(3);
+        let mut f = [[0.0; M]; 3];
+        for (r, fr) in f.iter_mut().enumerate().take(orders) {
+            let order = r + 1;
+            for (i, fi) in fr.iter_mut().enumerate().take(nc - order) {
+                let den = knots[i + p + 1] - knots[i + order];
+                *fi = if den > 0.0 { (p - order + 1) as f64 / den } else { 0.0 };
+            }
+        }
+        let mut buf = [[0.0; M]; 2];
+        for k in 0..self.n {
+            buf[0][..nc].copy_from_slice(self.spline.row(k));
+            let mut hull = [0.0f64; 4];
+            for r in 0..orders {
+                let m = nc - r - 1;
+                let (x, y) = buf.split_at_mut(1);
+                let (src, dst) = if r % 2 == 0 { (&x[0], &mut y[0]) } else { (&y[0], &mut x[0]) };
+                let (s0, s1, fr, d) = (&src[..m], &src[1..m + 1], &f[r][..m], &mut dst[..m]);
+                for i in 0..m {
+                    d[i] = (s1[i] - s0[i]) * fr[i];
+                }
+                hull[r + 1] = max_abs(&dst[..m]);
+            }
+            let [_, d1, d2, d3] = hull;
+            let speed = d1 * sd;
+            let accel = if v_cont { d2 * sd * sd + d1 * sdd } else { f64::INFINITY };
+            let jerk = if a_cont { d3 * sd * sd * sd + 3.0 * d2 * sd * sdd + d1 * sddd } else { f64::INFINITY };
+            self.bounds[k] = [speed, accel, jerk];
+        }
+    }
+}
+
+/// max |x_i| (0 for none), in four independent lanes (no loop-carried dependency).
+fn max_abs(x: &[f64]) -> f64 {
+    let mut m = [0.0f64; 4];
+    let mut chunks = x.chunks_exact(4);
+    for c in &mut chunks {
+        for k in 0..4 {
+            let v = c[k].abs();
+            m[k] = if v > m[k] { v } else { m[k] };
+        }
+    }
+    for &v in chunks.remainder() {
+        m[0] = m[0].max(v.abs());
+    }
+    m[0].max(m[1]).max(m[2].max(m[3]))
 }
 
 /// Why a validated message could not be prepared.
@@ -251,10 +361,27 @@ pub enum Rejection {
     BlendTooFast {
         /// Driver joint.
         joint: usize,
-        /// Bound on the blend's speed.
+        /// The blended command's speed: a value it reaches, or (refused for want of proof)
+        /// the bound that could not be brought under the limit.
         speed: f64,
         /// The limit.
         limit: f64,
+    },
+    /// The blend would accelerate a joint beyond its limit.
+    BlendTooHard {
+        /// Driver joint.
+        joint: usize,
+        /// The blended command's |q̈|: a value it reaches, or the bound (as for
+        /// [`Rejection::BlendTooFast`]).
+        acceleration: f64,
+        /// The limit.
+        limit: f64,
+    },
+    /// A blend is under way (until `remaining_s` from now): blending out of a mixture would
+    /// jump to the trajectory being blended into.
+    Blending {
+        /// Time left of the running blend (s).
+        remaining_s: f64,
     },
     /// The start time has passed.
     StartTimePassed,
@@ -430,6 +557,131 @@ pub struct Interpolator {
     last: Setpoint,
     pending_release: Released,
     dropped: Dropped,
+}
+
+/// Uniform pieces the blend window is first cut into (module docs, *Blend check*).
+pub const BLEND_PIECES: usize = 16;
+/// The evaluations of the blended command after which a blend check stops halving pieces
+/// (its time bound; the pieces already split are finished, at most `BLEND_DEPTH` more).
+pub const BLEND_EVALS: usize = 384;
+/// Halvings of a piece at most.
+const BLEND_DEPTH: usize = 10;
+/// One-sided limits at a breakpoint are taken this far inside the piece (s).
+const BLEND_SIDE_S: f64 = 1e-9;
+
+/// The blended command's state at one instant, per driver joint: q̇, q̈ (of the blend),
+/// `d = q_new − q_old` and `e = q̇_new − q̇_old`.
+#[derive(Debug, Clone, Copy)]
+struct BlendState {
+    v: [f64; MAX_DOF],
+    a: [f64; MAX_DOF],
+    d: [f64; MAX_DOF],
+    e: [f64; MAX_DOF],
+}
+
+/// The inputs of one blend check (copies of the runs: evaluating moves their cursors).
+struct BlendCheck {
+    hold: [f64; MAX_DOF],
+    old: Run,
+    new: Run,
+    now: f64,
+    b: f64,
+    n: usize,
+    /// Per driver joint, [`Prepared::bounds`] of the old and the new trajectory (0: not moved).
+    bo: [[f64; 3]; MAX_DOF],
+    bn: [[f64; 3]; MAX_DOF],
+    vmax: [f64; MAX_DOF],
+    amax: [f64; MAX_DOF],
+    evals: usize,
+}
+
+impl BlendCheck {
+    /// The state at `u` s into the blend; `side` −1/+1 takes the limit from the left/right
+    /// (at a breakpoint), 0 the value.
+    fn state(&mut self, slots: &[Prepared], u: f64, side: f64) -> BlendState {
+        self.evals += 1;
+        let t = self.now + u + side * BLEND_SIDE_S;
+        let blank = Setpoint {
+            n: self.n,
+            q: self.hold,
+            qd: [0.0; MAX_DOF],
+            qdd: [0.0; MAX_DOF],
+            motion: Motion::Blending,
+            trajectory_id: 0,
+            s: 0.0,
+        };
+        let (mut o, mut w) = (blank, blank);
+        Interpolator::eval_run(&self.hold, &mut self.old, slots, t, &mut o);
+        Interpolator::eval_run(&self.hold, &mut self.new, slots, t, &mut w);
+        let [beta, b1, b2] = smoothstep(u / self.b);
+        let (b1, b2) = (b1 / self.b, b2 / (self.b * self.b));
+        let mut st = BlendState { v: [0.0; MAX_DOF], a: [0.0; MAX_DOF], d: [0.0; MAX_DOF], e: [0.0; MAX_DOF] };
+        for j in 0..self.n {
+            let (d, e) = (w.q[j] - o.q[j], w.qd[j] - o.qd[j]);
+            st.d[j] = d;
+            st.e[j] = e;
+            st.v[j] = (1.0 - beta) * o.qd[j] + beta * w.qd[j] + b1 * d;
+            st.a[j] = (1.0 - beta) * o.qdd[j] + beta * w.qdd[j] + 2.0 * b1 * e + b2 * d;
+        }
+        st
+    }
+
+    /// Proves the limits on the piece `[u0, u1]` (q̇ continuous, q̈ Lipschitz inside), halving
+    /// it where the bound fails, or refuses: with a value the command reaches if an evaluated
+    /// one breaks a limit, else with the bound that could not be brought under it.
+    fn piece(
+        &mut self,
+        slots: &[Prepared],
+        u0: f64,
+        u1: f64,
+        l: &BlendState,
+        r: &BlendState,
+        depth: usize,
+    ) -> Result<(), Rejection> {
+        let h = u1 - u0;
+        let b = self.b;
+        // max |β'|, |β''|, |β'''| of the quintic smoothstep over the blend.
+        let (g1, g2, g3) = (1.875 / b, 5.773_502_691_896_26 / (b * b), 60.0 / (b * b * b));
+        let mut fail = None;
+        for j in 0..self.n {
+            let (vmax, amax) = (self.vmax[j], self.amax[j]);
+            let (vlim, alim) = (vmax / (1.0 + 1e-9), amax / (1.0 + 1e-9));
+            for (v, a) in [(l.v[j], l.a[j]), (r.v[j], r.a[j])] {
+                if !(v.abs() <= vmax) {
+                    return Err(Rejection::BlendTooFast { joint: j, speed: v.abs(), limit: vlim });
+                }
+                if !(a.abs() <= amax) {
+                    return Err(Rejection::BlendTooHard { joint: j, acceleration: a.abs(), limit: alim });
+                }
+            }
+            let ([vo, ao, jo], [vn, an, jn]) = (self.bo[j], self.bn[j]);
+            // |e| and |d| on the piece: e' = q̈_new − q̈_old, d' = e.
+            let ee = (vo + vn).min(l.e[j].abs().max(r.e[j].abs()) + (ao + an) * h / 2.0);
+            let dd = l.d[j].abs().max(r.d[j].abs()) + ee * h / 2.0;
+            // |q̈| and |q⃛| of the blended command on the piece: a = (1−β)q̈_o + βq̈_n + 2β′e
+            // + β″d, a′ = (1−β)q⃛_o + βq⃛_n + 3β′(q̈_n − q̈_o) + 3β″e + β‴d.
+            let l1 = ao.max(an) + 2.0 * g1 * ee + g2 * dd;
+            let l2 = jo.max(jn) + 3.0 * g1 * (ao + an) + 3.0 * g2 * ee + g3 * dd;
+            // Speed: second order from each end over its half (|q̇″| ≤ l2), or first order.
+            let (v0, v1, a0, a1) = (l.v[j], r.v[j], l.a[j], r.a[j]);
+            let ends = v0.abs().max((v0 + a0 * h / 2.0).abs()).max(v1.abs()).max((v1 - a1 * h / 2.0).abs());
+            let speed = (ends + l2 * h * h / 8.0).min((v0.abs() + v1.abs()) / 2.0 + l1 * h / 2.0);
+            let accel = ((a0.abs() + a1.abs()) / 2.0 + l2 * h / 2.0).min(l1);
+            if !(speed <= vmax) {
+                fail = fail.or(Some(Rejection::BlendTooFast { joint: j, speed, limit: vlim }));
+            } else if !(accel <= amax) {
+                fail = fail.or(Some(Rejection::BlendTooHard { joint: j, acceleration: accel, limit: alim }));
+            }
+        }
+        let Some(fail) = fail else { return Ok(()) };
+        if depth >= BLEND_DEPTH || self.evals >= BLEND_EVALS {
+            return Err(fail);
+        }
+        let um = 0.5 * (u0 + u1);
+        let m = self.state(slots, um, 0.0);
+        self.piece(slots, u0, um, l, &m, depth + 1)?;
+        self.piece(slots, um, u1, &m, r, depth + 1)
+    }
 }
 
 fn smoothstep(x: f64) -> [f64; 3] {
@@ -613,24 +865,13 @@ impl Interpolator {
                 }
             },
             StartPolicy::Blend { blend_s } => {
-                let cur = self.last;
-                for k in 0..p.n {
-                    let j = p.map[k];
-                    let dq = (p.q_start[k] - cur.q[j]).abs();
-                    let speed = 1.875 * dq / blend_s + p.qd_start[k].abs().max(cur.qd[j].abs());
-                    if speed > self.limits[j].velocity {
-                        return Err(Rejection::BlendTooFast { joint: j, speed, limit: self.limits[j].velocity });
-                    }
+                if let Some((_, t_s, b)) = self.blend_from {
+                    return Err(Rejection::Blending { remaining_s: (t_s + b - now).max(0.0) });
                 }
+                self.check_blend(slot, slots, now, blend_s)?;
                 let new = Run::new(slot, now);
                 match self.active {
                     Some(old) => {
-                        if let Some((older, _, _)) = self.blend_from.take() {
-                            // A blend replacing a blend: the oldest trajectory is dropped (it
-                            // was reported when it was replaced), the current mixture is
-                            // frozen into the hold offset of the new blend.
-                            self.release_later(older.slot);
-                        }
                         // Blended out: it will not run to its end.
                         self.dropped.push(old.slot, true);
                         self.blend_from = Some((old, now, blend_s));
@@ -648,6 +889,81 @@ impl Interpolator {
                 Ok(true)
             }
         }
+    }
+
+    /// Whether blending from what runs now into `slots[slot]` over `b` seconds keeps every
+    /// joint's blended command within its speed and acceleration limits (module docs, *Blend
+    /// check*). No allocation; at most about [`BLEND_EVALS`] evaluations of the two
+    /// trajectories.
+    fn check_blend(&self, slot: usize, slots: &[Prepared], now: f64, b: f64) -> Result<(), Rejection> {
+        let n = self.n;
+        let mut bc = BlendCheck {
+            hold: self.hold,
+            old: self.active.unwrap_or(Run::new(usize::MAX, now)),
+            new: Run::new(slot, now),
+            now,
+            b,
+            n,
+            bo: [[0.0; 3]; MAX_DOF],
+            bn: [[0.0; 3]; MAX_DOF],
+            vmax: [f64::INFINITY; MAX_DOF],
+            amax: [f64::INFINITY; MAX_DOF],
+            evals: 0,
+        };
+        for j in 0..n {
+            bc.vmax[j] = self.limits[j].velocity * (1.0 + 1e-9);
+            bc.amax[j] = self.limits[j].acceleration * (1.0 + 1e-9);
+        }
+        // Breakpoints in (0, B): where a trajectory ends (q̇ may jump) or a trapezoid changes
+        // phase (q̈ jumps); between them q̇ is continuous and q̈ Lipschitz (with finite bounds).
+        let mut cuts = [0.0f64; 8];
+        let mut nc = 0;
+        for (run, is_new) in [(bc.old, false), (bc.new, true)] {
+            if run.slot == usize::MAX {
+                continue;
+            }
+            let p = &slots[run.slot];
+            let dst = if is_new { &mut bc.bn } else { &mut bc.bo };
+            for k in 0..p.n {
+                dst[p.map[k]] = p.bounds[k];
+            }
+            let tt = p.timing.duration_s;
+            let f = match p.timing.profile {
+                shared::spline::TimeProfile::Trapezoid { blend_fraction } => blend_fraction,
+                _ => 0.0,
+            };
+            for at in [f * tt, (1.0 - f) * tt, tt] {
+                let u = run.t0 + at - now;
+                if u > 0.0 && u < b && nc < cuts.len() {
+                    cuts[nc] = u;
+                    nc += 1;
+                }
+            }
+        }
+        cuts[..nc].sort_unstable_by(f64::total_cmp);
+        // Uniform pieces between the breakpoints, each refined where its bound fails.
+        let mut left = bc.state(slots, 0.0, 1.0);
+        let mut u0 = 0.0;
+        for k in 0..=nc {
+            let u1 = if k < nc { cuts[k] } else { b };
+            if u1 <= u0 {
+                continue;
+            }
+            let pieces = ((BLEND_PIECES as f64 * (u1 - u0) / b).ceil() as usize).max(1);
+            for i in 0..pieces {
+                let ua = u0 + (u1 - u0) * i as f64 / pieces as f64;
+                let ub = if i + 1 == pieces { u1 } else { u0 + (u1 - u0) * (i + 1) as f64 / pieces as f64 };
+                let right = bc.state(slots, ub, if i + 1 == pieces && k < nc { -1.0 } else { 0.0 });
+                bc.piece(slots, ua, ub, &left, &right, 0)?;
+                left = right;
+            }
+            // The right-hand limit at the breakpoint starts the next stretch.
+            if k < nc {
+                left = bc.state(slots, u1, 1.0);
+            }
+            u0 = u1;
+        }
+        Ok(())
     }
 
     fn release_later(&mut self, slot: usize) {

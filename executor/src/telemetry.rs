@@ -360,6 +360,10 @@ fn event_message(e: &Event) -> ExecutorEvent {
                 }
                 Rejection::VelocityMismatch { joint, error } => (event_code::VELOCITY_MISMATCH, joint as u32, error, 0.0),
                 Rejection::BlendTooFast { joint, speed, limit } => (event_code::BLEND_TOO_FAST, joint as u32, speed, limit),
+                Rejection::BlendTooHard { joint, acceleration, limit } => {
+                    (event_code::BLEND_TOO_HARD, joint as u32, acceleration, limit)
+                }
+                Rejection::Blending { remaining_s } => (event_code::BUSY, u32::MAX, remaining_s, 0.0),
                 Rejection::StartTimePassed => (event_code::START_TIME_PASSED, u32::MAX, 0.0, 0.0),
                 Rejection::NotReady => (event_code::NOT_READY, u32::MAX, 0.0, 0.0),
             };

@@ -160,27 +160,40 @@ fn a_cycle_allocates_nothing() {
     let q0 = ys[..c.ensemble.dof()].to_vec();
     let mut rig = Rig::new(&q0, SimConfig::default(), SafetyConfig::default());
     // Everything the loop will receive is built before counting.
-    let msgs: Vec<_> = (0..3)
-        .map(|i| message(&c, &s, &ys, 1.0, 100 + i, if i == 0 { StartPolicy::Now } else { StartPolicy::Blend { blend_s: 0.2 } }))
-        .collect();
+    // Two blends the check accepts, and one back to the start in 5 ms it refuses.
+    let start = |i| match i {
+        0 => StartPolicy::Now,
+        3 => StartPolicy::Blend { blend_s: 0.005 },
+        _ => StartPolicy::Blend { blend_s: 0.2 },
+    };
+    let msgs: Vec<_> = (0..4).map(|i| message(&c, &s, &ys, 1.0, 100 + i, start(i))).collect();
     let mut prepared: Vec<_> = msgs.iter().map(|m| prepare(&c, m)).collect();
     let p = params(10.0, 500.0);
+    let (mut accepted, mut rejected) = (0, 0);
     let before = allocs();
     rig.inbox.push(Inbound::Params(p)).unwrap();
     rig.inbox.push(Inbound::Heartbeat).unwrap();
     for k in 0..3000 {
-        if k == 100 || k == 600 || k == 900 {
+        if k == 100 || k == 600 || k == 900 || k == 1200 {
             rig.inbox.push(Inbound::Trajectory(prepared.remove(0), 0.0)).unwrap();
         }
         if k == 2500 {
             rig.inbox.push(Inbound::Stop).unwrap();
         }
         rig.cycle_once(if k == 1500 { 3 } else { 0 });
-        while rig.events.pop().is_some() {}
+        while let Some(e) = rig.events.pop() {
+            match e {
+                Event::Accepted { .. } => accepted += 1,
+                Event::Rejected(..) => rejected += 1,
+                _ => {}
+            }
+        }
         while rig.returns.pop().is_some() {}
     }
     let n = allocs() - before;
     assert_eq!(n, 0, "{n} allocations in 3000 cycles");
+    // The blend check ran on the loop, accepting and refusing.
+    assert_eq!((accepted, rejected), (3, 1), "accepted, rejected");
     // And the counter does count.
     let before = allocs();
     drop(std::hint::black_box(vec![0u8; 8]));

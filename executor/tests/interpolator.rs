@@ -439,3 +439,230 @@ fn installed_check_refuses_what_breaks_an_acceleration_limit_and_accepts_the_pla
         assert!(p.check_limits(&[lim(f64::INFINITY), lim(f64::INFINITY)]).is_ok());
     }
 }
+
+/// Issue 12, item 4: an old move at +0.9·limit and a new one at −0.9·limit, blended over
+/// 0.6 s, was accepted (the old bound 1.875·|Δq|/B + max speed read 1.71 < 1.9 rad/s) and
+/// commanded 3.9 rad/s. The blended command's speed, computed here in closed form (both moves
+/// linear in time: q̇ constant), peaks far above the limit; the blend is refused with a speed
+/// the command reaches. The same pair at ±0.2·limit over 0.6 s is accepted, and its sampled
+/// command stays within the limit.
+#[test]
+fn a_blend_reversing_the_motion_is_refused_with_the_speed_it_would_reach() {
+    let lim = vec![JointLimits { lower: -5.0, upper: 5.0, velocity: 1.9, acceleration: f64::INFINITY, effort: f64::INFINITY }; 2];
+    for (frac, accept) in [(0.9, false), (0.2, true)] {
+        let v = frac * 1.9;
+        let slots = vec![
+            line(1, [0.0, 0.0], [2.0 * v, 0.0], 2.0, StartPolicy::Now),
+            line(2, [0.5 * v, 0.0], [0.5 * v - 2.0 * v, 0.0], 2.0, StartPolicy::Blend { blend_s: 0.6 }),
+        ];
+        let mut it = Interpolator::new(&[0.0, 0.0], &lim, StartTolerances { position: 1e-3, velocity: 1e-3 }, 5.0);
+        it.offer(0, &slots, 0.0, 0.0).unwrap();
+        for k in 0..=500 {
+            it.sample(k as f64 * DT, &slots);
+        }
+        // Closed form: v(u) = (1 − β)v + β(−v) + β'(u)·d(u), d(u) = −2v·u (the moves meet at u = 0).
+        let b = 0.6;
+        let peak = (0..=60_000)
+            .map(|i| {
+                let x = i as f64 / 60_000.0;
+                let beta = 10.0 * x.powi(3) - 15.0 * x.powi(4) + 6.0 * x.powi(5);
+                let dbeta = 30.0 * x * x * (1.0 - x) * (1.0 - x) / b;
+                ((1.0 - 2.0 * beta) * v + dbeta * (-2.0 * v * x * b)).abs()
+            })
+            .fold(0.0, f64::max);
+        let r = it.offer(1, &slots, 0.5, 0.0);
+        if accept {
+            assert_eq!(r, Ok(true), "peak {peak}");
+            let mut worst = 0.0f64;
+            for i in 0..=6000 {
+                let (sp, _) = it.sample(0.5 + i as f64 * 1e-4, &slots);
+                worst = worst.max(sp.qd[0].abs());
+            }
+            assert!((worst - peak).abs() < 1e-3, "sampled {worst} vs closed form {peak}");
+            assert!(worst <= 1.9, "{worst}");
+        } else {
+            assert!(peak > 3.5, "closed-form peak {peak}");
+            let Err(Rejection::BlendTooFast { joint: 0, speed, limit }) = r else { panic!("{r:?} (peak {peak})") };
+            assert_eq!(limit, 1.9);
+            // A value the command reaches: above the limit, not above the peak.
+            assert!(speed > 1.9 && speed <= peak * (1.0 + 1e-9), "reported {speed}, peak {peak}");
+        }
+    }
+}
+
+/// A straight line from `a` to `b` at constant speed (degree 1, linear in time).
+fn line(id: u64, a: [f64; 2], b: [f64; 2], t: f64, start: StartPolicy) -> Prepared {
+    let sp = BSpline::new(1, 2, vec![0.0, 0.0, 1.0, 1.0], vec![a[0], a[1], b[0], b[1]]).unwrap();
+    let mut msg = Trajectory::boxed();
+    msg.fill(&sp, &["j0", "j1"], TimeScaling::new(TimeProfile::Linear, t).unwrap(), start).unwrap();
+    msg.header.trajectory_id = id;
+    msg.validate().unwrap();
+    let mut p = Prepared::with_capacity(64);
+    p.load(&msg, &["j0".to_string(), "j1".to_string()]).unwrap();
+    p
+}
+
+/// Replacing a blend in progress would jump from the mixture to the trajectory being blended
+/// into: refused, naming the time left.
+#[test]
+fn a_blend_during_a_blend_is_refused() {
+    let slots = vec![
+        prepared(1, [0.0, 0.0], [1.0, 0.5], 2.0, TimeProfile::Linear, StartPolicy::Now),
+        prepared(2, [0.5, 0.25], [0.0, 1.0], 2.0, TimeProfile::Quintic, StartPolicy::Blend { blend_s: 0.5 }),
+        prepared(3, [0.5, 0.25], [1.0, 1.0], 2.0, TimeProfile::Quintic, StartPolicy::Blend { blend_s: 0.5 }),
+    ];
+    let mut it = interp([0.0, 0.0]);
+    it.offer(0, &slots, 0.0, 0.0).unwrap();
+    it.sample(1.0, &slots);
+    assert_eq!(it.offer(1, &slots, 1.0, 0.0), Ok(true));
+    it.sample(1.2, &slots);
+    let r = it.offer(2, &slots, 1.2, 0.0);
+    let Err(Rejection::Blending { remaining_s }) = r else { panic!("{r:?}") };
+    assert!((remaining_s - 0.3).abs() < 1e-9, "{remaining_s}");
+}
+
+/// A random joint trajectory within `lim` (degree 3–5, 5–9 control points, any profile),
+/// from `start`, timed by the planner's bound (`min_duration`) times 1–1.6.
+fn random_move(rng: &mut rand_xoshiro::Xoshiro256PlusPlus, id: u64, start: [f64; 2], lim: &[JointLimits], blend: Option<f64>) -> (Prepared, Box<Trajectory>) {
+    use rand::RngExt;
+    let p = rng.random_range(3..=5usize);
+    let nc = rng.random_range(p + 2..=p + 6);
+    let mut ctrl = vec![0.0; 2 * nc];
+    let mut q = start;
+    for i in 0..nc {
+        if i > 0 {
+            for (j, qj) in q.iter_mut().enumerate() {
+                *qj = (*qj + rng.random_range(-0.6..0.6)).clamp(lim[j].lower + 0.1, lim[j].upper - 0.1);
+            }
+        }
+        ctrl[2 * i..2 * i + 2].copy_from_slice(&q);
+    }
+    let sp = BSpline::new(p, 2, BSpline::uniform_knots(p, nc), ctrl).unwrap();
+    let profile = match rng.random_range(0..3) {
+        0 => TimeProfile::Linear,
+        1 => TimeProfile::Quintic,
+        _ => TimeProfile::Trapezoid { blend_fraction: rng.random_range(0.1..0.5) },
+    };
+    let vel: Vec<f64> = lim.iter().map(|l| l.velocity).collect();
+    let acc: Vec<f64> = lim.iter().map(|l| l.acceleration).collect();
+    let t = shared::spline::min_duration(&sp, profile, &vel, &acc).unwrap().max(0.05) * rng.random_range(1.0..1.6);
+    let start_policy = blend.map_or(StartPolicy::Now, |b| StartPolicy::Blend { blend_s: b });
+    let mut msg = Trajectory::boxed();
+    msg.fill(&sp, &["j0", "j1"], TimeScaling::new(profile, t).unwrap(), start_policy).unwrap();
+    msg.header.trajectory_id = id;
+    msg.validate().unwrap();
+    msg.check_limits(lim).unwrap();
+    let mut prep = Prepared::with_capacity(64);
+    prep.load(&msg, &["j0".to_string(), "j1".to_string()]).unwrap();
+    prep.check_limits(lim).unwrap();
+    (prep, msg)
+}
+
+/// q, q̇, q̈ of `msg` started at `t0`, as the interpolator runs it: clamped to its end, at rest
+/// after it.
+fn reference(msg: &Trajectory, t0: f64, t: f64) -> [[f64; 2]; 3] {
+    let tt = msg.duration_s;
+    let mut out = [0.0; 6];
+    msg.evaluate_t((t - t0).clamp(0.0, tt), 2, &mut out);
+    if t - t0 >= tt {
+        out[2..].fill(0.0);
+    }
+    [[out[0], out[1]], [out[2], out[3]], [out[4], out[5]]]
+}
+
+/// The blend check against dense samples (independent of its bound). Random pairs of moves
+/// within random limits, the new one starting near where the old one is (or anywhere near),
+/// blended over 0.05–1 s at a random time (before or after the old one ends):
+/// - accepted: the command `Interpolator::sample` gives, at 4000 instants over the blend,
+///   stays within every speed and acceleration limit, and equals the closed-form blend of the
+///   two moves (evaluated from the messages) — the reference below;
+/// - refused: the closed-form blend, at 20000 instants, reaches within the stated margin of
+///   the limit it was refused for (speed within 2 %, acceleration within 10 %: the bound's
+///   slack once the pieces are halved to its depth or budget).
+#[test]
+fn accepted_blends_stay_within_the_limits_and_refused_ones_reach_them() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(12);
+    let (mut accepted, mut fast, mut hard) = (0, 0, 0);
+    let (mut worst_fast, mut worst_hard) = (f64::INFINITY, f64::INFINITY);
+    for case in 0..600 {
+        let lim: Vec<JointLimits> = (0..2)
+            .map(|_| JointLimits {
+                lower: -2.0,
+                upper: 2.0,
+                velocity: rng.random_range(0.8..3.0),
+                acceleration: if rng.random_bool(0.2) { f64::INFINITY } else { rng.random_range(3.0..30.0) },
+                effort: f64::INFINITY,
+            })
+            .collect();
+        let q0 = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+        let (old, old_msg) = random_move(&mut rng, 1, q0, &lim, None);
+        let t_s = (rng.random_range(0.0..1.2) * old_msg.duration_s / DT).round() * DT;
+        let at = reference(&old_msg, 0.0, t_s)[0];
+        let off = if rng.random_bool(0.5) { 0.0 } else { rng.random_range(-0.3..0.3) };
+        let b = rng.random_range(0.05..1.0);
+        let start = [(at[0] + off).clamp(-1.8, 1.8), (at[1] - off).clamp(-1.8, 1.8)];
+        let (new, new_msg) = random_move(&mut rng, 2, start, &lim, Some(b));
+        let slots = vec![old, new];
+        let mut it = Interpolator::new(&q0, &lim, StartTolerances { position: 1e-3, velocity: 1e-3 }, 5.0);
+        it.offer(0, &slots, 0.0, 0.0).unwrap_or_else(|e| panic!("case {case}: {e:?}"));
+        let mut k = 0;
+        while (k as f64) * DT < t_s - 1e-12 {
+            it.sample(k as f64 * DT, &slots);
+            k += 1;
+        }
+        // The closed-form blended command at t_s + u.
+        let blended = |u: f64| -> [[f64; 2]; 2] {
+            let t = t_s + u;
+            let [qo, vo, ao] = reference(&old_msg, 0.0, t);
+            let [qn, vn, an] = reference(&new_msg, t_s, t);
+            let x = u / b;
+            let beta = 10.0 * x.powi(3) - 15.0 * x.powi(4) + 6.0 * x.powi(5);
+            let b1 = 30.0 * x * x * (1.0 - x) * (1.0 - x) / b;
+            let b2 = (60.0 * x - 180.0 * x * x + 120.0 * x.powi(3)) / (b * b);
+            let mut r = [[0.0; 2]; 2];
+            for j in 0..2 {
+                let (d, e) = (qn[j] - qo[j], vn[j] - vo[j]);
+                r[0][j] = (1.0 - beta) * vo[j] + beta * vn[j] + b1 * d;
+                r[1][j] = (1.0 - beta) * ao[j] + beta * an[j] + 2.0 * b1 * e + b2 * d;
+            }
+            r
+        };
+        match it.offer(1, &slots, t_s, 0.0) {
+            Ok(true) => {
+                accepted += 1;
+                for i in 0..4000 {
+                    let u = b * i as f64 / 4000.0;
+                    let (sp, _) = it.sample(t_s + u, &slots);
+                    let r = blended(u);
+                    for j in 0..2 {
+                        let (v, a) = (sp.qd[j], sp.qdd[j]);
+                        assert!(v.abs() <= lim[j].velocity * (1.0 + 1e-9), "case {case}: joint {j} at {u}: {v} > {}", lim[j].velocity);
+                        assert!(a.abs() <= lim[j].acceleration * (1.0 + 1e-9), "case {case}: joint {j} at {u}: q̈ {a}");
+                        assert!((v - r[0][j]).abs() < 1e-9 * (1.0 + v.abs()), "case {case}: sample {v} vs reference {}", r[0][j]);
+                        assert!((a - r[1][j]).abs() < 1e-7 * (1.0 + a.abs()), "case {case}: sample {a} vs reference {}", r[1][j]);
+                    }
+                }
+            }
+            Err(Rejection::BlendTooFast { joint, speed, limit }) => {
+                fast += 1;
+                let peak = (0..=20_000).map(|i| blended(b * i as f64 / 20_000.0)[0][joint].abs()).fold(0.0, f64::max);
+                assert!(speed >= peak * (1.0 - 1e-9) || speed > limit, "case {case}: reported {speed}, peak {peak}");
+                worst_fast = worst_fast.min(peak / limit);
+                assert!(peak >= limit * 0.98, "case {case}: refused at speed bound {speed}, but the blend peaks at {peak} (limit {limit})");
+            }
+            Err(Rejection::BlendTooHard { joint, acceleration, limit }) => {
+                hard += 1;
+                let peak = (0..=20_000).map(|i| blended(b * i as f64 / 20_000.0)[1][joint].abs()).fold(0.0, f64::max);
+                worst_hard = worst_hard.min(peak / limit);
+                assert!(
+                    peak >= limit * 0.90,
+                    "case {case}: refused at acceleration bound {acceleration}, but the blend peaks at {peak} (limit {limit})"
+                );
+            }
+            other => panic!("case {case}: {other:?}"),
+        }
+    }
+    eprintln!("accepted {accepted}, too fast {fast}, too hard {hard}; least peak/limit refused: speed {worst_fast:.4}, acceleration {worst_hard:.4}");
+    assert!(accepted >= 60 && fast >= 25 && hard >= 30, "accepted {accepted}, too fast {fast}, too hard {hard}");
+}

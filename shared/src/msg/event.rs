@@ -214,6 +214,7 @@ impl ExecutorEvent {
             code::INVALID => "the message failed validation".into(),
             code::LIMIT => format!("{joint} would break its limit: bound {value:.4} vs limit {limit:.4}"),
             code::UNKNOWN_JOINT => format!("trajectory joint {} is not a joint of the executor", self.joint),
+            code::BUSY if value > 0.0 => format!("a blend is under way ({value:.3} s left): blend again after it"),
             code::BUSY => "another trajectory is running (use queued or blend)".into(),
             code::QUEUE_FULL if limit > 0.0 && value >= limit => {
                 format!(

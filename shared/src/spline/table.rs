@@ -168,6 +168,16 @@ impl ControlTable {
         self.n_ctrl
     }
 
+    /// The knot vector (`n_ctrl + degree + 1` values).
+    pub fn knots(&self) -> &[f64] {
+        &self.knots
+    }
+
+    /// The control points of coordinate `j` (`n_ctrl` values).
+    pub fn row(&self, j: usize) -> &[f64] {
+        &self.ctrl[j * self.n_ctrl..(j + 1) * self.n_ctrl]
+    }
+
     /// The knot span holding `s` (clamped to the domain), trying the cursor's span and the
     /// next one before a binary search.
     #[inline]
