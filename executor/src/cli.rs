@@ -109,6 +109,9 @@ pub fn run_daemon(a: &RunArgs) -> Result<(), StartError> {
         config.sim.process = p;
     }
     config.check()?;
+    if let Some(w) = config.speedup_warning() {
+        tracing::warn!("executor: {w}");
+    }
     let report = daemon::run(DaemonOptions {
         cell: file(&a.cell, FileRef::default_cell()),
         config,

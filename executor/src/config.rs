@@ -572,6 +572,18 @@ impl ExecutorConfig {
         }
     }
 
+    /// What a speed-up turns off, to say at start (None in real time): the loop runs on a
+    /// virtual clock, so lateness, period error and overruns are not measured and
+    /// `safety.overrun_max` never trips.
+    pub fn speedup_warning(&self) -> Option<String> {
+        let k = self.speedup();
+        (k > 1.0).then(|| {
+            format!(
+                "sim.speedup = {k}: the loop runs on a virtual clock {k}x faster than real time; lateness, period error and overruns are not measured and overrun supervision (safety.overrun_max) is off"
+            )
+        })
+    }
+
     /// How much faster than the wall clock loop time runs (1 unless a simulator is sped up).
     pub fn speedup(&self) -> f64 {
         match self.driver.kind {
@@ -771,6 +783,9 @@ mod tests {
         let cfg: ExecutorConfig = toml::from_str("[sim]\nspeedup = 20.0\n[safety]\nheartbeat_timeout_s = 0.5\n").unwrap();
         cfg.check().unwrap();
         assert_eq!(cfg.speedup(), 20.0);
+        let w = cfg.speedup_warning().unwrap();
+        assert!(w.contains("sim.speedup = 20") && w.contains("overrun supervision") && w.contains("not measured"), "{w}");
+        assert_eq!(ExecutorConfig::default().speedup_warning(), None);
         // 0.5 s of wall time without a beat is 10 s of loop time.
         assert_eq!(cfg.safety_config().heartbeat_timeout_s, 10.0);
     }

@@ -326,6 +326,7 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, StartError> {
             status_line: cfg.telemetry.status_line,
             period_ns,
             measured: patches.as_ref().map(|(_, l)| Arc::clone(&l.measured)),
+            speedup: cfg.speedup(),
         };
         let (ready2, fail) = (Arc::clone(&ready), FailFlag(Arc::clone(&failed)));
         let (samples, events, rt_done, dropped) =

@@ -40,6 +40,8 @@ pub struct TelemetrySetup {
     /// Measurements of finished process trials to publish (crate::patches), if a process
     /// is simulated.
     pub measured: Option<Arc<ArrayQueue<Feedback>>>,
+    /// Loop time per wall time (`sim.speedup`), for the timing report.
+    pub speedup: f64,
 }
 
 /// Timing statistics of a run (ns).
@@ -57,15 +59,20 @@ pub struct TimingReport {
     pub cycles: u64,
     /// Samples the loop had to drop (queue full).
     pub dropped: u64,
+    /// Loop time per wall time (`sim.speedup`; 1: real time). Above 1 the loop runs on a
+    /// virtual clock: lateness, period error and overruns are not measured (they read 0) and
+    /// overrun supervision is off; compute time still is.
+    pub speedup: f64,
 }
 
 impl TimingReport {
     fn new() -> TimingReport {
         let h = || Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).expect("valid histogram bounds");
-        TimingReport { lateness: h(), period_error: h(), compute: h(), overruns: 0, cycles: 0, dropped: 0 }
+        TimingReport { lateness: h(), period_error: h(), compute: h(), overruns: 0, cycles: 0, dropped: 0, speedup: 1.0 }
     }
 
-    /// One line: p50 / p99 / max in µs.
+    /// One line: p50 / p99 / max in µs. Under a speed-up it says what was not measured
+    /// instead of printing zeros.
     pub fn summary(&self) -> String {
         let q = |h: &Histogram<u64>| {
             format!(
@@ -75,6 +82,14 @@ impl TimingReport {
                 h.max() as f64 / 1e3
             )
         };
+        if self.speedup > 1.0 {
+            return format!(
+                "{} cycles on a virtual clock (sim.speedup = {}): lateness, period error and overruns not measured under speed-up (overrun supervision off); compute {}",
+                self.cycles,
+                self.speedup,
+                q(&self.compute)
+            );
+        }
         format!(
             "{} cycles, {} overruns; lateness {}; period error {}; compute {}",
             self.cycles,
@@ -446,6 +461,7 @@ pub fn run(
     };
     let _ = ev_pub.send_copy(online);
     let mut reporter = Reporter::new(&s.cell, s.state_every, s.period_ns);
+    reporter.report.speedup = s.speedup;
     let names = s.cell.ensemble.joint_names().to_vec();
     let tty = s.status_line && std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut last_status = std::time::Instant::now();
@@ -542,12 +558,19 @@ pub fn run(
                     Motion::Blending => format!("blending into #{}", l.setpoint.trajectory_id),
                     Motion::Stopping => "stopping".to_string(),
                 };
+                let timing = if report.speedup > 1.0 {
+                    format!("timing not measured (speed-up {}x)", report.speedup)
+                } else {
+                    format!(
+                        "lateness p50 {:.0} µs p99 {:.0} µs | overruns {}",
+                        report.lateness.value_at_quantile(0.5) as f64 / 1e3,
+                        report.lateness.value_at_quantile(0.99) as f64 / 1e3,
+                        report.overruns
+                    )
+                };
                 eprint!(
-                    "\r\x1b[2Kexecutor t={:.1} s | {motion} | F={f:.1} N | lateness p50 {:.0} µs p99 {:.0} µs | overruns {} | compute p99 {:.1} µs{}",
+                    "\r\x1b[2Kexecutor t={:.1} s | {motion} | F={f:.1} N | {timing} | compute p99 {:.1} µs{}",
                     l.t,
-                    report.lateness.value_at_quantile(0.5) as f64 / 1e3,
-                    report.lateness.value_at_quantile(0.99) as f64 / 1e3,
-                    report.overruns,
                     report.compute.value_at_quantile(0.99) as f64 / 1e3,
                     if fault_text.is_empty() { String::new() } else { format!(" | fault {fault_text}") }
                 );
@@ -578,6 +601,37 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Under a speed-up the summary says what it did not measure instead of printing zeros
+    /// (issue 12, item 11); in real time it prints the figures.
+    #[test]
+    fn the_summary_says_what_a_speed_up_does_not_measure() {
+        let mut r = TimingReport::new();
+        r.cycles = 1000;
+        r.compute.record(12_000).unwrap();
+        let real = r.summary();
+        assert!(real.starts_with("1000 cycles, 0 overruns; lateness p50 0.0 µs"), "{real}");
+        r.speedup = 20.0;
+        let fast = r.summary();
+        assert!(fast.contains("sim.speedup = 20") && fast.contains("not measured under speed-up"), "{fast}");
+        assert!(fast.contains("overrun supervision off") && fast.contains("compute p50 12.0 µs"), "{fast}");
+        assert!(!fast.contains("lateness p50"), "{fast}");
+    }
+
+    /// The events added by issue 12 reach the wire with their codes and words.
+    #[test]
+    fn blend_and_non_finite_events_name_their_numbers() {
+        let names: Vec<String> = vec!["a".into(), "b".into()];
+        let m = event_message(&Event::Rejected(3, Rejection::BlendTooHard { joint: 1, acceleration: 12.5, limit: 8.0 }));
+        assert_eq!((m.code, m.joint, m.value, m.limit), (event_code::BLEND_TOO_HARD, 1, 12.5, 8.0));
+        assert!(event_line(&m, &names).contains("joint 'b': the blend would accelerate at 12.500, limit 8.000"), "{}", event_line(&m, &names));
+        let m = event_message(&Event::Rejected(4, Rejection::Blending { remaining_s: 0.25 }));
+        assert_eq!((m.code, m.value), (event_code::BUSY, 0.25));
+        assert!(event_line(&m, &names).contains("a blend is under way (0.250 s left)"), "{}", event_line(&m, &names));
+        let m = event_message(&Event::Fault(Fault::NonFinite { joint: 0 }));
+        assert_eq!((m.code, m.joint), (event_code::NON_FINITE, 0));
+        assert!(event_line(&m, &names).contains("joint 'a': the set point was not finite"), "{}", event_line(&m, &names));
+    }
 
     #[test]
     fn queue_events_reach_the_wire_with_their_numbers_and_words() {
