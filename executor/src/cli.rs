@@ -247,7 +247,11 @@ pub fn main_from(name: &'static str, args: impl IntoIterator<Item = std::ffi::Os
                         r.eval_p99_ns
                     );
                     if r.stride > 1 {
-                        println!("(every {}th cycle evaluated: at most {} per dry run)", r.stride, crate::dry_run::MAX_EVAL_CYCLES);
+                        println!(
+                            "(every {}th cycle evaluated: at most {} per dry run)",
+                            r.stride,
+                            crate::dry_run::MAX_EVAL_CYCLES
+                        );
                     }
                     println!("{:<24} {:>10} {:>10} {:>11} {:>11} {:>11}", "joint", "min", "max", "|q̇| peak", "limit", "|q̈| peak");
                     for j in &r.joints {

@@ -381,6 +381,9 @@ pub struct SimSection {
     /// (planner heartbeats) are scaled to stay the same in wall time. For running trials of
     /// the simulated process faster than real time; refused for real drivers.
     pub speedup: f64,
+    /// The longest gap between cycles the simulated arm rides through (s); beyond it it
+    /// stops itself and the driver reports the stall (a fault). See `driver::sim`.
+    pub command_timeout_s: f64,
     /// The process simulated on patches of the part: "none" (None), "sanding" or "scrubbing"
     /// (crate::patches): trials run on a fresh patch each and are measured afterwards.
     #[serde(deserialize_with = "de_sim_process")]
@@ -406,6 +409,7 @@ impl Default for SimSection {
             registration_xyz_m: [0.0, 0.0, 0.0005],
             registration_rpy: [0.0; 3],
             speedup: 1.0,
+            command_timeout_s: crate::driver::sim::DEFAULT_COMMAND_TIMEOUT_S,
             process: None,
             process_origin_xy_m: None,
             process_seed: 1,
@@ -526,6 +530,7 @@ impl ExecutorConfig {
         positive("safety.heartbeat_timeout_s", self.safety.heartbeat_timeout_s)?;
         positive("sim.bandwidth_hz", self.sim.bandwidth_hz)?;
         positive("sim.contact_stiffness_n_per_m", self.sim.contact_stiffness_n_per_m)?;
+        positive("sim.command_timeout_s", self.sim.command_timeout_s)?;
         match self.driver.kind {
             // A real driver refuses sim.speedup ≠ 1 here: only a simulator runs faster than
             // the wall clock.
@@ -615,6 +620,7 @@ impl ExecutorConfig {
             bandwidth_hz: s.bandwidth_hz,
             seed: s.seed,
             wrench_noise_n: s.wrench_noise_n,
+            command_timeout_s: s.command_timeout_s,
             contact: Some(ContactConfig {
                 stiffness_n_per_m: s.contact_stiffness_n_per_m,
                 damping_n_s_per_m: s.contact_damping,
@@ -736,6 +742,10 @@ mod tests {
         assert_eq!(e.to_string(), "sim.speedup = 0.5 must be within [1, 100]");
         let e = value_error("[sim]\nprocess_origin_xy_m = [0.0, nan]\n");
         assert_eq!((e.field, e.rule), ("sim.process_origin_xy_m", Rule::Finite));
+        let e = value_error("[sim]\ncommand_timeout_s = 0.0\n");
+        assert_eq!(e.to_string(), "sim.command_timeout_s = 0 must be positive");
+        let t = parse("[sim]\ncommand_timeout_s = 0.02\n").unwrap().sim_config().command_timeout_s;
+        assert_eq!(t, 0.02);
         let e = value_error("[limits]\nmin_duration_s = 0.0\n");
         assert_eq!(e.to_string(), "limits.min_duration_s = 0 must be positive");
         let e = value_error("[limits]\nmax_duration_s = 1e9\n");

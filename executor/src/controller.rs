@@ -44,6 +44,10 @@ pub const MAX_SLOTS: usize = MAX_HELD;
 /// is in within a few cycles).
 pub const INBOUND_PER_CYCLE: usize = 8;
 
+/// The longest step the control law integrates at once (s): after a longer gap (a host
+/// stall) its virtual dynamics resume where they were instead of leaping.
+pub const LAW_DT_MAX_S: f64 = 0.005;
+
 /// What arrives for the loop.
 #[derive(Debug, Clone)]
 pub enum Inbound {
@@ -386,7 +390,9 @@ impl Controller {
             self.raise(t, f, events);
         }
         let previous = self.cmd;
-        self.law.compute(t, dt, &sp, meas, &mut self.cmd);
+        // The law's virtual dynamics (admittance) integrate explicitly: a host stall must not
+        // become one huge step (0.5 s drove the offset to its clamp, ~100 N in contact).
+        self.law.compute(t, dt.min(LAW_DT_MAX_S), &sp, meas, &mut self.cmd);
         if let Some(joint) = non_finite_joint(&self.cmd) {
             // The driver never gets a non-finite number: the last command again, then the stop.
             self.cmd = previous;

@@ -144,7 +144,8 @@ mod tests {
     fn extreme_durations_are_refused_quickly_naming_the_field() {
         let cell = Cell::load(&FileRef::default_cell()).unwrap();
         let q0 = cell.home[0];
-        for (d, which) in [(1e-300, "min_duration_s"), (2e5, "max_duration_s"), (1e9, "max_duration_s"), (1e300, "max_duration_s")]
+        for (d, which) in
+            [(1e-300, "min_duration_s"), (2e5, "max_duration_s"), (1e9, "max_duration_s"), (1e300, "max_duration_s")]
         {
             for (a, b) in [(q0, q0), (q0, q0 + 0.01)] {
                 let t = Instant::now();

@@ -624,7 +624,11 @@ mod tests {
         let names: Vec<String> = vec!["a".into(), "b".into()];
         let m = event_message(&Event::Rejected(3, Rejection::BlendTooHard { joint: 1, acceleration: 12.5, limit: 8.0 }));
         assert_eq!((m.code, m.joint, m.value, m.limit), (event_code::BLEND_TOO_HARD, 1, 12.5, 8.0));
-        assert!(event_line(&m, &names).contains("joint 'b': the blend would accelerate at 12.500, limit 8.000"), "{}", event_line(&m, &names));
+        assert!(
+            event_line(&m, &names).contains("joint 'b': the blend would accelerate at 12.500, limit 8.000"),
+            "{}",
+            event_line(&m, &names)
+        );
         let m = event_message(&Event::Rejected(4, Rejection::Blending { remaining_s: 0.25 }));
         assert_eq!((m.code, m.value), (event_code::BUSY, 0.25));
         assert!(event_line(&m, &names).contains("a blend is under way (0.250 s left)"), "{}", event_line(&m, &names));

@@ -753,3 +753,39 @@ fn a_non_finite_set_point_faults_and_stops_with_finite_commands_only() {
         assert_eq!(allocated, 0, "{id}: allocations in the loop");
     }
 }
+
+/// A 0.5 s host stall in contact (issue 12, item 11: 0.1–0.7 s stalls became 115 N force
+/// events before the supervisor acted). The simulated arm rides through at most its command
+/// timeout, then stops itself and the driver reports the stall; the loop stops from its last
+/// set point. Reference: the same run without the stall. The force after the stall stays
+/// within 5 N of the reference's peak over the same stretch.
+#[test]
+fn a_host_stall_in_contact_is_a_fault_not_a_force_spike() {
+    use executor::driver::DriverFault;
+    let c = cell();
+    let (s, ys) = stroke(&c, -0.08, 0.08, 0.0, &c.home);
+    let q0 = ys[..c.ensemble.dof()].to_vec();
+    let mut peaks = vec![];
+    for stall in [false, true] {
+        let mut rig = Rig::new(&q0, SimConfig::default(), SafetyConfig::default());
+        rig.inbox.push(Inbound::Params(params(15.0, 300.0))).unwrap();
+        rig.run(0.8, |_| {});
+        let msg = message(&c, &s, &ys, 4.0, 31, StartPolicy::Now);
+        rig.inbox.push(Inbound::Trajectory(prepare(&c, &msg), 0.0)).unwrap();
+        rig.run(1.5, |_| {});
+        let (mean, _, _) = force_while(&mut rig, 0.2);
+        if stall {
+            rig.cycle_once(499);
+            rig.drain();
+        }
+        let mut peak = rig.sim.contact().normal_force_n;
+        rig.run(1.0, |r| peak = peak.max(r.sim.contact().normal_force_n));
+        let stalled = rig.log.contains(&Event::Fault(Fault::Driver(DriverFault::CommunicationLost)));
+        assert_eq!(stalled, stall, "{:?}", rig.log);
+        assert_eq!(rig.sim.stalls(), stall as u64);
+        assert!((mean - 15.0).abs() < 3.0, "steady contact force {mean} N");
+        peaks.push(peak);
+    }
+    eprintln!("peak normal force after the point of the stall: without {:.1} N, with {:.1} N", peaks[0], peaks[1]);
+    assert!(peaks[1] <= peaks[0] + 5.0, "force peak {} N after a 0.5 s stall, {} N without", peaks[1], peaks[0]);
+}

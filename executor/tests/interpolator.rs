@@ -523,7 +523,13 @@ fn a_blend_during_a_blend_is_refused() {
 
 /// A random joint trajectory within `lim` (degree 3–5, 5–9 control points, any profile),
 /// from `start`, timed by the planner's bound (`min_duration`) times 1–1.6.
-fn random_move(rng: &mut rand_xoshiro::Xoshiro256PlusPlus, id: u64, start: [f64; 2], lim: &[JointLimits], blend: Option<f64>) -> (Prepared, Box<Trajectory>) {
+fn random_move(
+    rng: &mut rand_xoshiro::Xoshiro256PlusPlus,
+    id: u64,
+    start: [f64; 2],
+    lim: &[JointLimits],
+    blend: Option<f64>,
+) -> (Prepared, Box<Trajectory>) {
     use rand::RngExt;
     let p = rng.random_range(3..=5usize);
     let nc = rng.random_range(p + 2..=p + 6);
@@ -637,7 +643,11 @@ fn accepted_blends_stay_within_the_limits_and_refused_ones_reach_them() {
                     let r = blended(u);
                     for j in 0..2 {
                         let (v, a) = (sp.qd[j], sp.qdd[j]);
-                        assert!(v.abs() <= lim[j].velocity * (1.0 + 1e-9), "case {case}: joint {j} at {u}: {v} > {}", lim[j].velocity);
+                        assert!(
+                            v.abs() <= lim[j].velocity * (1.0 + 1e-9),
+                            "case {case}: joint {j} at {u}: {v} > {}",
+                            lim[j].velocity
+                        );
                         assert!(a.abs() <= lim[j].acceleration * (1.0 + 1e-9), "case {case}: joint {j} at {u}: q̈ {a}");
                         assert!((v - r[0][j]).abs() < 1e-9 * (1.0 + v.abs()), "case {case}: sample {v} vs reference {}", r[0][j]);
                         assert!((a - r[1][j]).abs() < 1e-7 * (1.0 + a.abs()), "case {case}: sample {a} vs reference {}", r[1][j]);
@@ -649,7 +659,10 @@ fn accepted_blends_stay_within_the_limits_and_refused_ones_reach_them() {
                 let peak = (0..=20_000).map(|i| blended(b * i as f64 / 20_000.0)[0][joint].abs()).fold(0.0, f64::max);
                 assert!(speed >= peak * (1.0 - 1e-9) || speed > limit, "case {case}: reported {speed}, peak {peak}");
                 worst_fast = worst_fast.min(peak / limit);
-                assert!(peak >= limit * 0.98, "case {case}: refused at speed bound {speed}, but the blend peaks at {peak} (limit {limit})");
+                assert!(
+                    peak >= limit * 0.98,
+                    "case {case}: refused at speed bound {speed}, but the blend peaks at {peak} (limit {limit})"
+                );
             }
             Err(Rejection::BlendTooHard { joint, acceleration, limit }) => {
                 hard += 1;
@@ -663,6 +676,8 @@ fn accepted_blends_stay_within_the_limits_and_refused_ones_reach_them() {
             other => panic!("case {case}: {other:?}"),
         }
     }
-    eprintln!("accepted {accepted}, too fast {fast}, too hard {hard}; least peak/limit refused: speed {worst_fast:.4}, acceleration {worst_hard:.4}");
+    eprintln!(
+        "accepted {accepted}, too fast {fast}, too hard {hard}; least peak/limit refused: speed {worst_fast:.4}, acceleration {worst_hard:.4}"
+    );
     assert!(accepted >= 60 && fast >= 25 && hard >= 30, "accepted {accepted}, too fast {fast}, too hard {hard}");
 }

@@ -16,7 +16,9 @@ fn main() {
         let (sp, names, timing) = sample_trajectory(n, nc, &limits);
         let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
         let mut slots = Vec::new();
-        for (id, start) in [(1, StartPolicy::Now), (2, StartPolicy::Blend { blend_s: 0.5 }), (3, StartPolicy::Blend { blend_s: 0.01 })] {
+        for (id, start) in
+            [(1, StartPolicy::Now), (2, StartPolicy::Blend { blend_s: 0.5 }), (3, StartPolicy::Blend { blend_s: 0.01 })]
+        {
             let mut msg = Trajectory::boxed();
             msg.fill(&sp, &refs, timing, start).unwrap();
             msg.header.trajectory_id = id;

@@ -12,6 +12,14 @@
 //! Accelerations are clamped to `effort / I` (or `max_accel`), speeds to the URDF velocity
 //! limits, positions to the joint limits (a hard stop zeroes the speed).
 //!
+//! # Stalls
+//! A `read` integrates the time since the last one — a real arm moves on while its host is
+//! late — but at most `command_timeout_s`: after a longer gap (a host stall) the arm has
+//! stopped itself, as a real arm's watchdog stops it, and `read` reports
+//! `DriverFault::CommunicationLost`, so the loop stops from its last set point instead of
+//! the physics integrating a whole stall against a stale command and then meeting a command
+//! that jumped ahead by the stall.
+//!
 //! # Contact
 //! The part surface is the plane z = 0 of the cell's part frame, within a rectangle of
 //! `half_extent`, at the part's *true* pose: the nominal one times a registration error
@@ -109,6 +117,11 @@ pub struct SimConfig {
     pub seed: u64,
     /// Contact with the part, if simulated.
     pub contact: Option<ContactConfig>,
+    /// The longest gap between reads the simulated arm rides through (s): its controller
+    /// keeps servoing the last command that long (in 1 ms steps), then stops itself (speeds
+    /// zeroed) and `read` reports [`DriverFault::CommunicationLost`] — as a real arm's
+    /// watchdog does — instead of integrating the whole host stall against a stale command.
+    pub command_timeout_s: f64,
 }
 
 impl Default for SimConfig {
@@ -124,9 +137,14 @@ impl Default for SimConfig {
             wrench_noise_n: 0.05,
             seed: 1,
             contact: Some(ContactConfig::default()),
+            command_timeout_s: DEFAULT_COMMAND_TIMEOUT_S,
         }
     }
 }
+
+/// [`SimConfig::command_timeout_s`] unless configured (`[sim] command_timeout_s`): 0.1 s,
+/// above the ~90 ms this VM can lose the CPU for; a real RT host would use a few periods.
+pub const DEFAULT_COMMAND_TIMEOUT_S: f64 = 0.1;
 
 /// What the simulated contact is doing (for tests and telemetry).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -207,6 +225,7 @@ pub struct SimDriver {
     contact: ContactState,
     wrench_true: [f64; 6],
     process: Option<SimProcess>,
+    stalls: u64,
 }
 
 impl SimDriver {
@@ -222,6 +241,7 @@ impl SimDriver {
             ("damping_ratio", cfg.damping_ratio),
             ("inertia", cfg.inertia),
             ("max_accel", cfg.max_accel),
+            ("command_timeout_s", cfg.command_timeout_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(DriverError(format!("sim.{field} = {v} must be positive")));
@@ -266,6 +286,7 @@ impl SimDriver {
             contact: ContactState::default(),
             wrench_true: [0.0; 6],
             process: None,
+            stalls: 0,
             cfg,
             ensemble,
         })
@@ -280,6 +301,11 @@ impl SimDriver {
     /// The attached process, if any.
     pub fn process(&self) -> Option<&SimProcess> {
         self.process.as_ref()
+    }
+
+    /// Reads whose gap exceeded the command timeout (each reported as a fault).
+    pub fn stalls(&self) -> u64 {
+        self.stalls
     }
 
     /// The contact as of the last step.
@@ -417,14 +443,22 @@ impl RobotDriver for SimDriver {
         if !self.active {
             return Err(DriverFault::NotActive);
         }
+        let mut stalled = false;
         if let Some(t0) = self.t {
-            // Integrate the time that really passed (a real arm keeps moving through a stall),
-            // in steps of at most 1 ms.
-            let mut dt = (t - t0).clamp(0.0, 0.1);
+            // Integrate the time that really passed (a real arm keeps moving through a short
+            // stall), in steps of at most 1 ms, up to the command timeout: beyond it the arm
+            // stops itself and the stall is reported, before the physics runs away.
+            let gap = (t - t0).max(0.0);
+            stalled = gap > self.cfg.command_timeout_s;
+            let mut dt = gap.min(self.cfg.command_timeout_s);
             while dt > 1e-12 {
                 let h = dt.min(1e-3);
                 self.step(h);
                 dt -= h;
+            }
+            if stalled {
+                self.qd = [0.0; MAX_DOF];
+                self.stalls += 1;
             }
         }
         self.t = Some(t);
@@ -435,6 +469,9 @@ impl RobotDriver for SimDriver {
         let noise = self.cfg.wrench_noise_n;
         for k in 0..6 {
             out.wrench[k] = self.wrench_true[k] + if noise > 0.0 && k < 3 { noise * self.gauss() } else { 0.0 };
+        }
+        if stalled {
+            return Err(DriverFault::CommunicationLost);
         }
         Ok(())
     }

@@ -144,7 +144,9 @@ impl Rig {
         if let Err(f) = self.sim.read(self.t, &mut self.meas) {
             self.ctrl.driver_fault(self.t, f, &self.events);
         }
-        let cmd = *self.ctrl.step(self.t, 1e-3, &wake, &self.meas, &self.inbox, &self.events, &self.returns);
+        // As the daemon's loop: dt is the period that really passed.
+        let dt = (1 + missed) as f64 * 1e-3;
+        let cmd = *self.ctrl.step(self.t, dt, &wake, &self.meas, &self.inbox, &self.events, &self.returns);
         let (params, version) = self.ctrl.params();
         if version != self.params_seen {
             self.params_seen = version;
