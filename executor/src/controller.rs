@@ -26,6 +26,10 @@
 //! last finite one (`Transitions::non_finite`), and a command the law makes non-finite is
 //! replaced by the previous cycle's; either raises [`Fault::NonFinite`] and a controlled stop
 //! from the last finite set point. The driver never receives NaN or ∞.
+//!
+//! **Stalls.** The law integrates at most [`LAW_DT_MAX_S`] per cycle: after a host stall its
+//! virtual (admittance) dynamics resume where they were instead of taking one explicit step
+//! of the whole gap.
 
 use crossbeam_queue::ArrayQueue;
 use shared::math::MAX_DOF;
