@@ -137,3 +137,33 @@ fn off_the_part_there_is_no_force_and_noise_is_seeded() {
     assert_eq!(sa.wrench, sb.wrench, "same seed, same noise");
     assert!(sa.wrench[2].abs() < 0.5 && sa.wrench[2] != 0.0, "noise only: {:?}", sa.wrench);
 }
+
+/// A read after a gap longer than the command timeout integrates the timeout, not the gap:
+/// the arm, moving towards a command 5 mrad away, has stopped (speeds zero) where it was
+/// after `command_timeout_s` — the same position as a run that read at the timeout — and the
+/// read reports the stall. A gap within the timeout is ridden through as before.
+#[test]
+fn a_read_after_a_stall_reports_it_and_integrates_only_the_timeout() {
+    use executor::driver::DriverFault;
+    let c = cell();
+    let q0 = c.home.clone();
+    let mut target = q0.clone();
+    target[1] += 0.005;
+    let cfg = SimConfig { contact: None, wrench_noise_n: 0.0, command_timeout_s: 0.02, ..SimConfig::default() };
+    let run = |gap: f64| {
+        let mut d = sim(&c, &q0, cfg);
+        let mut s = d.activate().unwrap();
+        d.read(0.0, &mut s).unwrap();
+        d.write(0.0, &JointCommand::hold(q0.len(), &target)).unwrap();
+        let r = d.read(gap, &mut s);
+        (r, s, d.stalls())
+    };
+    let (r, at_timeout, stalls) = run(0.02);
+    assert_eq!((r, stalls), (Ok(()), 0));
+    assert!(at_timeout.qd[1].abs() > 1e-3, "moving at the timeout: {}", at_timeout.qd[1]);
+    let (r, stalled, stalls) = run(0.5);
+    assert_eq!((r, stalls), (Err(DriverFault::CommunicationLost), 1));
+    assert!((stalled.q[1] - at_timeout.q[1]).abs() < 1e-12, "{} vs {}", stalled.q[1], at_timeout.q[1]);
+    assert_eq!(stalled.qd[1], 0.0);
+    assert!((stalled.q[1] - target[1]).abs() > 1e-4, "integrated the whole gap: {}", stalled.q[1]);
+}
