@@ -381,6 +381,9 @@ pub struct SimSection {
     /// (planner heartbeats) are scaled to stay the same in wall time. For running trials of
     /// the simulated process faster than real time; refused for real drivers.
     pub speedup: f64,
+    /// The longest gap between cycles the simulated arm rides through (s); beyond it it
+    /// stops itself and the driver reports the stall (a fault). See `driver::sim`.
+    pub command_timeout_s: f64,
     /// The process simulated on patches of the part: "none" (None), "sanding" or "scrubbing"
     /// (crate::patches): trials run on a fresh patch each and are measured afterwards.
     #[serde(deserialize_with = "de_sim_process")]
@@ -406,6 +409,7 @@ impl Default for SimSection {
             registration_xyz_m: [0.0, 0.0, 0.0005],
             registration_rpy: [0.0; 3],
             speedup: 1.0,
+            command_timeout_s: crate::driver::sim::DEFAULT_COMMAND_TIMEOUT_S,
             process: None,
             process_origin_xy_m: None,
             process_seed: 1,
@@ -446,6 +450,31 @@ pub struct ExecutorConfig {
     pub sim: SimSection,
     /// `[telemetry]`.
     pub telemetry: TelemetrySection,
+    /// `[limits]`.
+    pub limits: LimitsSection,
+}
+
+/// `[limits]`: what a trajectory must satisfy beyond the cell's joint limits, checked on
+/// receipt (`ingest::Checker`) and by `executor dry-run`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsSection {
+    /// Shortest trajectory duration accepted (s). Below about a period a move is one sample;
+    /// far below, its time scaling divides by almost zero (1e-300 s made NaN set points).
+    pub min_duration_s: f64,
+    /// Longest trajectory duration accepted (s): a move holds the cell for its whole duration
+    /// and the dry run interpolates every cycle of it.
+    pub max_duration_s: f64,
+}
+
+/// The largest `limits.max_duration_s` the settings accept (s): a day.
+pub const MAX_DURATION_CAP_S: f64 = 86_400.0;
+
+impl Default for LimitsSection {
+    fn default() -> Self {
+        let d = crate::ingest::DurationBounds::default();
+        LimitsSection { min_duration_s: d.min_s, max_duration_s: d.max_s }
+    }
 }
 
 /// `[driver]`: which [`crate::driver::RobotDriver`] the daemon runs.
@@ -501,6 +530,7 @@ impl ExecutorConfig {
         positive("safety.heartbeat_timeout_s", self.safety.heartbeat_timeout_s)?;
         positive("sim.bandwidth_hz", self.sim.bandwidth_hz)?;
         positive("sim.contact_stiffness_n_per_m", self.sim.contact_stiffness_n_per_m)?;
+        positive("sim.command_timeout_s", self.sim.command_timeout_s)?;
         match self.driver.kind {
             // A real driver refuses sim.speedup ≠ 1 here: only a simulator runs faster than
             // the wall clock.
@@ -517,7 +547,18 @@ impl ExecutorConfig {
         if self.telemetry.state_every == 0 {
             return Err(bad("telemetry.state_every", Value::Int(0), Rule::AtLeastOne));
         }
+        let d = &self.limits;
+        positive("limits.min_duration_s", d.min_duration_s)?;
+        if !(d.max_duration_s > d.min_duration_s && d.max_duration_s <= MAX_DURATION_CAP_S) {
+            let rule = Rule::Within(d.min_duration_s, MAX_DURATION_CAP_S);
+            return Err(bad("limits.max_duration_s", Value::Real(d.max_duration_s), rule));
+        }
         Ok(())
+    }
+
+    /// The trajectory duration bounds (`[limits]`).
+    pub fn duration_bounds(&self) -> crate::ingest::DurationBounds {
+        crate::ingest::DurationBounds { min_s: self.limits.min_duration_s, max_s: self.limits.max_duration_s }
     }
 
     /// The supervisor's settings.
@@ -534,6 +575,18 @@ impl ExecutorConfig {
             overrun_max: s.overrun_max,
             overrun_window: s.overrun_window,
         }
+    }
+
+    /// What a speed-up turns off, to say at start (None in real time): the loop runs on a
+    /// virtual clock, so lateness, period error and overruns are not measured and
+    /// `safety.overrun_max` never trips.
+    pub fn speedup_warning(&self) -> Option<String> {
+        let k = self.speedup();
+        (k > 1.0).then(|| {
+            format!(
+                "sim.speedup = {k}: the loop runs on a virtual clock {k}x faster than real time; lateness, period error and overruns are not measured and overrun supervision (safety.overrun_max) is off"
+            )
+        })
     }
 
     /// How much faster than the wall clock loop time runs (1 unless a simulator is sped up).
@@ -567,6 +620,7 @@ impl ExecutorConfig {
             bandwidth_hz: s.bandwidth_hz,
             seed: s.seed,
             wrench_noise_n: s.wrench_noise_n,
+            command_timeout_s: s.command_timeout_s,
             contact: Some(ContactConfig {
                 stiffness_n_per_m: s.contact_stiffness_n_per_m,
                 damping_n_s_per_m: s.contact_damping,
@@ -688,6 +742,18 @@ mod tests {
         assert_eq!(e.to_string(), "sim.speedup = 0.5 must be within [1, 100]");
         let e = value_error("[sim]\nprocess_origin_xy_m = [0.0, nan]\n");
         assert_eq!((e.field, e.rule), ("sim.process_origin_xy_m", Rule::Finite));
+        let e = value_error("[sim]\ncommand_timeout_s = 0.0\n");
+        assert_eq!(e.to_string(), "sim.command_timeout_s = 0 must be positive");
+        let t = parse("[sim]\ncommand_timeout_s = 0.02\n").unwrap().sim_config().command_timeout_s;
+        assert_eq!(t, 0.02);
+        let e = value_error("[limits]\nmin_duration_s = 0.0\n");
+        assert_eq!(e.to_string(), "limits.min_duration_s = 0 must be positive");
+        let e = value_error("[limits]\nmax_duration_s = 1e9\n");
+        assert_eq!(e.to_string(), "limits.max_duration_s = 1000000000 must be within [0.001, 86400]");
+        let e = value_error("[limits]\nmin_duration_s = 5.0\nmax_duration_s = 2.0\n");
+        assert_eq!((e.field, e.value), ("limits.max_duration_s", Value::Real(2.0)));
+        let d = parse("[limits]\nmin_duration_s = 0.01\nmax_duration_s = 60.0\n").unwrap().duration_bounds();
+        assert_eq!((d.min_s, d.max_s), (0.01, 60.0));
         let e = value_error("[telemetry]\nstate_every = 0\n");
         assert_eq!(e.to_string(), "telemetry.state_every = 0 must be at least 1");
         let e = value_error("[safety]\nforce_limit_n = 0.0\n");
@@ -727,6 +793,9 @@ mod tests {
         let cfg: ExecutorConfig = toml::from_str("[sim]\nspeedup = 20.0\n[safety]\nheartbeat_timeout_s = 0.5\n").unwrap();
         cfg.check().unwrap();
         assert_eq!(cfg.speedup(), 20.0);
+        let w = cfg.speedup_warning().unwrap();
+        assert!(w.contains("sim.speedup = 20") && w.contains("overrun supervision") && w.contains("not measured"), "{w}");
+        assert_eq!(ExecutorConfig::default().speedup_warning(), None);
         // 0.5 s of wall time without a beat is 10 s of loop time.
         assert_eq!(cfg.safety_config().heartbeat_timeout_s, 10.0);
     }

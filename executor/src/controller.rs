@@ -21,6 +21,15 @@
 //! each one as [`Event::Cancelled`] (the running one with `started = true`, then the queue in
 //! order), so every accepted trajectory ends in `Finished`, `Cancelled` or (a timed start that
 //! could not start) `Rejected`.
+//!
+//! **Finite commands only.** A set point the interpolator finds non-finite comes back as the
+//! last finite one (`Transitions::non_finite`), and a command the law makes non-finite is
+//! replaced by the previous cycle's; either raises [`Fault::NonFinite`] and a controlled stop
+//! from the last finite set point. The driver never receives NaN or ∞.
+//!
+//! **Stalls.** The law integrates at most [`LAW_DT_MAX_S`] per cycle: after a host stall its
+//! virtual (admittance) dynamics resume where they were instead of taking one explicit step
+//! of the whole gap.
 
 use crossbeam_queue::ArrayQueue;
 use shared::math::MAX_DOF;
@@ -38,6 +47,10 @@ pub const MAX_SLOTS: usize = MAX_HELD;
 /// Inbound messages taken per cycle at most (bounded work; a full queue of moves sent at once
 /// is in within a few cycles).
 pub const INBOUND_PER_CYCLE: usize = 8;
+
+/// The longest step the control law integrates at once (s): after a longer gap (a host
+/// stall) its virtual dynamics resume where they were instead of leaping.
+pub const LAW_DT_MAX_S: f64 = 0.005;
 
 /// What arrives for the loop.
 #[derive(Debug, Clone)]
@@ -182,6 +195,12 @@ pub struct Controller {
 fn give_back(returns: &ArrayQueue<Box<Prepared>>, p: Box<Prepared>) {
     let r = returns.push(p);
     debug_assert!(r.is_ok(), "the return queue has room for every trajectory buffer in circulation");
+}
+
+/// The first joint whose command (q, q̇, q̈, τ) is not finite.
+fn non_finite_joint(c: &JointCommand) -> Option<usize> {
+    let n = c.n.min(MAX_DOF);
+    (0..n).find(|&j| !(c.q[j].is_finite() && c.qd[j].is_finite() && c.qdd[j].is_finite() && c.tau[j].is_finite()))
 }
 
 impl Controller {
@@ -393,6 +412,10 @@ impl Controller {
         for &s in tr.released.as_slice() {
             self.in_use[s] = false;
         }
+        if let Some(joint) = tr.non_finite {
+            // `sp` is already the last finite set point; the stop ramps from it.
+            self.raise(t, Fault::NonFinite { joint }, events);
+        }
         // A queued trajectory ends and the next starts in the same cycle: report the end first.
         if let Some(id) = tr.finished {
             let _ = events.push(Event::Finished(id));
@@ -422,7 +445,15 @@ impl Controller {
         if let Some(f) = fault {
             self.raise(t, f, events);
         }
-        self.law.compute(t, dt, &sp, meas, &mut self.cmd);
+        let previous = self.cmd;
+        // The law's virtual dynamics (admittance) integrate explicitly: a host stall must not
+        // become one huge step (0.5 s drove the offset to its clamp, ~100 N in contact).
+        self.law.compute(t, dt.min(LAW_DT_MAX_S), &sp, meas, &mut self.cmd);
+        if let Some(joint) = non_finite_joint(&self.cmd) {
+            // The driver never gets a non-finite number: the last command again, then the stop.
+            self.cmd = previous;
+            self.raise(t, Fault::NonFinite { joint }, events);
+        }
         self.last_sample = Some(Sample {
             t,
             cycle: self.cycle,

@@ -327,6 +327,7 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, StartError> {
             buffers: (0..ingest_buffers(depth)).map(|_| Box::new(Prepared::with_capacity(MAX_CTRL_PER_JOINT))).collect(),
             poll_us: opts.ingest_poll_us,
             speedup: cfg.speedup(),
+            durations: cfg.duration_bounds(),
         };
         let (inbox, returns, rt_done, t0) = (Arc::clone(&inbox), Arc::clone(&returns), Arc::clone(&rt_done), Arc::clone(&t0));
         let (ready, fail) = (Arc::clone(&ready), FailFlag(Arc::clone(&failed)));
@@ -347,6 +348,7 @@ pub fn run(opts: DaemonOptions) -> Result<DaemonReport, StartError> {
             status_line: cfg.telemetry.status_line,
             period_ns,
             measured: patches.as_ref().map(|(_, l)| Arc::clone(&l.measured)),
+            speedup: cfg.speedup(),
         };
         let (ready2, fail) = (Arc::clone(&ready), FailFlag(Arc::clone(&failed)));
         let (samples, events, rt_done, dropped) =

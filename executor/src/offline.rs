@@ -99,6 +99,7 @@ pub struct OfflineCell {
     period_s: f64,
     cycle: u64,
     params_seen: u64,
+    durations: crate::ingest::DurationBounds,
 }
 
 impl core::fmt::Debug for OfflineCell {
@@ -157,6 +158,7 @@ impl OfflineCell {
             period_s: 1.0 / cfg.loop_.rate_hz,
             cycle: 0,
             params_seen: 0,
+            durations: cfg.duration_bounds(),
         };
         // Its caller holds the lease from the first cycle, and keeps it by beating.
         offline.heartbeat();
@@ -214,6 +216,10 @@ impl OfflineCell {
         let refusal = (|| {
             if msg.validate().is_err() {
                 return Some(reject(event_code::INVALID, u32::MAX, 0.0, 0.0));
+            }
+            if let Err(r) = self.durations.check(msg.duration_s) {
+                let (code, joint, value, limit) = r.event();
+                return Some(reject(code, joint, value, limit));
             }
             if let StartPolicy::AtTime { .. } = msg.start() {
                 return Some(reject(event_code::INVALID, u32::MAX, 0.0, 0.0));

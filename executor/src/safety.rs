@@ -100,6 +100,12 @@ pub enum Fault {
     /// The lease holder stopped sending heartbeats or gave the lease up, with motion running
     /// or pending (and the policy is Stop).
     StalePlanner,
+    /// The set point or the command of `joint` was not finite: the last finite one went to
+    /// the driver instead, and the motion is stopped from it.
+    NonFinite {
+        /// Driver joint.
+        joint: usize,
+    },
 }
 
 /// How a lease ended.

@@ -161,27 +161,40 @@ fn a_cycle_allocates_nothing() {
     let q0 = ys[..c.ensemble.dof()].to_vec();
     let mut rig = Rig::new(&q0, SimConfig::default(), SafetyConfig::default());
     // Everything the loop will receive is built before counting.
-    let msgs: Vec<_> = (0..3)
-        .map(|i| message(&c, &s, &ys, 1.0, 100 + i, if i == 0 { StartPolicy::Now } else { StartPolicy::Blend { blend_s: 0.2 } }))
-        .collect();
+    // Two blends the check accepts, and one back to the start in 5 ms it refuses.
+    let start = |i| match i {
+        0 => StartPolicy::Now,
+        3 => StartPolicy::Blend { blend_s: 0.005 },
+        _ => StartPolicy::Blend { blend_s: 0.2 },
+    };
+    let msgs: Vec<_> = (0..4).map(|i| message(&c, &s, &ys, 1.0, 100 + i, start(i))).collect();
     let mut prepared: Vec<_> = msgs.iter().map(|m| prepare(&c, m)).collect();
     let p = params(10.0, 500.0);
+    let (mut accepted, mut rejected) = (0, 0);
     let before = allocs();
     rig.inbox.push(Inbound::Params(owned(p))).unwrap();
     rig.inbox.push(beat()).unwrap();
     for k in 0..3000 {
-        if k == 100 || k == 600 || k == 900 {
+        if k == 100 || k == 600 || k == 900 || k == 1200 {
             rig.inbox.push(Inbound::Trajectory(prepared.remove(0), 0.0)).unwrap();
         }
         if k == 2500 {
             rig.inbox.push(Inbound::Stop).unwrap();
         }
         rig.cycle_once(if k == 1500 { 3 } else { 0 });
-        while rig.events.pop().is_some() {}
+        while let Some(e) = rig.events.pop() {
+            match e {
+                Event::Accepted { .. } => accepted += 1,
+                Event::Rejected(..) => rejected += 1,
+                _ => {}
+            }
+        }
         while rig.returns.pop().is_some() {}
     }
     let n = allocs() - before;
     assert_eq!(n, 0, "{n} allocations in 3000 cycles");
+    // The blend check ran on the loop, accepting and refusing.
+    assert_eq!((accepted, rejected), (3, 1), "accepted, rejected");
     // And the counter does count.
     let before = allocs();
     drop(std::hint::black_box(vec![0u8; 8]));
@@ -688,4 +701,92 @@ fn a_queued_process_trial_with_parameters_on_its_moves_allocates_nothing_and_san
     let fb = patches::measure(&done);
     assert!(fb.ra_after_m < 0.95 * fb.ra_before_m && fb.ra_after_m > 0.0, "Ra {} → {}", fb.ra_before_m, fb.ra_after_m);
     assert!(fb.peak_temperature_c > 30.0, "{}", fb.peak_temperature_c);
+}
+
+/// A non-finite set point never reaches the driver (issue 12, item 8): a move with a NaN
+/// control point past its start (planted behind ingest's back), and a no-motion move of
+/// 1e-300 s (which ingest now refuses; its time scaling divides by ~0), each end in a
+/// `NonFinite` fault and a controlled stop, with every command the simulator receives finite
+/// (the simulator itself faults on a non-finite command) and no allocation in the loop.
+#[test]
+fn a_non_finite_set_point_faults_and_stops_with_finite_commands_only() {
+    let c = cell();
+    let q0 = c.home.clone();
+    let n = c.ensemble.dof();
+    let mut qb = q0.clone();
+    qb[1] += 0.05;
+    let mut nan_point = joint_line(&c, &q0, &qb, 1.0, 41, StartPolicy::Now);
+    nan_point.ctrl[1][6] = f64::NAN;
+    let mut tiny = joint_line(&c, &q0, &q0, 1.0, 42, StartPolicy::Now);
+    tiny.duration_s = 1e-300;
+    for (msg, id) in [(nan_point, 41), (tiny, 42)] {
+        let mut rig = Rig::new(&q0, SimConfig::default(), SafetyConfig::default());
+        let p = prepare(&c, &msg);
+        let mut worst_cmd = 0.0f64;
+        rig.log.reserve(1024);
+        let before = allocs();
+        rig.inbox.push(Inbound::Trajectory(p, 0.0)).unwrap();
+        for _ in 0..1500 {
+            rig.cycle_once(0);
+            let s = rig.ctrl.last_sample().unwrap();
+            for j in 0..n {
+                assert!(s.q_cmd[j].is_finite() && s.setpoint.q[j].is_finite() && s.setpoint.qd[j].is_finite(), "{id}: {s:?}");
+                worst_cmd = worst_cmd.max((s.q_cmd[j] - q0[j]).abs());
+            }
+            while let Some(e) = rig.events.pop() {
+                rig.log.push(e); // within its reserve
+            }
+            while rig.returns.pop().is_some() {}
+        }
+        let allocated = allocs() - before;
+        assert!(rig.log.contains(&Event::Accepted { id, waiting: 0, depth: 16 }), "{id}: {:?}", rig.log);
+        assert!(rig.log.iter().any(|e| matches!(e, Event::Fault(Fault::NonFinite { .. }))), "{id}: {:?}", rig.log);
+        assert!(!rig.log.iter().any(|e| matches!(e, Event::Fault(Fault::Driver(_)))), "{id}: {:?}", rig.log);
+        assert!(
+            rig.log.iter().any(|e| matches!(e, Event::Cancelled { id: i, .. } | Event::Finished(i) if *i == id)),
+            "{id}: {:?}",
+            rig.log
+        );
+        // The NaN point is met in motion: a ramp to rest; the 1e-300 s move never moved.
+        assert_eq!(rig.log.contains(&Event::Stopped), id == 41, "{id}: {:?}", rig.log);
+        assert!(worst_cmd < 0.06, "{id}: the command left the move's range: {worst_cmd}");
+        assert!(rig.ctrl.idle() || rig.ctrl.interpolator().last().motion == Motion::Idle, "{id}: still moving");
+        assert_eq!(allocated, 0, "{id}: allocations in the loop");
+    }
+}
+
+/// A 0.5 s host stall in contact (issue 12, item 11: 0.1–0.7 s stalls became 115 N force
+/// events before the supervisor acted). The simulated arm rides through at most its command
+/// timeout, then stops itself and the driver reports the stall; the loop stops from its last
+/// set point. Reference: the same run without the stall. The force after the stall stays
+/// within 5 N of the reference's peak over the same stretch.
+#[test]
+fn a_host_stall_in_contact_is_a_fault_not_a_force_spike() {
+    use executor::driver::DriverFault;
+    let c = cell();
+    let (s, ys) = stroke(&c, -0.08, 0.08, 0.0, &c.home);
+    let q0 = ys[..c.ensemble.dof()].to_vec();
+    let mut peaks = vec![];
+    for stall in [false, true] {
+        let mut rig = Rig::new(&q0, SimConfig::default(), SafetyConfig::default());
+        rig.inbox.push(Inbound::Params(owned(params(15.0, 300.0)))).unwrap();
+        rig.run(0.8, |_| {});
+        let msg = message(&c, &s, &ys, 4.0, 31, StartPolicy::Now);
+        rig.inbox.push(Inbound::Trajectory(prepare(&c, &msg), 0.0)).unwrap();
+        rig.run(1.5, |_| {});
+        let (mean, _, _) = force_while(&mut rig, 0.2);
+        if stall {
+            rig.cycle_once(499);
+            rig.drain();
+        }
+        let mut peak = rig.sim.contact().normal_force_n;
+        rig.run(1.0, |r| peak = peak.max(r.sim.contact().normal_force_n));
+        let stalled = rig.log.contains(&Event::Fault(Fault::Driver(DriverFault::CommunicationLost)));
+        assert_eq!(stalled, stall, "{:?}", rig.log);
+        assert_eq!(rig.sim.stalls(), stall as u64);
+        assert!((mean - 15.0).abs() < 3.0, "steady contact force {mean} N");
+        peaks.push(peak);
+    }
+    eprintln!("peak normal force after the point of the stall: without {:.1} N, with {:.1} N", peaks[0], peaks[1]);
+    assert!(peaks[1] <= peaks[0] + 5.0, "force peak {} N after a 0.5 s stall, {} N without", peaks[1], peaks[0]);
 }

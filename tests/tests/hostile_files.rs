@@ -108,7 +108,7 @@ fn forty_hostile_trajectory_files_are_refused_naming_the_defect() {
                 f["joints"][1] = j;
             }),
         ),
-        ("joint-unknown", "not a joint", joint0(|j| j["name"] = json!("nope"))),
+        ("joint-unknown", "'nope' is not one of", joint0(|j| j["name"] = json!("nope"))),
         ("joint-name-empty", "name", joint0(|j| j["name"] = json!(""))),
         ("joint-name-too-long", "name", joint0(|j| j["name"] = json!("x".repeat(200)))),
         ("joint-name-missing", "name", joint0(|j| drop(j.as_object_mut().unwrap().remove("name")))),
@@ -138,10 +138,14 @@ fn forty_hostile_trajectory_files_are_refused_naming_the_defect() {
         ("knots-missing", "knots", joint0(|j| drop(j.as_object_mut().unwrap().remove("knots")))),
         ("control-points-empty", "control", joint0(|j| j["control_points"] = json!([]))),
         ("control-points-too-many", "control", joint0(|j| j["control_points"] = json!(vec![0.5; 100_000]))),
-        ("control-point-huge", "Position", joint0(|j| j["control_points"][3] = json!(1e308))),
+        ("control-point-huge", "joint 0 'iiwa/iiwa_joint_1'", joint0(|j| j["control_points"][3] = json!(1e308))),
         ("control-point-string", "control_points", joint0(|j| j["control_points"][3] = json!("0.5"))),
         ("control-point-null", "control_points", joint0(|j| j["control_points"][3] = Value::Null)),
-        ("control-point-beyond-limit", "Position", joint0(move |j| j["control_points"][n_ctrl / 2] = json!(9.0))),
+        (
+            "control-point-beyond-limit",
+            "joint 0 'iiwa/iiwa_joint_1'",
+            joint0(move |j| j["control_points"][n_ctrl / 2] = json!(9.0)),
+        ),
         (
             "degrees-differ",
             "degree",
