@@ -4,8 +4,11 @@
 //!
 //! # Services
 //! Names are namespaced by the cell (`cell/<name>/...`), so two cells on one host never
-//! meet. Message types carry versioned type names (`finishing_cell::Trajectory/v1`): a daemon
-//! built with another layout gets [`IpcError::Incompatible`] instead of misreading memory.
+//! meet. Message types carry versioned type names with a fingerprint of their layout
+//! (`finishing_cell::Trajectory/v3#<16 hex>`, see [`crate::msg::layout`]), which iceoryx2
+//! compares with the service's along with size and alignment: a daemon built with another
+//! layout, even of the same size, gets [`IpcError::Incompatible`] naming the service instead
+//! of misreading memory.
 //!
 //! | service | type | direction | history | buffer | when full |
 //! |---|---|---|---|---|---|
@@ -42,6 +45,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
 use crate::embedded::FileRef;
+use crate::msg::layout::WireType;
 
 /// The iceoryx2 service flavour the daemons use (inter-process; ports stay on their thread).
 pub type Svc = iceoryx2::service::ipc::Service;
@@ -198,8 +202,9 @@ pub fn node(config: &Config, name: &str) -> Result<Node<ipc::Service>, IpcError>
         .map_err(|e| IpcError::Other { what: format!("create node '{name}'"), detail: format!("{e:?}") })
 }
 
-/// Opens (or creates) one of the cell's services with its fixed settings.
-pub fn open<T: Debug + ZeroCopySend + 'static>(
+/// Opens (or creates) one of the cell's services with its fixed settings. `T` is a
+/// [`wire_struct!`](crate::wire_struct) type, so its name carries its layout's fingerprint.
+pub fn open<T: Debug + WireType + 'static>(
     node: &Node<ipc::Service>,
     namespace: &str,
     svc: (&str, Qos),
@@ -215,7 +220,7 @@ pub fn open<T: Debug + ZeroCopySend + 'static>(
         .max_subscribers(q.subscribers)
         .open_or_create()
         .map_err(|e| {
-            let detail = format!("{e:?}");
+            let detail = format!("{e:?}; this side's payload type is '{}'", T::WIRE_NAME);
             if detail.contains("Incompatible") || detail.contains("DoesNotSupport") {
                 IpcError::Incompatible { service: name.to_string(), detail }
             } else {
@@ -289,5 +294,85 @@ mod tests {
         assert!(e.to_string().contains("defaults.publish_subscribe"), "{e}");
         let e = parse_config("[global]\nprefix = 3\n", "t.toml").unwrap_err();
         assert!(e.to_string().starts_with("iceoryx2 settings: t.toml"), "{e}");
+    }
+
+    /// Settings private to one test: own prefix and root directory, so nothing meets the
+    /// daemons or other tests.
+    fn private_config(tag: &str) -> Config {
+        let root = format!("/tmp/fcell-test-{}-{tag}/", std::process::id());
+        let text = format!("[global]\nprefix = \"fct{}{tag}_\"\nroot-path = \"{root}\"\n", std::process::id());
+        parse_config(&text, "test").unwrap()
+    }
+
+    crate::wire_struct! {
+    #[wire_name = "test::Probe/v1"]
+    #[derive(Debug, Clone, Copy, Default)]
+    #[repr(C)]
+    struct Probe {
+        a: u32,
+        b: u32,
+        c: u64,
+    }
+    }
+
+    mod other_build {
+        use iceoryx2::prelude::ZeroCopySend;
+
+        // The same struct "in another build": same wire name, same size and alignment, two
+        // fields swapped.
+        crate::wire_struct! {
+        #[wire_name = "test::Probe/v1"]
+        #[derive(Debug, Clone, Copy, Default)]
+        #[repr(C)]
+        pub struct Probe {
+            pub b: u32,
+            pub a: u32,
+            pub c: u64,
+        }
+        }
+        /// What today's plain derive gives for the same pair: name and size only.
+        #[derive(Debug, Clone, Copy, Default, iceoryx2::prelude::ZeroCopySend)]
+        #[type_name("test::PlainProbe/v1")]
+        #[repr(C)]
+        pub struct PlainA {
+            pub a: u32,
+            pub b: u32,
+            pub c: u64,
+        }
+        /// See [`PlainA`].
+        #[derive(Debug, Clone, Copy, Default, iceoryx2::prelude::ZeroCopySend)]
+        #[type_name("test::PlainProbe/v1")]
+        #[repr(C)]
+        pub struct PlainB {
+            pub b: u32,
+            pub a: u32,
+            pub c: u64,
+        }
+    }
+
+    #[test]
+    fn a_layout_change_at_the_same_name_and_size_is_refused_naming_the_service() {
+        let cfg = private_config("fp");
+        let planner = node(&cfg, "test-planner").unwrap();
+        let executor = node(&cfg, "test-executor").unwrap();
+        assert_eq!(size_of::<Probe>(), size_of::<other_build::Probe>());
+
+        // The premise: iceoryx2 alone compares name, size and alignment, so a plain derive
+        // lets the swapped layout in.
+        let plain = service_name("t", "plain").unwrap();
+        let _a = planner.service_builder(&plain).publish_subscribe::<other_build::PlainA>().open_or_create().unwrap();
+        assert!(executor.service_builder(&plain).publish_subscribe::<other_build::PlainB>().open().is_ok());
+
+        let _created = open::<Probe>(&planner, "t", service::FEEDBACK).unwrap();
+        // The same layout opens from another node.
+        let same = open::<Probe>(&executor, "t", service::FEEDBACK).unwrap();
+        drop(same);
+        // The swapped layout is refused, naming the service and this side's type.
+        let e = open::<other_build::Probe>(&executor, "t", service::FEEDBACK).unwrap_err();
+        let IpcError::Incompatible { service, detail } = &e else { panic!("{e:?}") };
+        assert_eq!(service, "cell/t/feedback");
+        assert!(detail.contains("IncompatibleTypes"), "{detail}");
+        assert!(detail.contains("test::Probe/v1#"), "{detail}");
+        assert!(e.to_string().contains("service 'cell/t/feedback' exists with a different message layout"), "{e}");
     }
 }

@@ -221,7 +221,10 @@ fn type_names_carry_the_format_version() {
     #[allow(unsafe_code)]
     let names = unsafe { [Trajectory::type_name(), ProcessParams::type_name(), Feedback::type_name(), RobotState::type_name()] };
     for n in names {
-        assert!(n.starts_with("finishing_cell::") && n.ends_with(&v), "{n}");
+        // `<base>/vN#<16 hex digits of the layout fingerprint>`.
+        let (base, fp) = n.split_once('#').unwrap_or_else(|| panic!("{n}: no fingerprint"));
+        assert!(base.starts_with("finishing_cell::") && base.ends_with(&v), "{n}");
+        assert!(fp.len() == 16 && fp.bytes().all(|c| c.is_ascii_hexdigit()), "{n}");
     }
     // Sizes are what the capacity docs promise (no hidden growth).
     assert!(std::mem::size_of::<Trajectory>() < 100 * 1024);

@@ -9,8 +9,6 @@
 //! every accepted trajectory ends in exactly one of `FINISHED`, `CANCELLED`, or `REJECTED`
 //! (a timed start that could not start).
 
-use iceoryx2::prelude::ZeroCopySend;
-
 use super::Header;
 
 /// Event kinds ([`ExecutorEvent::kind`]).
@@ -95,9 +93,10 @@ pub mod code {
     pub const REPLACED: u32 = 27;
 }
 
+crate::wire_struct! {
+#[wire_name = "finishing_cell::ExecutorEvent/v3"]
 /// An event of the executor.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::ExecutorEvent/v3")]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
 pub struct ExecutorEvent {
     /// Header (`trajectory_id`, `trial_id` where they apply).
@@ -114,6 +113,7 @@ pub struct ExecutorEvent {
     pub value: f64,
     /// The limit or tolerance it was compared with.
     pub limit: f64,
+}
 }
 
 /// Why an event message is invalid.
@@ -234,9 +234,10 @@ impl ExecutorEvent {
     }
 }
 
+crate::wire_struct! {
+#[wire_name = "finishing_cell::Heartbeat/v3"]
 /// The planner is alive (sent periodically; the executor acts on silence).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::Heartbeat/v3")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[repr(C)]
 pub struct Heartbeat {
     /// Header (seq increases).
@@ -245,6 +246,7 @@ pub struct Heartbeat {
     pub pid: u32,
     /// Reserved, zero.
     pub reserved: u32,
+}
 }
 
 impl Heartbeat {

@@ -1,7 +1,5 @@
 //! Measurements of one trial or pass, sent by the executor to the learner (chapter 7).
 
-use iceoryx2::prelude::ZeroCopySend;
-
 use super::{Header, first_non_finite};
 
 /// Bits of [`Feedback::flags`].
@@ -22,9 +20,10 @@ pub mod flags {
     pub const ALL: u32 = BURN | DAMAGE | ABORTED | FORCE_LIMIT | MEASUREMENT;
 }
 
+crate::wire_struct! {
+#[wire_name = "finishing_cell::Feedback/v3"]
 /// Outcome of a trial or pass. Roughness in metres (10 µm = 1e-5).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::Feedback/v3")]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
 pub struct Feedback {
     /// Header (trajectory and trial ids).
@@ -64,6 +63,7 @@ pub struct Feedback {
     pub peak_temperature_c: f64,
     /// Fraction of the patch damaged (scratched substrate), in [0, 1].
     pub damaged_fraction: f64,
+}
 }
 
 /// A feedback field out of range.

@@ -1,9 +1,11 @@
 //! Messages on the wire between the planner and executor daemons.
 //!
 //! Every payload is `#[repr(C)]`, `Copy`, pointer-free and of fixed capacity, so iceoryx2 can
-//! hand the executor the planner's memory in place (`#[derive(ZeroCopySend)]`). Each type
-//! carries a versioned iceoryx2 type name (`finishing_cell::Trajectory/v3`, ...): a daemon
-//! built with another layout fails to open the service with `IncompatibleTypes` instead of
+//! hand the executor the planner's memory in place. Each type is defined with
+//! [`wire_struct!`](crate::wire_struct), which gives it an iceoryx2 type name carrying the
+//! version and a fingerprint of its layout (`finishing_cell::Trajectory/v3#<16 hex>`, see
+//! [`layout`]): a daemon built with another layout (fields reordered, retyped, renamed, added,
+//! even at the same size) fails to open the service with `IncompatibleTypes` instead of
 //! misreading bytes. Bump [`FORMAT_VERSION`] and every `/vN` together when a layout changes.
 //!
 //! Every message has a `validate()` that returns a typed, `Copy` error naming the field and
@@ -24,6 +26,7 @@
 
 mod event;
 mod feedback;
+pub mod layout;
 mod params;
 mod state;
 mod trajectory;
@@ -37,8 +40,6 @@ pub use trajectory::{
     TrajectoryFileJoint, TrajectoryFileTiming,
 };
 
-use iceoryx2::prelude::ZeroCopySend;
-
 pub use crate::math::MAX_DOF;
 
 /// Layout version written into every header; matches the `/vN` suffix of the type names.
@@ -50,8 +51,10 @@ pub const MAX_KNOTS: usize = MAX_CTRL + crate::spline::MAX_DEGREE + 1;
 /// Bytes of a joint name (UTF-8, NUL-padded).
 pub const NAME_LEN: usize = 64;
 
+crate::wire_struct! {
+#[wire_name = "finishing_cell::Header/v3"]
 /// Common header of every message.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[repr(C)]
 pub struct Header {
     /// [`FORMAT_VERSION`] of the sender.
@@ -66,6 +69,7 @@ pub struct Header {
     pub trajectory_id: u64,
     /// Learning trial the message belongs to (0 = none).
     pub trial_id: u64,
+}
 }
 
 impl Header {

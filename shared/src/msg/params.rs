@@ -6,18 +6,18 @@
 //! executor's clock; see `Trajectory::attach_params`). [`ProcessParamsFile`] is the JSON form,
 //! used inside a `TrajectoryFile`.
 
-use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 use super::{Header, first_non_finite};
 
+crate::wire_struct! {
+#[wire_name = "finishing_cell::ProcessParams/v3"]
 /// Impedance and process parameters for one trial or pass.
 ///
 /// Stiffness and damping are in the tool frame: `[x, y, z]` translational (N/m, N·s/m) then
 /// `[rx, ry, rz]` rotational (N·m/rad, N·m·s/rad). The force overlay adds
 /// `A_x sin(2π f_x t)` and `A_y sin(2π f_y t)` in the tool's x and y (the scrubbing motion).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("finishing_cell::ProcessParams/v3")]
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
 pub struct ProcessParams {
     /// Header (trial id in `header.trial_id`).
@@ -41,6 +41,7 @@ pub struct ProcessParams {
     pub osc_amp_n: [f64; 2],
     /// Tool spindle speed (rev/min).
     pub tool_rpm: f64,
+}
 }
 
 /// A process parameter out of range.

@@ -1,7 +1,5 @@
 //! Robot state published by the executor at the loop rate (or decimated).
 
-use iceoryx2::prelude::ZeroCopySend;
-
 use super::{Header, MAX_DOF, first_non_finite};
 
 /// What the executor is doing.
@@ -34,9 +32,10 @@ impl Mode {
     }
 }
 
+crate::wire_struct! {
+#[wire_name = "finishing_cell::RobotState/v3"]
 /// Joint and Cartesian state of the robot at one cycle.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("finishing_cell::RobotState/v3")]
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
 pub struct RobotState {
     /// Header (active trajectory id).
@@ -65,6 +64,7 @@ pub struct RobotState {
     pub path_s: f64,
     /// Executor time since start (s).
     pub time_s: f64,
+}
 }
 
 impl Default for RobotState {

@@ -19,7 +19,6 @@
 //!
 //! [`TrajectoryFile`] is the same content as JSON, for `planner send` and for planner output.
 
-use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 use super::params::{ParamsError, ProcessParams, ProcessParamsFile};
@@ -60,9 +59,10 @@ impl StartPolicy {
     }
 }
 
+crate::wire_struct! {
+#[wire_name = "finishing_cell::Trajectory/v3"]
 /// A joint trajectory on the wire. See the module docs.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("finishing_cell::Trajectory/v3")]
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
 pub struct Trajectory {
     /// Header (`trajectory_id` identifies it).
@@ -100,6 +100,7 @@ pub struct Trajectory {
     pub knots: [f64; MAX_KNOTS],
     /// Control points, joint-major: `ctrl[joint][point]`.
     pub ctrl: [[f64; MAX_CTRL]; MAX_DOF],
+}
 }
 
 /// Why a trajectory message is invalid. `Copy`: safe to build in the executor's loop.
