@@ -199,8 +199,9 @@ fn bad_job_files_name_the_field() {
     std::fs::write(dir.join("cell.toml"), &cell).unwrap();
     let cases = [
         (job.replace("passes = 5", "passes = 0"), "passes = 0: must be at least 1"),
-        (job.replace("tool_speed_mps = 0.05", "tool_speed_mps = -1.0"), "timing.tool_speed_mps = -1 must be positive"),
+        (job.replace("tool_speed_mps = 0.05", "tool_speed_mps = -1.0"), "timing.tool_speed_mps = -1: must be positive"),
         (job.replace("step_m = 0.004", "stepp_m = 0.004"), "unknown field `stepp_m`"),
+        (job.replace("normal_force_n = 10.0", "normal_force_n = -1.0"), "process.normal_force_n = -1: must not be negative"),
         (job.replace("cell = \"cell.toml\"", "cell = \"missing.toml\""), "missing.toml"),
     ];
     for (text, expect) in cases {

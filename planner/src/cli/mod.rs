@@ -427,3 +427,44 @@ fn learn_on_cell(l: &LearnArgs, launcher: &ExecutorLauncher, settings: crate::le
     println!("{}", summary(&report, &files));
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+    use crate::job::config::tests::{BAD, job_with};
+
+    /// A bad job field ends `planner run` and `planner learn --closed-loop` with exit code 2
+    /// before anything is planned or an executor is started: the launcher here would leave a
+    /// marker file if it were ever started.
+    #[test]
+    fn a_bad_job_field_exits_2_without_starting_an_executor() {
+        let dir = std::env::temp_dir().join(format!("fcell-cli-badjob-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let marker = dir.join("executor-started");
+        let launcher = ExecutorLauncher {
+            program: "/bin/sh".into(),
+            prefix: vec!["-c".into(), format!("touch '{}'", marker.display()).into(), "sh".into()],
+        };
+        for (i, (key, value, expect)) in BAD.iter().enumerate().filter(|(_, b)| b.0.starts_with("process.")) {
+            let job = job_with(&format!("cli{i}"), key, value);
+            let job = job.to_str().unwrap();
+            let out = dir.join("out");
+            let out = out.to_str().unwrap();
+            for argv in [
+                vec!["planner", "run", job, "--out", out, "--quiet"],
+                vec!["planner", "learn", "--closed-loop", "sanding", "--job", job, "--out", out],
+            ] {
+                let args = Args::try_parse_from(&argv).unwrap();
+                let e = run(args, &launcher).err().unwrap_or_else(|| panic!("{argv:?} ran"));
+                assert_eq!(e.kind.exit_code(), 2, "{argv:?}: {e}");
+                assert!(e.to_string().contains(expect), "{argv:?}: {e}");
+                assert!(!marker.exists(), "{argv:?} started an executor");
+            }
+        }
+        // The marker launcher does start when asked: the check above can fail.
+        std::process::Command::new(&launcher.program).args(&launcher.prefix).status().unwrap();
+        assert!(marker.exists());
+    }
+}

@@ -145,12 +145,46 @@ impl ContactConfig {
         p
     }
 
-    /// The executor's own check of these parameters, named as the job file's fields.
+    /// Checks every field with the rules the executor applies to the parameters it receives
+    /// (`ProcessParams::validate`: finite, stiffness positive, the rest not negative), named
+    /// as the job file's fields (`process.normal_force_n = -1: must not be negative`); then
+    /// runs the executor's own check on the parameters they make, so that nothing the
+    /// executor would refuse passes (a stiffness so large that its damping overflows).
     pub fn check(&self) -> Result<(), String> {
-        if !(self.damping_ratio.is_finite() && self.damping_ratio >= 0.0) {
-            return Err(format!("process.damping_ratio = {} must be finite and not negative", self.damping_ratio));
+        use core::slice::from_ref as one;
+        let rules: [(&str, &[f64], bool); 6] = [
+            ("normal_force_n", one(&self.normal_force_n), false),
+            ("stiffness_n_per_m", &self.stiffness_n_per_m, true),
+            ("damping_ratio", one(&self.damping_ratio), false),
+            ("osc_amp_n", &self.osc_amp_n, false),
+            ("osc_freq_hz", &self.osc_freq_hz, false),
+            ("tool_rpm", one(&self.tool_rpm), false),
+        ];
+        for (key, values, positive) in rules {
+            for (i, &v) in values.iter().enumerate() {
+                let field = if values.len() == 1 { format!("process.{key}") } else { format!("process.{key}[{i}]") };
+                if !v.is_finite() {
+                    return Err(format!("{field} = {v}: must be finite"));
+                }
+                if positive && v <= 0.0 {
+                    return Err(format!("{field} = {v}: must be positive"));
+                }
+                if v < 0.0 {
+                    return Err(format!("{field} = {v}: must not be negative"));
+                }
+            }
         }
-        self.params().validate().map_err(|e| format!("process: {e} (normal_force_n, stiffness_n_per_m, osc_*, tool_rpm)"))
+        self.params().validate().map_err(|e| {
+            let which = match e {
+                shared::msg::ParamsError::NonFinite { field: "damping", .. }
+                | shared::msg::ParamsError::OutOfRange { field: "damping", .. } => format!(
+                    "process.damping_ratio = {} with stiffness_n_per_m = {:?}",
+                    self.damping_ratio, self.stiffness_n_per_m
+                ),
+                _ => "process".to_string(),
+            };
+            format!("{which}: the executor would refuse the parameters they make: {e}")
+        })
     }
 }
 
@@ -302,7 +336,7 @@ impl Default for ScrubbingTrial {
 }
 
 fn positive(field: &str, v: f64) -> Result<(), String> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{field} = {v} must be positive")) }
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{field} = {v}: must be positive")) }
 }
 
 impl LearnConfig {
@@ -363,12 +397,14 @@ impl JobConfig {
             .map_err(|e| format!("timing.blend_fraction = {}: {e}", t.blend_fraction))?;
         positive("fit.max_position_error_m", self.fit.max_position_error_m)?;
         if self.fit.check_density == 0 {
-            return Err("fit.check_density must be at least 1".into());
+            return Err("fit.check_density = 0: must be at least 1".into());
         }
         let r = &self.raster;
         positive("raster.step_m", r.step_m)?;
-        if !(r.width_m.is_finite() && r.width_m >= 0.0 && r.height_m.is_finite() && r.height_m >= 0.0) {
-            return Err(format!("raster.width_m = {}, height_m = {} must be finite and not negative", r.width_m, r.height_m));
+        for (field, v) in [("raster.width_m", r.width_m), ("raster.height_m", r.height_m), ("raster.standoff_m", r.standoff_m)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{field} = {v}: must be finite and not negative"));
+            }
         }
         if r.passes == 0 {
             return Err("raster.passes = 0: must be at least 1".into());
@@ -376,9 +412,118 @@ impl JobConfig {
         positive("solver.time_limit_s", self.solver.time_limit_s)?;
         positive("solver.orientation_tolerance_rad", self.solver.orientation_tolerance_rad)?;
         if !(self.solver.time_weight.is_finite() && self.solver.time_weight >= 0.0) {
-            return Err(format!("solver.time_weight = {} must not be negative", self.solver.time_weight));
+            return Err(format!("solver.time_weight = {}: must be finite and not negative", self.solver.time_weight));
         }
         self.process.check()?;
         self.learn.check()
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::job::Job;
+    use shared::embedded::FileRef;
+
+    /// The default job with `key` (a dotted path) set to `value` (TOML), written to a file
+    /// whose cell is the shipped one.
+    pub(crate) fn job_with(tag: &str, key: &str, value: &str) -> std::path::PathBuf {
+        let text = FileRef::default_job().read().unwrap();
+        let mut doc: toml::Value = toml::from_str(&text).unwrap();
+        let cell = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/cell.toml");
+        doc["cell"] = toml::Value::String(cell.into());
+        if !key.is_empty() {
+            let v: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}")).unwrap()["v"].clone();
+            let mut t = &mut doc;
+            let parts: Vec<&str> = key.split('.').collect();
+            for p in &parts[..parts.len() - 1] {
+                let table = t.as_table_mut().unwrap();
+                t = table.entry(p.to_string()).or_insert_with(|| toml::Value::Table(Default::default()));
+            }
+            t.as_table_mut().unwrap().insert(parts[parts.len() - 1].to_string(), v);
+        }
+        let dir = std::env::temp_dir().join(format!("fcell-jobcheck-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(format!("{tag}.toml"));
+        std::fs::write(&path, toml::to_string(&doc).unwrap()).unwrap();
+        path
+    }
+
+    /// A bad value of every checked field, and what the error must say.
+    pub(crate) const BAD: &[(&str, &str, &str)] = &[
+        ("process.normal_force_n", "-1.0", "process.normal_force_n = -1: must not be negative"),
+        ("process.normal_force_n", "nan", "process.normal_force_n = NaN: must be finite"),
+        ("process.stiffness_n_per_m", "[1500.0, 0.0, 400.0]", "process.stiffness_n_per_m[1] = 0: must be positive"),
+        ("process.stiffness_n_per_m", "[1500.0, 1500.0, -400.0]", "process.stiffness_n_per_m[2] = -400: must be positive"),
+        ("process.stiffness_n_per_m", "[1e308, 1500.0, 400.0]", "process.damping_ratio = 1.5 with stiffness_n_per_m"),
+        ("process.damping_ratio", "-0.5", "process.damping_ratio = -0.5: must not be negative"),
+        ("process.damping_ratio", "inf", "process.damping_ratio = inf: must be finite"),
+        ("process.osc_amp_n", "[-1.0, 0.0]", "process.osc_amp_n[0] = -1: must not be negative"),
+        ("process.osc_freq_hz", "[0.0, -2.0]", "process.osc_freq_hz[1] = -2: must not be negative"),
+        ("process.tool_rpm", "-1.0", "process.tool_rpm = -1: must not be negative"),
+        ("process.normal_force", "3.0", "unknown field `normal_force`"),
+        ("process.normal_force_n", "\"ten\"", "normal_force_n"),
+        ("timing.tool_speed_mps", "0.0", "timing.tool_speed_mps = 0: must be positive"),
+        ("timing.blend_fraction", "0.9", "timing.blend_fraction = 0.9"),
+        ("fit.max_position_error_m", "-1.0", "fit.max_position_error_m = -1: must be positive"),
+        ("fit.check_density", "0", "fit.check_density = 0: must be at least 1"),
+        ("raster.step_m", "0.0", "raster.step_m = 0: must be positive"),
+        ("raster.width_m", "-0.1", "raster.width_m = -0.1: must be finite and not negative"),
+        ("raster.height_m", "nan", "raster.height_m = NaN: must be finite and not negative"),
+        ("raster.standoff_m", "-0.01", "raster.standoff_m = -0.01: must be finite and not negative"),
+        ("raster.passes", "0", "raster.passes = 0: must be at least 1"),
+        ("solver.time_limit_s", "0.0", "solver.time_limit_s = 0: must be positive"),
+        ("solver.orientation_tolerance_rad", "-1.0", "solver.orientation_tolerance_rad = -1: must be positive"),
+        ("solver.time_weight", "-1.0", "solver.time_weight = -1: must be finite and not negative"),
+        ("learn.budget", "0", "learn.budget = 0 must be at least 1"),
+        ("learn.speedup", "0.5", "learn.speedup = 0.5"),
+        ("learn.sanding.lower", "[0.005, -1.0, 200.0, 200.0]", "learn.sanding.lower[1] = -1"),
+        ("learn.sanding.trial.tool_rpm", "-1.0", "learn.sanding.trial.tool_rpm = -1"),
+        ("learn.scrubbing.trial.lines", "1", "learn.scrubbing.trial.lines = 1"),
+    ];
+
+    #[test]
+    fn every_bad_field_is_refused_at_load_naming_field_and_value() {
+        let good = job_with("good", "", "");
+        Job::load(FileRef::disk(good.to_str().unwrap())).unwrap();
+        for (i, (key, value, expect)) in BAD.iter().enumerate() {
+            let path = job_with(&format!("bad{i}"), key, value);
+            let e = Job::load(FileRef::disk(path.to_str().unwrap())).err().unwrap_or_else(|| panic!("{key} = {value} loaded"));
+            let text = e.to_string();
+            assert!(text.contains(expect), "{key} = {value}: {text}");
+            assert!(text.contains(path.to_str().unwrap()), "{key} = {value}: the file is not named: {text}");
+        }
+    }
+
+    /// Reference: the executor's own check (`ProcessParams::validate`) on the parameters a
+    /// `[process]` table makes accepts exactly what `ContactConfig::check` accepts, field by
+    /// field over values around each rule's edge.
+    #[test]
+    fn the_process_check_accepts_exactly_what_the_executor_accepts() {
+        let values = [-1.0, -0.0, 0.0, 1e-9, 1.0, 3000.0, 1e308, f64::INFINITY, f64::NAN];
+        let setters: [(&str, fn(&mut ContactConfig, f64)); 10] = [
+            ("normal_force_n", |c, v| c.normal_force_n = v),
+            ("stiffness x", |c, v| c.stiffness_n_per_m[0] = v),
+            ("stiffness y", |c, v| c.stiffness_n_per_m[1] = v),
+            ("stiffness z", |c, v| c.stiffness_n_per_m[2] = v),
+            ("damping_ratio", |c, v| c.damping_ratio = v),
+            ("osc_amp x", |c, v| c.osc_amp_n[0] = v),
+            ("osc_amp y", |c, v| c.osc_amp_n[1] = v),
+            ("osc_freq x", |c, v| c.osc_freq_hz[0] = v),
+            ("osc_freq y", |c, v| c.osc_freq_hz[1] = v),
+            ("tool_rpm", |c, v| c.tool_rpm = v),
+        ];
+        let mut refused = 0;
+        for (name, set) in setters {
+            for v in values {
+                let mut c = ContactConfig::default();
+                set(&mut c, v);
+                let ours = c.check();
+                let executor = c.params().validate();
+                assert_eq!(ours.is_ok(), executor.is_ok(), "{name} = {v}: ours {ours:?}, executor {executor:?}");
+                refused += usize::from(ours.is_err());
+            }
+        }
+        assert!(refused > 30, "{refused}");
     }
 }

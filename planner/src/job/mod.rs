@@ -16,7 +16,7 @@
 //! - `run`: planning and executing a raster job;
 //! - `report`: the reports of both, in words, Markdown and SVG.
 
-mod config;
+pub(crate) mod config;
 mod moves;
 mod problem;
 mod raster;
