@@ -129,6 +129,16 @@ pub enum IpcError {
         /// iceoryx2's error.
         detail: String,
     },
+    /// iceoryx2 failed (it says `InternalError` or `InsufficientPermissions`) and one of its
+    /// files or folders is not ours to use: another user's daemons made them.
+    Permission {
+        /// What was being done.
+        what: String,
+        /// The folder or file we may not write.
+        path: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
     /// Another iceoryx2 failure.
     Other {
         /// What was being done.
@@ -146,6 +156,10 @@ impl core::fmt::Display for IpcError {
             Self::Incompatible { service, detail } => write!(
                 f,
                 "service '{service}' exists with a different message layout or settings ({detail}): a planner or executor of another version is running on this cell, or left files behind — stop it, or run `executor clean`"
+            ),
+            Self::Permission { what, path, detail } => write!(
+                f,
+                "{what}: permission denied on {path} (iceoryx2: {detail}): the cell's iceoryx2 files belong to another user — run the planner and the executor as the same user, remove the files as their owner (`executor clean`), or give this user its own `root-path` and `prefix` in an --ipc-config file"
             ),
             Self::Other { what, detail } => write!(f, "{what}: {detail}"),
         }
@@ -199,7 +213,60 @@ pub fn node(config: &Config, name: &str) -> Result<Node<ipc::Service>, IpcError>
         .name(&n)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| IpcError::Other { what: format!("create node '{name}'"), detail: format!("{e:?}") })
+        .map_err(|e| failure(config, format!("create node '{name}'"), format!("{e:?}")))
+}
+
+/// iceoryx2 reports a file it may not open as `InternalError` (or `InsufficientPermissions`)
+/// without naming it. This looks for the reason: a folder under `root-path` (or the nearest
+/// existing one above it) where this user cannot create a file, or a shared-memory file of the
+/// cell's prefix it cannot open for reading and writing.
+pub fn permission_problem(config: &Config) -> Option<String> {
+    use std::path::{Path, PathBuf};
+    let g = &config.global;
+    let dirs = [g.root_path().to_string(), g.service_dir().to_string(), g.node_dir().to_string()];
+    for d in dirs {
+        // The folder, or the nearest existing one above it (where iceoryx2 would create it).
+        let mut p = PathBuf::from(d);
+        while !p.exists() {
+            match p.parent() {
+                Some(q) => p = q.to_path_buf(),
+                None => break,
+            }
+        }
+        if !p.is_dir() {
+            continue;
+        }
+        let probe = p.join(format!(".fcell-permission-probe-{}", std::process::id()));
+        match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
+            Ok(_) => {
+                let _ = std::fs::remove_file(&probe);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => return Some(p.display().to_string()),
+            Err(_) => {}
+        }
+    }
+    let prefix = g.prefix.to_string();
+    let shm = Path::new("/dev/shm");
+    for entry in std::fs::read_dir(shm).ok()?.flatten() {
+        if entry.file_name().to_string_lossy().starts_with(&prefix)
+            && let Err(e) = std::fs::OpenOptions::new().read(true).write(true).open(entry.path())
+            && e.kind() == std::io::ErrorKind::PermissionDenied
+        {
+            return Some(entry.path().display().to_string());
+        }
+    }
+    None
+}
+
+/// An iceoryx2 failure while doing `what`: [`IpcError::Permission`] when iceoryx2 gives no
+/// reason and [`permission_problem`] finds one, else [`IpcError::Other`].
+fn failure(config: &Config, what: String, detail: String) -> IpcError {
+    if (detail.contains("InternalError") || detail.contains("InsufficientPermissions"))
+        && let Some(path) = permission_problem(config)
+    {
+        return IpcError::Permission { what, path, detail };
+    }
+    IpcError::Other { what, detail }
 }
 
 /// Opens (or creates) one of the cell's services with its fixed settings. `T` is a
@@ -224,7 +291,7 @@ pub fn open<T: Debug + WireType + 'static>(
             if detail.contains("Incompatible") || detail.contains("DoesNotSupport") {
                 IpcError::Incompatible { service: name.to_string(), detail }
             } else {
-                IpcError::Other { what: format!("open service '{name}'"), detail }
+                failure(node.config(), format!("open service '{name}'"), detail)
             }
         })
 }
@@ -242,7 +309,7 @@ pub fn open_event(
         if detail.contains("Incompatible") || detail.contains("DoesNotSupport") {
             IpcError::Incompatible { service: name.to_string(), detail }
         } else {
-            IpcError::Other { what: format!("open event service '{name}'"), detail }
+            failure(node.config(), format!("open event service '{name}'"), detail)
         }
     })
 }
@@ -374,5 +441,73 @@ mod tests {
         assert!(detail.contains("IncompatibleTypes"), "{detail}");
         assert!(detail.contains("test::Probe/v1#"), "{detail}");
         assert!(e.to_string().contains("service 'cell/t/feedback' exists with a different message layout"), "{e}");
+        drop((_a, _created, planner, executor));
+        remove_private_files(&format!("fct{}fp_", std::process::id()), &format!("/tmp/fcell-test-{}-fp", std::process::id()));
+    }
+
+    /// The part of the permission test that runs as the other user: a node under a folder of
+    /// root's (mode 0700) must fail with `Permission` naming that folder.
+    fn node_under_a_foreign_folder(root: &str, prefix: &str) {
+        let cfg = parse_config(&format!("[global]\nprefix = \"{prefix}\"\nroot-path = \"{root}\"\n"), "test").unwrap();
+        let e = node(&cfg, "perm-test").err().expect("a node was created under a folder we may not write");
+        let IpcError::Permission { what, path, detail } = &e else { panic!("not a permission error: {e:?}") };
+        assert_eq!(what, "create node 'perm-test'");
+        assert_eq!(path.trim_end_matches('/'), root.trim_end_matches('/'), "{e}");
+        assert!(detail.contains("InternalError") || detail.contains("InsufficientPermissions"), "{detail}");
+        let text = e.to_string();
+        assert!(text.contains("permission denied on") && text.contains("same user"), "{text}");
+    }
+
+    #[test]
+    #[ignore = "run as another user by a_foreign_folder_is_reported_as_permission_denied"]
+    fn permission_child() {
+        let root = std::env::var("FCELL_PERM_ROOT").expect("FCELL_PERM_ROOT");
+        let prefix = std::env::var("FCELL_PERM_PREFIX").expect("FCELL_PERM_PREFIX");
+        node_under_a_foreign_folder(&root, &prefix);
+    }
+
+    #[test]
+    fn a_foreign_folder_is_reported_as_permission_denied() {
+        use std::os::unix::fs::{MetadataExt, PermissionsExt};
+        let base = format!("/tmp/fcell-test-{}-perm", std::process::id());
+        let root = format!("{base}/root/");
+        let prefix = format!("fctperm{}_", std::process::id());
+        std::fs::create_dir_all(&root).unwrap();
+        std::fs::set_permissions(&base, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let as_root = std::fs::metadata(&root).unwrap().uid() == 0;
+        if as_root {
+            // Root may write anywhere: the other user is `nobody`, through setpriv.
+            std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o700)).unwrap();
+            let exe = std::env::current_exe().unwrap();
+            let out = std::process::Command::new("setpriv")
+                .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+                .arg(&exe)
+                .args(["--exact", "ipc::tests::permission_child", "--ignored", "--nocapture", "--test-threads=1"])
+                .env("FCELL_PERM_ROOT", &root)
+                .env("FCELL_PERM_PREFIX", &prefix)
+                .output()
+                .expect("setpriv (util-linux) runs the check as nobody");
+            let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+            assert!(out.status.success() && text.contains("1 passed"), "{text}");
+        } else {
+            // Our own folder without write permission stands for another user's.
+            std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o500)).unwrap();
+            node_under_a_foreign_folder(&root, &prefix);
+        }
+        // The same folder, writable: no permission problem, the node is created.
+        std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let cfg = parse_config(&format!("[global]\nprefix = \"{prefix}\"\nroot-path = \"{root}\"\n"), "test").unwrap();
+        assert_eq!(permission_problem(&cfg), None);
+        drop(node(&cfg, "perm-test").unwrap());
+        remove_private_files(&prefix, &base);
+    }
+
+    fn remove_private_files(prefix: &str, dir: &str) {
+        for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+        let _ = std::fs::remove_dir_all(dir);
     }
 }
