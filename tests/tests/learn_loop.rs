@@ -137,3 +137,80 @@ fn scrubbing_trials_cross_processes_with_their_oscillation() {
         "the oscillation changed nothing: {with:?} vs {without:?}"
     );
 }
+
+/// The processes whose parent is `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(child) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else { continue };
+        // "pid (comm) state ppid ...": the name may hold spaces, so split after the last ')'.
+        let Some(rest) = stat.rfind(')').map(|i| &stat[i + 1..]) else { continue };
+        if rest.split_whitespace().nth(1).and_then(|p| p.parse::<u32>().ok()) == Some(pid) {
+            out.push(child);
+        }
+    }
+    out
+}
+
+/// The executor a learning session started is killed (SIGKILL) with a trial in flight: the
+/// session records that trial as faulted, starts a new executor (logged), and runs the rest of
+/// its budget on it with every later trial measured.
+#[test]
+fn a_killed_own_executor_is_restarted_and_the_session_goes_on() {
+    let _l = daemon_lock();
+    let dir = temp_dir("learn-restart");
+    let ns = unique_namespace("restart");
+    let budget = 6;
+    let stderr = std::fs::File::create(dir.join("planner.stderr")).unwrap();
+    let planner = Command::new(bin("planner"))
+        .args(["learn", "--closed-loop", "sanding", "--budget", &budget.to_string(), "--confirm", "0", "--speedup", "10"])
+        .args(["--namespace", &ns])
+        .arg("--out")
+        .arg(&dir)
+        .stdin(std::process::Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .unwrap();
+    let mut planner = cell_tests::Daemon::from_child(planner);
+    let store = dir.join("closed-loop-sanding.experiments.jsonl");
+    let stored = |store: &std::path::Path| {
+        std::fs::read_to_string(store).map_or(0, |t| t.lines().filter(|l| l.contains("\"experiment\"")).count())
+    };
+    // Two trials measured, then the third is planned and under way.
+    let t0 = std::time::Instant::now();
+    while stored(&store) < 2 {
+        assert!(planner.running(), "{}", std::fs::read_to_string(dir.join("planner.stderr")).unwrap());
+        assert!(t0.elapsed().as_secs() < 300, "no two trials within 300 s");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let first = children_of(planner.pid());
+    assert_eq!(first.len(), 1, "the planner's children: {first:?}");
+    let ok = Command::new("kill").arg("-9").arg(first[0].to_string()).status().unwrap();
+    assert!(ok.success());
+    let out = planner.wait();
+    let err = std::fs::read_to_string(dir.join("planner.stderr")).unwrap();
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("started it again (restart 1 of at most 3"), "{err}");
+
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("closed-loop-sanding.json")).unwrap()).unwrap();
+    let trials = report["trials_this_run"].as_array().unwrap();
+    assert_eq!(trials.len(), budget, "{report}");
+    assert_eq!(report["faulted_trials"], 1, "{report}");
+    let faulted: Vec<usize> = (0..budget).filter(|&k| !trials[k]["fault"].is_null()).collect();
+    assert_eq!(faulted.len(), 1, "{report}");
+    let k = faulted[0];
+    assert_eq!(k, 2, "the trial in flight was the third: {report}");
+    let why = trials[k]["fault"].as_str().unwrap();
+    assert!(why.contains("the executor") && why.contains("during the trial"), "{why}");
+    // Every other trial was measured, on the first executor or the new one.
+    for (j, t) in trials.iter().enumerate().filter(|(j, _)| *j != k) {
+        assert_eq!(t["measurement"]["trial_id"], t["trial_id"], "trial {j}: {t}");
+        assert!(t["measurement"]["ra_after_m"].as_f64().is_some_and(|r| r > 0.0), "trial {j}: {t}");
+    }
+    assert_eq!(cell_tests::stored_experiments(&store).len(), budget);
+    // The executor log says where the new one starts.
+    let log = std::fs::read_to_string(dir.join("executor.log")).unwrap();
+    assert!(log.contains("the planner restarts the executor"), "{log}");
+}

@@ -61,7 +61,12 @@ pub fn send(
     let mut link = Link::connect(&ipc, &namespace, "planner-send").map_err(|e| CliError::bad(e.to_string()))?;
     let duration = traj.duration_s();
     let steps = [Step::new("trajectory", traj.with_start(policy))];
-    let opts = ExecOptions { executor_timeout_s: link_args.executor_timeout, progress: true, await_measurement_s: 0.0 };
+    let opts = ExecOptions {
+        executor_timeout_s: link_args.executor_timeout,
+        progress: true,
+        await_measurement_s: 0.0,
+        on_lost: crate::link::OnLost::WaitForAnother,
+    };
     let until = if no_wait { Until::Accepted } else { Until::Finished };
     let flag = std::sync::Arc::clone(&interrupted);
     let is_interrupted = move || flag.load(Ordering::Relaxed);

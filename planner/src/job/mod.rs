@@ -35,8 +35,8 @@ pub use raster::{JobSolver, Planned, plan_raster, scenario};
 pub use report::{execution_summary, outcome_text, point_text, raster_summary, run_markdown, trial_line};
 pub use run::{RunError, RunOptions, RunOutcome, run_job};
 pub use session::{
-    BestTrial, CONFIRM_TRIALS, Confirmation, MAX_FAULTS_IN_A_ROW, Progress, SessionError, SessionFiles, SessionOptions,
-    SessionReport, run_session, summary as session_summary, trial_progress_line,
+    BestTrial, CONFIRM_TRIALS, Confirmation, MAX_EXECUTOR_RESTARTS, MAX_FAULTS_IN_A_ROW, Progress, SessionError, SessionFiles,
+    SessionOptions, SessionReport, run_session, summary as session_summary, trial_progress_line,
 };
 pub use trial::{FIRST_TRIAL, TrialMeasurement, TrialPlan, TrialRecord, plan_trial, trial_job};
 

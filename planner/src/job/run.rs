@@ -1,6 +1,8 @@
 //! Running a raster job (`planner run`): plan the job's raster, write the trajectory and its
 //! report, then — unless only planning — execute it on the cell: approach, descent, the raster
-//! in contact with the job's parameters, retreat.
+//! in contact with the job's parameters, retreat. An executor the run started that dies is
+//! started again (at most [`super::MAX_EXECUTOR_RESTARTS`] times) and the sequence starts over
+//! from where its robot is; one someone else runs is waited for.
 //!
 //! Owns: the sequence and its files. Planning is [`super::plan_raster`]'s, execution the
 //! link's.
@@ -11,7 +13,9 @@ use shared::msg::ProcessParams;
 
 use super::moves::connecting_moves;
 use super::{Job, JobError, Planned, plan_raster};
-use crate::link::{Approach, ConnectError, ConnectOptions, ExecError, ExecOptions, ExecReport, Step, Until, connect, run_moves};
+use crate::link::{
+    Approach, ConnectError, ConnectOptions, ExecError, ExecOptions, ExecReport, OnLost, Step, Until, connect, run_moves,
+};
 
 /// How to run a job.
 #[derive(Debug, Clone)]
@@ -105,27 +109,44 @@ pub fn run_job(
         Step::new("retreat", conn.retreat.with_params(Some(ProcessParams::free()))),
     ];
     let namespace = opts.connect.namespace.clone().unwrap_or_else(|| job.cell.config.name.clone());
-    let (mut link, child) =
+    let (mut link, mut child) =
         connect(&job.file.relative(&job.config.cell), &namespace, &opts.connect, &[], "", "").map_err(RunError::Connect)?;
     let exec = ExecOptions {
         executor_timeout_s: opts.executor_timeout_s,
         progress: opts.progress,
         await_measurement_s: opts.await_measurement_s,
+        // Our own executor is restarted when it dies; someone else's is waited for.
+        on_lost: if child.is_some() { OnLost::End } else { OnLost::WaitForAnother },
     };
     let e = &job.cell.ensemble;
     let approach = Approach::To(conn.q_above_start.clone(), 0.5);
     let mut say = |m: &str| progress(m);
-    let result = run_moves(
-        &mut link,
-        e.joint_names(),
-        job.cell.ensemble.limits(),
-        &approach,
-        &steps,
-        Until::Finished,
-        exec,
-        interrupted,
-        &mut say,
-    );
+    let result = loop {
+        let r = run_moves(
+            &mut link,
+            e.joint_names(),
+            job.cell.ensemble.limits(),
+            &approach,
+            &steps,
+            Until::Finished,
+            exec,
+            interrupted,
+            &mut say,
+        );
+        match (r, child.as_mut()) {
+            (Err(ExecError::Lost(how)), Some(c)) if c.restarts() < super::MAX_EXECUTOR_RESTARTS => match c.restart() {
+                Ok(n) => {
+                    tracing::warn!(
+                        "run: the executor {how}; started it again (restart {n} of at most {}, pid {}), starting over from where its robot is",
+                        super::MAX_EXECUTOR_RESTARTS,
+                        c.id()
+                    );
+                }
+                Err(e) => break Err(ExecError::NoExecutor(format!("the executor {how}; starting it again failed: {e}"))),
+            },
+            (r, _) => break r,
+        }
+    };
     drop(link);
     if let Some(c) = child {
         c.stop();

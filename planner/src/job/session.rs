@@ -6,7 +6,11 @@
 //!
 //! A trial the executor faults (a tracking error, a force limit) is recorded as infeasible and
 //! the session goes on; three faulted trials in a row end it (the cell, not the parameters, is
-//! then what is wrong).
+//! then what is wrong). When the executor dies (killed, crashed): if the session started it,
+//! the trial in flight is recorded as faulted the same way, the executor is started again
+//! (at most [`MAX_EXECUTOR_RESTARTS`] times a session, each logged) and the session goes on;
+//! if someone else runs it, the session waits for a new one (`executor_timeout_s`) and runs the
+//! trial again from where that one's robot is.
 //!
 //! Owns: the session's loop, its files and its report. The method is `learn`'s, the trials
 //! [`super::trial`]'s, the link `link`'s.
@@ -24,10 +28,14 @@ use super::{Job, JobError};
 use crate::learn::Store;
 use crate::learn::{self, Event};
 use crate::learn::{Experiment, LearnError, Learner, Oracle, Outcome, Settings, StopReason, convergence_svg};
-use crate::link::{Approach, ConnectError, ConnectOptions, ExecError, ExecOptions, Link, Until, connect, run_moves};
+use crate::link::{
+    Approach, ConnectError, ConnectOptions, ExecError, ExecOptions, ExecutorChild, Link, OnLost, Until, connect, run_moves,
+};
 
 /// Faulted trials in a row after which a session ends.
 pub const MAX_FAULTS_IN_A_ROW: usize = 3;
+/// Restarts of the executor a session started, after which its death ends the session.
+pub const MAX_EXECUTOR_RESTARTS: usize = 3;
 
 /// How to run a session.
 #[derive(Debug, Clone)]
@@ -99,6 +107,9 @@ pub enum SessionError {
     Plan(u64, JobError),
     /// Too many trials in a row were stopped by a fault (the last one's).
     Faults(usize, String),
+    /// The executor the session started died again after this many restarts, or could not
+    /// be started again (why).
+    ExecutorDied(usize, String),
     /// Writing a report failed.
     Io(PathBuf, std::io::Error),
     /// Interrupted by a signal; what was measured is kept.
@@ -115,6 +126,9 @@ impl core::fmt::Display for SessionError {
             Self::Plan(id, e) => write!(f, "trial {id}: planning: {e}"),
             Self::Faults(n, last) => {
                 write!(f, "{n} trials in a row were stopped by a fault (last: {last}); is the cell all right?")
+            }
+            Self::ExecutorDied(n, why) => {
+                write!(f, "the executor this session started died after {n} restart(s): {why}; see its log")
             }
             Self::Io(p, e) => write!(f, "{}: {e}", p.display()),
             Self::Interrupted => f.write_str("interrupted"),
@@ -215,6 +229,8 @@ struct CellOracle<'a> {
     trials: &'a std::cell::RefCell<Vec<TrialRecord>>,
     faults_in_a_row: usize,
     faulted: usize,
+    /// The executor the session started (restarted when it dies), if it started one.
+    child: Option<ExecutorChild>,
     /// The error that ended the session, kept typed (the learner sees it as an oracle error).
     failure: Option<SessionError>,
 }
@@ -226,8 +242,63 @@ impl CellOracle<'_> {
         LearnError::Oracle(text)
     }
 
+    /// Starts the session's own executor again after it died (`why`); the session's failure
+    /// when it cannot or has died too often.
+    fn restart_executor(&mut self, why: &str) -> Result<(), LearnError> {
+        let Some(child) = self.child.as_mut() else { return Ok(()) };
+        let done = child.restarts();
+        if done >= MAX_EXECUTOR_RESTARTS {
+            return Err(self.fail(SessionError::ExecutorDied(done, why.to_string())));
+        }
+        match child.restart() {
+            Ok(n) => {
+                tracing::warn!(
+                    "learn: the executor died ({why}); started it again (restart {n} of at most {MAX_EXECUTOR_RESTARTS}, pid {})",
+                    child.id()
+                );
+                Ok(())
+            }
+            Err(e) => Err(self.fail(SessionError::ExecutorDied(done, format!("{why}; starting it again failed: {e}")))),
+        }
+    }
+
+    /// The record of a trial a fault (or the executor's death) stopped: infeasible, nothing
+    /// measured. Ends the session after [`MAX_FAULTS_IN_A_ROW`].
+    fn faulted_trial(&mut self, trial_id: u64, x: &[f64], feed_mps: f64, why: String) -> Result<TrialRecord, LearnError> {
+        self.faults_in_a_row += 1;
+        self.faulted += 1;
+        if self.faults_in_a_row >= MAX_FAULTS_IN_A_ROW {
+            return Err(self.fail(SessionError::Faults(self.faults_in_a_row, why)));
+        }
+        Ok(TrialRecord {
+            trial_id,
+            point: x.to_vec(),
+            feed_mps,
+            measurement: TrialMeasurement {
+                trial_id,
+                ra_before_m: f64::NAN,
+                ra_after_m: f64::NAN,
+                peak_temperature_c: f64::NAN,
+                cleaned_fraction: f64::NAN,
+                damaged_fraction: f64::NAN,
+                burnt: false,
+                damaged: false,
+            },
+            force_mean_n: f64::NAN,
+            raster_s: 0.0,
+            g: vec![-1.0; 2],
+            fault: Some(why),
+        })
+    }
+
     /// Runs one trial at `x`: its record, or `None` when a fault stopped it.
     fn trial(&mut self, x: &[f64]) -> Result<TrialRecord, LearnError> {
+        // Our executor died between trials (nothing was in flight): start it again.
+        if let Some(c) = self.child.as_mut()
+            && !c.running()
+        {
+            self.restart_executor("it ended between trials")?;
+        }
         let trial_id = self.next_trial;
         self.next_trial += 1;
         let plan = match plan_trial(self.job, self.problem, x, trial_id) {
@@ -254,30 +325,20 @@ impl CellOracle<'_> {
             Err(ExecError::Fault { reason: why, .. }) => {
                 // The cell stopped the trial (tracking, force, a lost heartbeat): the point is
                 // infeasible as far as this trial tells.
-                self.faults_in_a_row += 1;
-                self.faulted += 1;
-                if self.faults_in_a_row >= MAX_FAULTS_IN_A_ROW {
-                    return Err(self.fail(SessionError::Faults(self.faults_in_a_row, why)));
-                }
-                return Ok(TrialRecord {
-                    trial_id,
-                    point: x.to_vec(),
-                    feed_mps,
-                    measurement: TrialMeasurement {
-                        trial_id,
-                        ra_before_m: f64::NAN,
-                        ra_after_m: f64::NAN,
-                        peak_temperature_c: f64::NAN,
-                        cleaned_fraction: f64::NAN,
-                        damaged_fraction: f64::NAN,
-                        burnt: false,
-                        damaged: false,
-                    },
-                    force_mean_n: f64::NAN,
-                    raster_s: 0.0,
-                    g: vec![-1.0; 2],
-                    fault: Some(why),
-                });
+                return self.faulted_trial(trial_id, x, feed_mps, why);
+            }
+            Err(ExecError::NoExecutor(how)) if self.child.as_mut().is_some_and(|c| !c.running()) => {
+                // Ours died while the trial waited for its state (before anything moved).
+                let why = format!("the executor died before the trial started ({how})");
+                self.restart_executor(&why)?;
+                return self.faulted_trial(trial_id, x, feed_mps, why);
+            }
+            Err(ExecError::Lost(how)) if self.child.is_some() => {
+                // Our executor died with the trial in flight: what it did is lost, the trial
+                // counts as faulted, and a new executor takes the next one.
+                let why = format!("the executor {how} during the trial");
+                self.restart_executor(&why)?;
+                return self.faulted_trial(trial_id, x, feed_mps, why);
             }
             Err(e) => return Err(self.fail(SessionError::Trial(trial_id, e))),
         };
@@ -368,7 +429,9 @@ pub fn run_session(
         &format!(" (it must measure the trials: --sim-process {process} on a simulator)"),
     )
     .map_err(SessionError::Connect)?;
-    let exec = ExecOptions { executor_timeout_s: opts.executor_timeout_s, progress: false, await_measurement_s: 10.0 };
+    // Our own executor is restarted when it dies; someone else's is waited for.
+    let on_lost = if child.is_some() { OnLost::End } else { OnLost::WaitForAnother };
+    let exec = ExecOptions { executor_timeout_s: opts.executor_timeout_s, progress: false, await_measurement_s: 10.0, on_lost };
     let mut learner = Learner::new(spec, opts.settings.clone()).map_err(SessionError::Learn)?;
     let records = std::cell::RefCell::new(Vec::new());
     let mut oracle = CellOracle {
@@ -381,6 +444,7 @@ pub fn run_session(
         trials: &records,
         faults_in_a_row: 0,
         faulted: 0,
+        child,
         failure: None,
     };
     let budget = opts.budget;
@@ -414,6 +478,7 @@ pub fn run_session(
     });
     let failure = oracle.failure.take();
     let faulted = oracle.faulted;
+    let child = oracle.child.take();
     let trials = records.into_inner();
     drop(link);
     if let Some(c) = child {

@@ -9,7 +9,9 @@
 mod runner;
 mod spawn;
 
-pub use runner::{Approach, ExecError, ExecOptions, ExecReport, MoveTarget, SendError, Step, Until, run_moves};
+pub use runner::{
+    Approach, ExecError, ExecOptions, ExecReport, MoveTarget, OnLost, SILENCE_S, SendError, Step, Until, run_moves,
+};
 pub use spawn::{ConnectError, ConnectOptions, ExecutorChild, ExecutorLauncher, connect, ipc_settings};
 
 use iceoryx2::config::Config;

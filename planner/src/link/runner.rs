@@ -94,6 +94,9 @@ pub enum ExecError {
     NoAnswer(u64),
     /// Planning a connecting move failed.
     Plan(MoveError),
+    /// The executor went away during the run (shut down or stopped answering) and
+    /// [`OnLost::End`] was asked for (how it went away).
+    Lost(String),
     /// Interrupted by a signal.
     Interrupted,
 }
@@ -107,6 +110,7 @@ impl core::fmt::Display for ExecError {
             Self::Fault { reason, .. } => write!(f, "executor fault: {reason}"),
             Self::NoAnswer(id) => write!(f, "no answer about trajectory {id:#x}"),
             Self::Plan(e) => write!(f, "{e}"),
+            Self::Lost(why) => write!(f, "the executor {why} during the run"),
             Self::Interrupted => write!(f, "interrupted"),
         }
     }
@@ -154,6 +158,20 @@ pub struct ExecOptions {
     /// After the last move, wait this long (s) for the measurement of the trial (0: do not
     /// wait; a simulated process measures within a fraction of a second).
     pub await_measurement_s: f64,
+    /// What to do when the executor goes away during the run.
+    pub on_lost: OnLost,
+}
+
+/// What the runner does when the executor goes away during a run (shuts down, or is silent
+/// for [`SILENCE_S`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OnLost {
+    /// Wait up to `executor_timeout_s` for another one and start over from where its robot is
+    /// (someone else runs the executor: it may come back).
+    #[default]
+    WaitForAnother,
+    /// End the run with [`ExecError::Lost`] (the caller started the executor and restarts it).
+    End,
 }
 
 /// One move of a sequence, with the parameters that travel with it (`trajectory.params`,
@@ -195,7 +213,7 @@ pub enum Until {
 /// Beat interval (s of the target's clock).
 const BEAT_S: f64 = 0.1;
 /// Silence of the executor after which it counts as gone (s).
-const SILENCE_S: f64 = 2.0;
+pub const SILENCE_S: f64 = 2.0;
 
 /// Runs `steps` on the executor behind `target`, for the joints `joints` with their `limits`
 /// (the approach's), beginning as `approach` says, until `until`. The report's contact
@@ -350,6 +368,9 @@ pub fn run_moves(
             }
             for ev in &r.events {
                 if ev.kind == event_kind::OFFLINE {
+                    if opts.on_lost == OnLost::End {
+                        return Err(ExecError::Lost("shut down".into()));
+                    }
                     say("the executor shut down; waiting for one to come back");
                     report.reconnects += 1;
                     continue 'session;
@@ -418,6 +439,9 @@ pub fn run_moves(
                 break 'session;
             }
             if now - last_state > SILENCE_S {
+                if opts.on_lost == OnLost::End {
+                    return Err(ExecError::Lost(format!("stopped answering for {SILENCE_S} s (killed?)")));
+                }
                 say("the executor stopped answering (killed?); waiting for one to come back");
                 report.reconnects += 1;
                 continue 'session;
@@ -451,5 +475,72 @@ fn check_event(ev: &ExecutorEvent, ours: Option<&str>, joints: &[String]) -> Res
         }),
         event_kind::FAULT => Err(ExecError::Fault { code: ev.code, reason: describe(ev, joints) }),
         _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An executor that answers with its state until it accepts the first move, then dies
+    /// (says nothing more). Its clock advances by each wait's timeout.
+    struct DyingExecutor {
+        t: Duration,
+        sent: u64,
+        pending: Vec<ExecutorEvent>,
+    }
+
+    impl MoveTarget for DyingExecutor {
+        fn send(&mut self, _t: &JointTrajectory) -> Result<u64, SendError> {
+            self.sent += 1;
+            let mut ev = ExecutorEvent { kind: event_kind::ACCEPTED, limit: 4.0, ..ExecutorEvent::default() };
+            ev.header.trajectory_id = self.sent;
+            self.pending.push(ev);
+            Ok(self.sent)
+        }
+        fn wait(&mut self, timeout: Duration) -> Received {
+            self.t += timeout;
+            let state = (self.sent == 0).then(|| RobotState { n_joints: 2, mode: Mode::Holding as u32, ..RobotState::default() });
+            Received { state, events: std::mem::take(&mut self.pending), feedback: Vec::new(), invalid: 0 }
+        }
+        fn beat(&mut self) {}
+        fn connected(&self) -> bool {
+            true
+        }
+        fn now(&self) -> Duration {
+            self.t
+        }
+    }
+
+    fn run_until_lost(on_lost: OnLost) -> (Result<ExecReport, ExecError>, f64) {
+        let mut target = DyingExecutor { t: Duration::ZERO, sent: 0, pending: Vec::new() };
+        let lim = JointLimits { lower: -3.0, upper: 3.0, velocity: 1.0, acceleration: 5.0, effort: f64::INFINITY };
+        let joints = ["a".to_string(), "b".to_string()];
+        let opts = ExecOptions { executor_timeout_s: 15.0, progress: false, await_measurement_s: 0.0, on_lost };
+        let r = run_moves(
+            &mut target,
+            &joints,
+            &[lim, lim],
+            &Approach::To(vec![0.5, -0.5], 0.5),
+            &[],
+            Until::Finished,
+            opts,
+            &|| false,
+            &mut |_| {},
+        );
+        (r, target.t.as_secs_f64())
+    }
+
+    #[test]
+    fn a_lost_executor_ends_the_run_at_once_only_when_asked() {
+        // End: the run ends as soon as the silence counts as a loss.
+        let (r, t) = run_until_lost(OnLost::End);
+        assert!(matches!(&r, Err(ExecError::Lost(why)) if why.contains("stopped answering")), "{r:?}");
+        assert!(t > SILENCE_S && t < SILENCE_S + 1.0, "{t}");
+        assert!(r.unwrap_err().to_string().contains("during the run"));
+        // WaitForAnother: it waits the executor timeout for another one, then gives up.
+        let (r, t) = run_until_lost(OnLost::WaitForAnother);
+        assert!(matches!(&r, Err(ExecError::NoExecutor(_))), "{r:?}");
+        assert!(t > SILENCE_S + 15.0, "{t}");
     }
 }

@@ -3,7 +3,8 @@
 //! binary next to this one, or a binary that carries both daemons and starts itself with a
 //! hidden subcommand). The child is tied to this process's lifetime through its standard
 //! input: it shuts down under control when the pipe closes, so it never outlives a killed
-//! planner. Its log goes to a file, not to our terminal.
+//! planner. Its log goes to a file, not to our terminal. An executor we started that died can
+//! be started again with the same command line ([`ExecutorChild::restart`]).
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -92,15 +93,50 @@ pub struct ExecutorChild {
     child: Child,
     /// Where its log goes.
     pub log: Option<PathBuf>,
+    /// The program and its arguments, to start it again.
+    program: PathBuf,
+    args: Vec<OsString>,
+    /// Times it was started again.
+    restarts: usize,
 }
 
 impl ExecutorChild {
+    /// Starts the executor again with the same command line (after stopping it if it still
+    /// runs); returns how many times it has been restarted.
+    pub fn restart(&mut self) -> Result<usize, ConnectError> {
+        self.stop_now();
+        let log = match &self.log {
+            Some(p) => {
+                let mut f = open_log(p).map_err(|e| ConnectError::Log(p.clone(), e))?;
+                let _ = std::io::Write::write_all(&mut f, b"--- the planner restarts the executor (the previous one died)\n");
+                Stdio::from(f)
+            }
+            None => Stdio::null(),
+        };
+        self.child = start(&self.program, &self.args, log)?;
+        self.restarts += 1;
+        Ok(self.restarts)
+    }
+
+    /// Times it was started again.
+    pub fn restarts(&self) -> usize {
+        self.restarts
+    }
+
+    /// The operating system's process id.
+    pub fn id(&self) -> u32 {
+        self.child.id()
+    }
+
     /// Asks the executor to stop (closing its stdin) and waits up to 5 s, then kills it.
     pub fn stop(mut self) {
         self.stop_now();
     }
 
     fn stop_now(&mut self) {
+        if let Ok(Some(_)) = self.child.try_wait() {
+            return;
+        }
         drop(self.child.stdin.take());
         let t = Instant::now();
         while t.elapsed() < Duration::from_secs(5) {
@@ -174,28 +210,34 @@ fn spawn(cell_file: &FileRef, namespace: &str, opts: &ConnectOptions, extra: &[&
     if !l.program.exists() {
         return Err(ConnectError::NoProgram(l.program.clone()));
     }
-    let mut cmd = Command::new(&l.program);
-    cmd.args(&l.prefix);
-    cmd.args(["--namespace", namespace, "--no-status", "--stdin-lifetime"]);
-    cmd.args(extra);
+    let mut args: Vec<OsString> = l.prefix.clone();
+    args.extend(["--namespace", namespace, "--no-status", "--stdin-lifetime"].map(OsString::from));
+    args.extend(extra.iter().map(OsString::from));
     if cell_file.source == Source::Disk {
-        cmd.arg("--cell").arg(&cell_file.path);
+        args.push("--cell".into());
+        args.push(cell_file.path.clone().into());
     }
     if let Some(i) = &opts.ipc_config {
-        cmd.args(["--ipc-config", i]);
+        args.push("--ipc-config".into());
+        args.push(i.into());
     }
-    cmd.stdin(Stdio::piped()).stdout(Stdio::null());
-    match &opts.log {
-        Some(p) => {
-            let f = open_log(p).map_err(|e| ConnectError::Log(p.clone(), e))?;
-            cmd.stderr(f);
-        }
-        None => {
-            cmd.stderr(Stdio::null());
-        }
-    }
-    let child = cmd.spawn().map_err(|e| ConnectError::Spawn(l.program.clone(), e))?;
-    Ok(ExecutorChild { child, log: opts.log.clone() })
+    let log = match &opts.log {
+        Some(p) => Stdio::from(open_log(p).map_err(|e| ConnectError::Log(p.clone(), e))?),
+        None => Stdio::null(),
+    };
+    let child = start(&l.program, &args, log)?;
+    Ok(ExecutorChild { child, log: opts.log.clone(), program: l.program.clone(), args, restarts: 0 })
+}
+
+/// Starts `program` with `args`, its standard input a pipe (its lifetime), its log `stderr`.
+fn start(program: &Path, args: &[OsString], stderr: Stdio) -> Result<Child, ConnectError> {
+    Command::new(program)
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .map_err(|e| ConnectError::Spawn(program.to_path_buf(), e))
 }
 
 /// Opens (appending) a log file, creating its folder.
@@ -204,4 +246,62 @@ fn open_log(p: &Path) -> std::io::Result<std::fs::File> {
         std::fs::create_dir_all(d)?;
     }
     std::fs::OpenOptions::new().create(true).append(true).open(p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stand-in executor: logs its arguments, then lives until its stdin closes.
+    fn stand_in(log: &Path) -> ExecutorChild {
+        let opts = ConnectOptions {
+            namespace: None,
+            ipc_config: None,
+            no_spawn: false,
+            quiet: true,
+            launcher: ExecutorLauncher {
+                program: "/bin/sh".into(),
+                prefix: vec!["-c".into(), "echo \"args: $*\" >&2; exec cat >/dev/null".into(), "sh".into()],
+            },
+            log: Some(log.to_path_buf()),
+        };
+        spawn(&FileRef::default_job(), "ns-restart", &opts, &["--sim-process", "sanding"]).unwrap()
+    }
+
+    fn wait_until(mut f: impl FnMut() -> bool) {
+        let t = Instant::now();
+        while !f() {
+            assert!(t.elapsed() < Duration::from_secs(5), "timed out");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    #[test]
+    fn a_dead_executor_is_started_again_with_the_same_command_line() {
+        let dir = std::env::temp_dir().join(format!("fcell-restart-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let log = dir.join("executor.log");
+        let mut c = stand_in(&log);
+        let first = c.id();
+        assert!(c.running());
+        // Killed from outside (SIGKILL), as a crash would.
+        assert!(Command::new("kill").arg("-9").arg(first.to_string()).status().unwrap().success());
+        wait_until(|| !c.running());
+        assert_eq!(c.restart().unwrap(), 1);
+        assert_eq!(c.restarts(), 1);
+        assert!(c.running() && c.id() != first);
+        let expected = "args: --namespace ns-restart --no-status --stdin-lifetime --sim-process sanding";
+        wait_until(|| std::fs::read_to_string(&log).unwrap_or_default().matches(expected).count() == 2);
+        let text = std::fs::read_to_string(&log).unwrap();
+        let marker = text.find("the planner restarts the executor").expect("restart marker in the log");
+        assert!(text.find(expected).unwrap() < marker && text.rfind(expected).unwrap() > marker, "{text}");
+        // A restart of a running one stops it first; stop() ends it under control (stdin).
+        let second = c.id();
+        assert_eq!(c.restart().unwrap(), 2);
+        assert_ne!(c.id(), second);
+        let t = Instant::now();
+        c.stop();
+        assert!(t.elapsed() < Duration::from_secs(2));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
