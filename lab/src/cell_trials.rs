@@ -45,7 +45,12 @@ impl CellTrials {
         cell.fresh_patch(seed).map_err(|e| oracle(e.to_string()))?;
         let mut target = OfflineTarget::new(cell);
         let e = &plan.job.cell.ensemble;
-        let opts = ExecOptions { executor_timeout_s: 15.0, progress: false, await_measurement_s: 10.0 };
+        let opts = ExecOptions {
+            executor_timeout_s: 15.0,
+            progress: false,
+            await_measurement_s: 10.0,
+            on_lost: planner::link::OnLost::WaitForAnother,
+        };
         let approach = Approach::To(plan.q_start.clone(), 0.5);
         let report = run_moves(
             &mut target,

@@ -449,7 +449,7 @@ mod tests {
     /// root's (mode 0700) must fail with `Permission` naming that folder.
     fn node_under_a_foreign_folder(root: &str, prefix: &str) {
         let cfg = parse_config(&format!("[global]\nprefix = \"{prefix}\"\nroot-path = \"{root}\"\n"), "test").unwrap();
-        let e = node(&cfg, "perm-test").err().expect("a node was created under a folder we may not write");
+        let e = node(&cfg, "perm-test").expect_err("a node was created under a folder we may not write");
         let IpcError::Permission { what, path, detail } = &e else { panic!("not a permission error: {e:?}") };
         assert_eq!(what, "create node 'perm-test'");
         assert_eq!(path.trim_end_matches('/'), root.trim_end_matches('/'), "{e}");

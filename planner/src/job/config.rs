@@ -501,7 +501,8 @@ pub(crate) mod tests {
     #[test]
     fn the_process_check_accepts_exactly_what_the_executor_accepts() {
         let values = [-1.0, -0.0, 0.0, 1e-9, 1.0, 3000.0, 1e308, f64::INFINITY, f64::NAN];
-        let setters: [(&str, fn(&mut ContactConfig, f64)); 10] = [
+        type Setter = fn(&mut ContactConfig, f64);
+        let setters: [(&str, Setter); 10] = [
             ("normal_force_n", |c, v| c.normal_force_n = v),
             ("stiffness x", |c, v| c.stiffness_n_per_m[0] = v),
             ("stiffness y", |c, v| c.stiffness_n_per_m[1] = v),

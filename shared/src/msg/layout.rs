@@ -334,8 +334,11 @@ mod tests {
         c
     }
 
-    fn every_wire_type() -> Vec<(&'static str, usize, usize, &'static [WireField], u64, &'static str)> {
-        fn row<T: WireLayout + ZeroCopySend>() -> (&'static str, usize, usize, &'static [WireField], u64, &'static str) {
+    /// (Rust name, size, alignment, fields, fingerprint, wire name) of one type.
+    type Row = (&'static str, usize, usize, &'static [WireField], u64, &'static str);
+
+    fn every_wire_type() -> Vec<Row> {
+        fn row<T: WireLayout + ZeroCopySend>() -> Row {
             (core::any::type_name::<T>(), size_of::<T>(), align_of::<T>(), T::FIELDS, T::FINGERPRINT, type_name::<T>())
         }
         vec![
