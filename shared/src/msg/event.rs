@@ -9,8 +9,6 @@
 //! every accepted trajectory ends in exactly one of `FINISHED`, `CANCELLED`, or `REJECTED`
 //! (a timed start that could not start).
 
-use iceoryx2::prelude::ZeroCopySend;
-
 use super::Header;
 
 /// Event kinds ([`ExecutorEvent::kind`]).
@@ -116,9 +114,10 @@ pub mod code {
     pub const NON_FINITE: u32 = 28;
 }
 
+crate::wire_struct! {
+#[wire_name = "finishing_cell::ExecutorEvent/v4"]
 /// An event of the executor.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::ExecutorEvent/v4")]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
 pub struct ExecutorEvent {
     /// Header (`trajectory_id`, `trial_id` where they apply).
@@ -135,6 +134,7 @@ pub struct ExecutorEvent {
     pub value: f64,
     /// The limit or tolerance it was compared with.
     pub limit: f64,
+}
 }
 
 /// Why an event message is invalid.
@@ -270,12 +270,13 @@ impl ExecutorEvent {
     }
 }
 
+crate::wire_struct! {
+#[wire_name = "finishing_cell::Heartbeat/v4"]
 /// A client is alive and holds, or asks for, the cell's lease (sent periodically; the executor
 /// acts on silence). The lease is exclusive: a heartbeat takes it when nobody holds it and
 /// keeps it while it arrives within `safety.heartbeat_timeout_s`; another client's heartbeats
 /// neither take nor keep it. It ends when its holder goes quiet or sends [`Heartbeat::RELEASE`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("finishing_cell::Heartbeat/v4")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[repr(C)]
 pub struct Heartbeat {
     /// Header (seq increases).
@@ -284,6 +285,7 @@ pub struct Heartbeat {
     pub pid: u32,
     /// [`Heartbeat::RELEASE`] or 0.
     pub flags: u32,
+}
 }
 
 impl Heartbeat {
