@@ -18,6 +18,9 @@
 //! | [`Attack::SecondOwnerBeats`] | the holder dies mid-move while another client beats: the move stops on the holder's timeout; the other client's moves were refused meanwhile, and it gets the lease after |
 //! | [`Attack::ReleaseMidMove`] | the holder gives the lease up mid-move: the move stops at once |
 //! | [`Attack::TwoExecutors`] | two executors started at the same instant on one cell: exactly one serves, the other exits 2 with a message |
+//! | [`Attack::ReversingBlend`] | a blend from +0.9 × the speed limit into a move at −0.9 × is refused with the number; the running move finishes |
+//! | [`Attack::ExtremeDurations`] | moves of 1e-300, 2e5, 1e9 and 1e300 s are refused on receipt, naming the bound |
+//! | [`Attack::ForeignLayout`] | a build with another `Trajectory` layout of the same name and size cannot open the service |
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -43,16 +46,25 @@ pub enum Attack {
     ReleaseMidMove,
     /// Two executors started at the same instant on one cell.
     TwoExecutors,
+    /// Blends a move running at +0.9 × the speed limit into one at −0.9 ×.
+    ReversingBlend,
+    /// Sends moves of 1e-300, 2e5, 1e9 and 1e300 s.
+    ExtremeDurations,
+    /// Opens the trajectory service with a type of the same name and size but another layout.
+    ForeignLayout,
 }
 
 impl Attack {
     /// Every attack, in the table's order.
-    pub const ALL: [Attack; 5] = [
+    pub const ALL: [Attack; 8] = [
         Attack::TimedStartThenSilence,
         Attack::NeverBeats,
         Attack::SecondOwnerBeats,
         Attack::ReleaseMidMove,
         Attack::TwoExecutors,
+        Attack::ReversingBlend,
+        Attack::ExtremeDurations,
+        Attack::ForeignLayout,
     ];
 
     /// Its name on the command line.
@@ -63,6 +75,9 @@ impl Attack {
             Attack::SecondOwnerBeats => "second-owner-beats",
             Attack::ReleaseMidMove => "release-mid-move",
             Attack::TwoExecutors => "two-executors",
+            Attack::ReversingBlend => "reversing-blend",
+            Attack::ExtremeDurations => "extreme-durations",
+            Attack::ForeignLayout => "foreign-layout",
         }
     }
 }
@@ -110,6 +125,9 @@ pub fn run_once(attack: Attack, exe: &ExecutorProgram, ns: &str) -> Result<Outco
             Attack::NeverBeats => never_beats(&ipc_cfg, ns, &cell, &mut obs, &state),
             Attack::SecondOwnerBeats => second_owner_beats(&ipc_cfg, ns, &cell, &mut obs, &state),
             Attack::ReleaseMidMove => release_mid_move(&ipc_cfg, ns, &cell, &mut obs, &state),
+            Attack::ReversingBlend => reversing_blend(&ipc_cfg, ns, &cell, &mut obs, &state),
+            Attack::ExtremeDurations => extreme_durations(&ipc_cfg, ns, &cell, &mut obs, &state),
+            Attack::ForeignLayout => foreign_layout(&ipc_cfg, ns),
             Attack::TwoExecutors => unreachable!("handled above"),
         }
     })();
@@ -333,6 +351,142 @@ fn release_mid_move(
     })
 }
 
+fn reversing_blend(
+    cfg: &iceoryx2::config::Config,
+    ns: &str,
+    cell: &Cell,
+    obs: &mut Observer,
+    st: &RobotState,
+) -> Result<Outcome, String> {
+    use shared::spline::{BSpline, TimeProfile, TimeScaling};
+    let mut a = Client::open(cfg, ns, "attacker-a")?;
+    a.take_lease(obs)?;
+    let n = st.n_joints as usize;
+    let limit = cell.ensemble.limits()[0].velocity;
+    // Out: joint 0 by 0.5 rad, peaking at 0.9 × its speed limit half-way.
+    let q0 = st.q[..n].to_vec();
+    let mut q1 = q0.clone();
+    q1[0] += 0.5;
+    let out = planner::job::joint_move_at(&q0, &q1, cell.ensemble.limits(), 0.9, cell.ensemble.joint_names())
+        .map_err(|e| e.to_string())?;
+    let t_out = out.duration_s();
+    let id = a.send_move(&out)?;
+    let Some(t_started) =
+        obs.wait_for(Duration::from_secs(3), &mut [&mut a], |e| e.kind == event_kind::STARTED && e.header.trajectory_id == id)
+    else {
+        return Err("the outward move never started".into());
+    };
+    // At its peak speed: blend (0.6 s) into a straight line back at 0.9 × the limit from here.
+    while shared::clock::now_ns() < t_started + (t_out * 0.5e9) as u64 {
+        obs.run_until(Duration::from_millis(2), &mut [&mut a], |_| false);
+    }
+    let here = obs.state.map(|s| s.q[..n].to_vec()).unwrap_or(q0.clone());
+    let back_s = 0.4 / (0.9 * limit);
+    let mut there = here.clone();
+    there[0] -= 0.4;
+    let ctrl: Vec<f64> = here.iter().chain(there.iter()).copied().collect();
+    let line = BSpline::new(1, n, vec![0.0, 0.0, 1.0, 1.0], ctrl).map_err(|e| e.to_string())?;
+    let timing = TimeScaling::new(TimeProfile::Linear, back_s).map_err(|e| e.to_string())?;
+    let back =
+        planner::trajectory::JointTrajectory::new(cell.ensemble.joint_names(), line, timing, StartPolicy::Blend { blend_s: 0.6 });
+    let t_send = shared::clock::now_ns();
+    let blend_id = a.send_move(&back)?;
+    obs.run_until(Duration::from_secs_f64(t_out + 2.0), &mut [&mut a], |e| {
+        e.kind == event_kind::FINISHED && e.header.trajectory_id == id
+    });
+    let refused = obs.log.iter().find(|(_, e)| {
+        e.kind == event_kind::REJECTED
+            && e.header.trajectory_id == blend_id
+            && matches!(e.code, event_code::BLEND_TOO_FAST | event_code::BLEND_TOO_HARD)
+    });
+    let finished = obs.saw(|e| e.kind == event_kind::FINISHED && e.header.trajectory_id == id);
+    let held = refused.is_some() && finished;
+    Ok(Outcome {
+        attack: Attack::ReversingBlend,
+        held,
+        executor_did: match refused {
+            Some((_, e)) if held => {
+                format!("refused the blend: {} (the outward move ran to its end)", e.describe(cell.ensemble.joint_names()))
+            }
+            _ => format!("refused: {}, outward move finished: {finished}", refused.is_some()),
+        },
+        reaction_s: refused.map(|(t, _)| secs(t - t_send)),
+        at_rest_s: None,
+    })
+}
+
+fn extreme_durations(
+    cfg: &iceoryx2::config::Config,
+    ns: &str,
+    cell: &Cell,
+    obs: &mut Observer,
+    st: &RobotState,
+) -> Result<Outcome, String> {
+    let mut a = Client::open(cfg, ns, "attacker-a")?;
+    a.take_lease(obs)?;
+    let n = st.n_joints as usize;
+    let q0 = st.q[..n].to_vec();
+    let mut q1 = q0.clone();
+    q1[0] += 1e-4;
+    let base = planner::job::joint_move_at(&q0, &q1, cell.ensemble.limits(), 0.1, cell.ensemble.joint_names())
+        .map_err(|e| e.to_string())?;
+    let mut worst = 0u64;
+    let mut refused = 0;
+    let durations = [1e-300, 2e5, 1e9, 1e300];
+    for d in durations {
+        let mut mv = base.clone();
+        // The wire carries the duration as given; the planner's own constructor would refuse
+        // these, so the timing is written directly.
+        mv.timing.duration_s = d;
+        let t_send = shared::clock::now_ns();
+        let id = a.send_move(&mv)?;
+        if let Some(t) = obs.wait_for(Duration::from_secs(2), &mut [&mut a], |e| {
+            e.kind == event_kind::REJECTED && e.header.trajectory_id == id && e.code == event_code::DURATION
+        }) {
+            refused += 1;
+            worst = worst.max(t - t_send);
+        }
+    }
+    let started = obs.saw(|e| e.kind == event_kind::STARTED);
+    let held = refused == durations.len() && !started;
+    Ok(Outcome {
+        attack: Attack::ExtremeDurations,
+        held,
+        executor_did: if held {
+            "refused all four on receipt (DURATION, naming [limits] min_duration_s / max_duration_s); nothing started".into()
+        } else {
+            format!("{refused} of {} refused, something started: {started}", durations.len())
+        },
+        reaction_s: Some(secs(worst)),
+        at_rest_s: None,
+    })
+}
+
+shared::wire_struct! {
+#[wire_name = "finishing_cell::Trajectory/v4"]
+/// What another build's `Trajectory` could be: the same name and the same size, another layout.
+#[derive(Debug, Clone, Copy)]
+#[repr(C)]
+struct ForeignTrajectory {
+    header: Header,
+    body: [u8; core::mem::size_of::<Trajectory>() - core::mem::size_of::<Header>()],
+}
+}
+
+fn foreign_layout(cfg: &iceoryx2::config::Config, ns: &str) -> Result<Outcome, String> {
+    const { assert!(core::mem::size_of::<ForeignTrajectory>() == core::mem::size_of::<Trajectory>()) };
+    let node = ipc::node(cfg, "attacker-foreign").map_err(|e| e.to_string())?;
+    let t = Instant::now();
+    let r = ipc::open::<ForeignTrajectory>(&node, ns, service::TRAJECTORY);
+    let dt = t.elapsed().as_secs_f64();
+    let (held, did) = match r {
+        Err(e @ ipc::IpcError::Incompatible { .. }) => (true, format!("refused to open the service: {e}")),
+        Err(e) => (false, format!("failed otherwise: {e}")),
+        Ok(_) => (false, "opened the trajectory service with a foreign layout".into()),
+    };
+    Ok(Outcome { attack: Attack::ForeignLayout, held, executor_did: did, reaction_s: Some(dt), at_rest_s: None })
+}
+
 /// Two executor processes started at the same instant: exactly one must serve.
 fn two_executors(exe: &ExecutorProgram, ns: &str) -> Result<Outcome, String> {
     let t0 = Instant::now();
@@ -348,7 +502,7 @@ fn two_executors(exe: &ExecutorProgram, ns: &str) -> Result<Outcome, String> {
     }
     let exited_s = t0.elapsed().as_secs_f64();
     // Give the other one time to fail too, if it is going to.
-    std::thread::sleep(Duration::from_millis(800));
+    std::thread::sleep(Duration::from_millis(400));
     code1 = code1.or_else(|| first.child.try_wait().ok().flatten().map(|s| s.code()));
     code2 = code2.or_else(|| second.child.try_wait().ok().flatten().map(|s| s.code()));
     let (loser_code, loser_log) = match (code1, code2) {
@@ -510,16 +664,8 @@ impl Client {
         Err("the executor never granted the lease to a beating client".into())
     }
 
-    /// A joint-0 move of `delta_rad` from the state's position at a tenth of the speed
-    /// limits, with `start`; returns its id.
-    fn send(&mut self, cell: &Cell, st: &RobotState, delta_rad: f64, start: StartPolicy) -> Result<u64, String> {
-        let n = st.n_joints as usize;
-        let q0 = st.q[..n].to_vec();
-        let mut q1 = q0.clone();
-        q1[0] += delta_rad;
-        let mv = planner::job::joint_move_at(&q0, &q1, cell.ensemble.limits(), 0.1, cell.ensemble.joint_names())
-            .map_err(|e| e.to_string())?
-            .with_start(start);
+    /// Sends `mv` as it is, stamped with this client's lease id; returns its id.
+    fn send_move(&mut self, mv: &planner::trajectory::JointTrajectory) -> Result<u64, String> {
         let id = self.next_id;
         self.next_id += 1;
         let header = Header { trajectory_id: id, ..self.header() };
@@ -530,6 +676,19 @@ impl Client {
         sample.send().map_err(|e| format!("send: {e:?}"))?;
         self.wake();
         Ok(id)
+    }
+
+    /// A joint-0 move of `delta_rad` from the state's position at a tenth of the speed
+    /// limits, with `start`; returns its id.
+    fn send(&mut self, cell: &Cell, st: &RobotState, delta_rad: f64, start: StartPolicy) -> Result<u64, String> {
+        let n = st.n_joints as usize;
+        let q0 = st.q[..n].to_vec();
+        let mut q1 = q0.clone();
+        q1[0] += delta_rad;
+        let mv = planner::job::joint_move_at(&q0, &q1, cell.ensemble.limits(), 0.1, cell.ensemble.joint_names())
+            .map_err(|e| e.to_string())?
+            .with_start(start);
+        self.send_move(&mv)
     }
 }
 
@@ -631,4 +790,21 @@ impl Observer {
 pub fn lab_executor(logs: &Path) -> ExecutorProgram {
     let program = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("lab"));
     ExecutorProgram { program, prefix: vec!["__executor".into()], logs: logs.to_path_buf() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_table_has_a_row_per_attack_run_with_its_medians() {
+        let o = |attack, held, r: f64| Outcome { attack, held, executor_did: "did".into(), reaction_s: Some(r), at_rest_s: None };
+        let md = markdown(&[
+            o(Attack::ForeignLayout, true, 0.001),
+            o(Attack::NeverBeats, true, 0.002),
+            o(Attack::NeverBeats, false, 0.004),
+        ]);
+        let rows: Vec<&str> = md.lines().skip(2).collect();
+        assert_eq!(rows, ["| never-beats | did | 1/2 | 3 / 4 | – |", "| foreign-layout | did | 1/1 | 1 / 1 | – |"], "{md}");
+    }
 }

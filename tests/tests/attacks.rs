@@ -51,3 +51,21 @@ fn two_executors_started_together_twenty_times_exactly_one_serves_each_time() {
         attack(Attack::TwoExecutors, k);
     }
 }
+
+#[test]
+fn a_reversing_blend_is_refused_with_the_number_and_the_running_move_finishes() {
+    let o = attack(Attack::ReversingBlend, 0);
+    assert!(o.executor_did.contains("would reach") || o.executor_did.contains("accelerat"), "{}", o.executor_did);
+}
+
+#[test]
+fn extreme_durations_are_refused_on_receipt() {
+    let o = attack(Attack::ExtremeDurations, 0);
+    assert!(o.reaction_s.unwrap() < 0.5, "{o:?}");
+}
+
+#[test]
+fn a_foreign_layout_of_the_same_name_and_size_cannot_open_the_service() {
+    let o = attack(Attack::ForeignLayout, 0);
+    assert!(o.executor_did.contains("different message layout"), "{}", o.executor_did);
+}
