@@ -261,6 +261,46 @@ fn ctrl_c_during_the_main_job_stops_the_robot_and_ends_both_processes() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// SIGINT or SIGTERM at many points of the main job — while the executor starts, during the
+/// first trial's approach, in contact, between trials — each ends both processes within
+/// seconds with exit 130, leaves the experiment file whole (every line a record) and nothing
+/// of the cell running (a new executor starts on it at once).
+#[test]
+fn a_signal_at_any_point_of_the_main_job_ends_both_processes_and_keeps_the_record() {
+    let _l = cell_tests::daemon_lock();
+    for (k, (after_ms, sig)) in [(300, 15), (1500, 2), (3000, 15), (5500, 2), (8000, 15), (11000, 2)].into_iter().enumerate() {
+        let dir = temp_dir(&format!("signal-{k}"));
+        let child = std::process::Command::new(bin("cell"))
+            .current_dir(&dir)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let planner = cell_tests::Daemon::from_child(child);
+        std::thread::sleep(std::time::Duration::from_millis(after_ms));
+        planner.signal(sig);
+        let t = std::time::Instant::now();
+        let out = planner.wait();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(t.elapsed() < std::time::Duration::from_secs(8), "signal {sig} at {after_ms} ms: took {:?} to end", t.elapsed());
+        assert_eq!(out.status.code(), Some(130), "signal {sig} at {after_ms} ms: {err}");
+        let store = dir.join("out/learn/closed-loop-sanding.experiments.jsonl");
+        if let Ok(text) = std::fs::read_to_string(&store) {
+            for (i, line) in text.lines().enumerate() {
+                assert!(
+                    serde_json::from_str::<Value>(line).is_ok(),
+                    "signal {sig} at {after_ms} ms: line {} is torn: {line}",
+                    i + 1
+                );
+            }
+            assert!(text.is_empty() || text.ends_with('\n'), "the last record lacks its newline");
+        }
+        let again = cell_tests::Daemon::executor("bimanual-sanding", &["--run-for", "0.5"]);
+        let o = again.wait();
+        assert!(o.status.success(), "signal {sig} at {after_ms} ms left the cell taken: {}", String::from_utf8_lossy(&o.stderr));
+    }
+}
+
 /// The main job as the README runs it (`cargo run --release`: the `cell` binary, no
 /// arguments): the learner's trials run on the simulated cell (the executor a separate
 /// process, the process physics on a fresh patch per trial), one line per trial on the
