@@ -69,3 +69,50 @@ fn a_foreign_layout_of_the_same_name_and_size_cannot_open_the_service() {
     let o = attack(Attack::ForeignLayout, 0);
     assert!(o.executor_did.contains("different message layout"), "{}", o.executor_did);
 }
+
+/// The socket inodes of process `pid` (its `/proc/<pid>/fd` links `socket:[N]`).
+fn socket_inodes(pid: u32) -> Vec<String> {
+    let Ok(dir) = std::fs::read_dir(format!("/proc/{pid}/fd")) else { return Vec::new() };
+    dir.filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+        .filter_map(|l| l.to_str()?.strip_prefix("socket:[")?.strip_suffix(']').map(str::to_string))
+        .collect()
+}
+
+/// Nothing listens on the network: a running executor, and a planner connected to it, own no
+/// TCP or UDP socket (iceoryx2's wake-ups are Unix datagram sockets; `/proc/net/{tcp,udp}{,6}`
+/// list every inet socket with its inode).
+#[test]
+fn neither_daemon_opens_a_network_socket() {
+    let _one_at_a_time = daemon_lock();
+    let ns = cell_tests::unique_namespace("nolisten");
+    let exec = cell_tests::Daemon::executor(&ns, &[]);
+    // A planner on the link: the closed loop waiting on this executor (it is not simulating a
+    // process, so the planner keeps waiting for a measurement; it is killed below).
+    let out = cell_tests::temp_dir("nolisten");
+    let planner = cell_tests::Daemon::from_child(
+        std::process::Command::new(bin("planner"))
+            .args(["learn", "--closed-loop", "sanding", "--no-spawn", "--namespace", &ns, "--out"])
+            .arg(&out)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let inet: String = ["tcp", "tcp6", "udp", "udp6"]
+        .iter()
+        .filter_map(|f| std::fs::read_to_string(format!("/proc/net/{f}")).ok())
+        .collect::<Vec<_>>()
+        .join("\n");
+    let inet_inodes: std::collections::HashSet<&str> = inet.lines().skip(1).filter_map(|l| l.split_whitespace().nth(9)).collect();
+    let (mine, theirs) = (socket_inodes(exec.pid()), socket_inodes(planner.pid()));
+    assert!(!mine.is_empty() && !theirs.is_empty(), "both hold their iceoryx2 event sockets: {mine:?} {theirs:?}");
+    for (who, socks) in [("executor", mine), ("planner", theirs)] {
+        let net: Vec<&String> = socks.iter().filter(|s| inet_inodes.contains(s.as_str())).collect();
+        assert!(net.is_empty(), "the {who} owns network sockets {net:?}");
+    }
+    planner.signal(15);
+    let _ = planner.wait();
+    exec.signal(15);
+    let _ = exec.wait();
+}
