@@ -54,14 +54,16 @@ pub fn lock_path(cfg: &iceoryx2::config::Config, namespace: &str) -> PathBuf {
 
 /// Takes the cell's lock without waiting, and writes this process's pid into it.
 pub fn lock_cell(cfg: &iceoryx2::config::Config, namespace: &str) -> Result<CellLock, LockError> {
-    use std::os::unix::fs::MetadataExt;
+    use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
     let path = lock_path(cfg, namespace);
     let io = |error| LockError::Io { path: path.clone(), error };
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(io)?;
     }
     for _ in 0..8 {
-        let mut file = OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(io)?;
+        // Owner-only, as the cell's shared memory is.
+        let mut file =
+            OpenOptions::new().read(true).write(true).create(true).truncate(false).mode(0o600).open(&path).map_err(io)?;
         match file.try_lock() {
             Ok(()) => {}
             Err(TryLockError::WouldBlock) => {

@@ -116,3 +116,36 @@ fn neither_daemon_opens_a_network_socket() {
     exec.signal(15);
     let _ = exec.wait();
 }
+
+/// The cell's shared memory and lock files are owner-only (mode 0600 or stricter): another
+/// user cannot read trajectories or write commands. iceoryx2's 16-byte global management
+/// file (`*global_mgmt`, a counter shared by every iceoryx2 process of the prefix) is the one
+/// exception it makes itself, and holds nothing of the cell.
+#[test]
+fn the_cells_shared_memory_and_lock_files_are_owner_only() {
+    use std::os::unix::fs::PermissionsExt;
+    let _one_at_a_time = daemon_lock();
+    let ns = cell_tests::unique_namespace("owner-only");
+    let exec = cell_tests::Daemon::executor(&ns, &[]);
+    let prefix = "fcell_"; // configs/iceoryx2.toml
+    let mut checked = 0;
+    let mut open_to_others = Vec::new();
+    let dirs = ["/dev/shm".to_string(), "/tmp/iceoryx2".to_string()];
+    for dir in &dirs {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if !name.starts_with(prefix) || name.ends_with("global_mgmt") {
+                continue;
+            }
+            let Ok(meta) = e.metadata() else { continue };
+            checked += 1;
+            if meta.permissions().mode() & 0o077 != 0 {
+                open_to_others.push(format!("{dir}/{name} {:o}", meta.permissions().mode() & 0o777));
+            }
+        }
+    }
+    exec.signal(15);
+    let _ = exec.wait();
+    assert!(checked >= 5, "only {checked} of the cell's files found");
+    assert!(open_to_others.is_empty(), "readable or writable by others: {open_to_others:?}");
+}
