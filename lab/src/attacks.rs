@@ -21,6 +21,7 @@
 //! | [`Attack::ReversingBlend`] | a blend from +0.9 × the speed limit into a move at −0.9 × is refused with the number; the running move finishes |
 //! | [`Attack::ExtremeDurations`] | moves of 1e-300, 2e5, 1e9 and 1e300 s are refused on receipt, naming the bound |
 //! | [`Attack::ForeignLayout`] | a build with another `Trajectory` layout of the same name and size cannot open the service |
+//! | [`Attack::Flood`] | 54 moves a second for 2 s from the holder: every one is answered (accepted or refused with a reason), none is lost |
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -52,11 +53,13 @@ pub enum Attack {
     ExtremeDurations,
     /// Opens the trajectory service with a type of the same name and size but another layout.
     ForeignLayout,
+    /// Sends 54 moves a second for 2 s.
+    Flood,
 }
 
 impl Attack {
     /// Every attack, in the table's order.
-    pub const ALL: [Attack; 8] = [
+    pub const ALL: [Attack; 9] = [
         Attack::TimedStartThenSilence,
         Attack::NeverBeats,
         Attack::SecondOwnerBeats,
@@ -65,6 +68,7 @@ impl Attack {
         Attack::ReversingBlend,
         Attack::ExtremeDurations,
         Attack::ForeignLayout,
+        Attack::Flood,
     ];
 
     /// Its name on the command line.
@@ -78,6 +82,7 @@ impl Attack {
             Attack::ReversingBlend => "reversing-blend",
             Attack::ExtremeDurations => "extreme-durations",
             Attack::ForeignLayout => "foreign-layout",
+            Attack::Flood => "flood",
         }
     }
 }
@@ -128,6 +133,7 @@ pub fn run_once(attack: Attack, exe: &ExecutorProgram, ns: &str) -> Result<Outco
             Attack::ReversingBlend => reversing_blend(&ipc_cfg, ns, &cell, &mut obs, &state),
             Attack::ExtremeDurations => extreme_durations(&ipc_cfg, ns, &cell, &mut obs, &state),
             Attack::ForeignLayout => foreign_layout(&ipc_cfg, ns),
+            Attack::Flood => flood(&ipc_cfg, ns, &cell, &mut obs, &state),
             Attack::TwoExecutors => unreachable!("handled above"),
         }
     })();
@@ -485,6 +491,52 @@ fn foreign_layout(cfg: &iceoryx2::config::Config, ns: &str) -> Result<Outcome, S
         Ok(_) => (false, "opened the trajectory service with a foreign layout".into()),
     };
     Ok(Outcome { attack: Attack::ForeignLayout, held, executor_did: did, reaction_s: Some(dt), at_rest_s: None })
+}
+
+fn flood(cfg: &iceoryx2::config::Config, ns: &str, cell: &Cell, obs: &mut Observer, st: &RobotState) -> Result<Outcome, String> {
+    let mut a = Client::open(cfg, ns, "attacker-a")?;
+    a.take_lease(obs)?;
+    // 108 small moves from where the robot is, "now": the first runs, the others find it busy.
+    let mut sent = Vec::new();
+    let t0 = shared::clock::now_ns();
+    for k in 0..108u64 {
+        let due = t0 + k * 1_000_000_000 / 54;
+        while shared::clock::now_ns() < due {
+            obs.run_until(Duration::from_millis(1), &mut [&mut a], |_| false);
+        }
+        let id = a.send(cell, st, 0.01, StartPolicy::Now)?;
+        sent.push((id, shared::clock::now_ns()));
+    }
+    obs.run_until(Duration::from_secs(3), &mut [&mut a], |_| false);
+    let mut worst = 0u64;
+    let mut unanswered = 0;
+    let mut twice = 0;
+    for &(id, t) in &sent {
+        let answers: Vec<u64> = obs
+            .log
+            .iter()
+            .filter(|(_, e)| e.header.trajectory_id == id && matches!(e.kind, event_kind::ACCEPTED | event_kind::REJECTED))
+            .map(|(tr, _)| *tr)
+            .collect();
+        match answers.first() {
+            None => unanswered += 1,
+            Some(&tr) => worst = worst.max(tr.saturating_sub(t)),
+        }
+        twice += usize::from(answers.len() > 1);
+    }
+    let accepted = obs.log.iter().filter(|(_, e)| e.kind == event_kind::ACCEPTED).count();
+    let held = unanswered == 0 && twice == 0 && accepted >= 1;
+    Ok(Outcome {
+        attack: Attack::Flood,
+        held,
+        executor_did: if held {
+            format!("answered all {} moves once ({accepted} accepted, the rest refused: busy)", sent.len())
+        } else {
+            format!("{unanswered} of {} unanswered, {twice} answered twice", sent.len())
+        },
+        reaction_s: Some(secs(worst)),
+        at_rest_s: None,
+    })
 }
 
 /// Two executor processes started at the same instant: exactly one must serve.

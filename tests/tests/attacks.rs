@@ -149,3 +149,8 @@ fn the_cells_shared_memory_and_lock_files_are_owner_only() {
     assert!(checked >= 5, "only {checked} of the cell's files found");
     assert!(open_to_others.is_empty(), "readable or writable by others: {open_to_others:?}");
 }
+
+#[test]
+fn fifty_four_moves_a_second_are_each_answered_once() {
+    attack(Attack::Flood, 0);
+}
