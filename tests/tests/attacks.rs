@@ -126,6 +126,8 @@ fn the_cells_shared_memory_and_lock_files_are_owner_only() {
     use std::os::unix::fs::PermissionsExt;
     let _one_at_a_time = daemon_lock();
     let ns = cell_tests::unique_namespace("owner-only");
+    // Files of this run only: a machine may keep lock files of killed executors of older builds.
+    let since = std::time::SystemTime::now() - std::time::Duration::from_secs(1);
     let exec = cell_tests::Daemon::executor(&ns, &[]);
     let prefix = "fcell_"; // configs/iceoryx2.toml
     let mut checked = 0;
@@ -138,6 +140,9 @@ fn the_cells_shared_memory_and_lock_files_are_owner_only() {
                 continue;
             }
             let Ok(meta) = e.metadata() else { continue };
+            if meta.modified().is_ok_and(|m| m < since) {
+                continue;
+            }
             checked += 1;
             if meta.permissions().mode() & 0o077 != 0 {
                 open_to_others.push(format!("{dir}/{name} {:o}", meta.permissions().mode() & 0o777));
