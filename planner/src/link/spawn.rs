@@ -284,13 +284,16 @@ mod tests {
         let mut c = stand_in(&log);
         let first = c.id();
         assert!(c.running());
+        let expected = "args: --namespace ns-restart --no-status --stdin-lifetime --sim-process sanding";
+        // It has started (written its line) before it is killed: a kill before the shell ran
+        // its echo would leave one line fewer in the log.
+        wait_until(|| std::fs::read_to_string(&log).unwrap_or_default().contains(expected));
         // Killed from outside (SIGKILL), as a crash would.
         assert!(Command::new("kill").arg("-9").arg(first.to_string()).status().unwrap().success());
         wait_until(|| !c.running());
         assert_eq!(c.restart().unwrap(), 1);
         assert_eq!(c.restarts(), 1);
         assert!(c.running() && c.id() != first);
-        let expected = "args: --namespace ns-restart --no-status --stdin-lifetime --sim-process sanding";
         wait_until(|| std::fs::read_to_string(&log).unwrap_or_default().matches(expected).count() == 2);
         let text = std::fs::read_to_string(&log).unwrap();
         let marker = text.find("the planner restarts the executor").expect("restart marker in the log");
