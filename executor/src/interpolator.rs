@@ -1159,14 +1159,7 @@ impl Interpolator {
             // Already listed when the blend replaced it.
             self.release_later(r.slot);
         }
-        while let Some(q) = self.queue.pop_front() {
-            self.dropped.push(q, false);
-            self.release_later(q);
-        }
-        if let Some((s, _)) = self.timed.take() {
-            self.dropped.push(s, false);
-            self.release_later(s);
-        }
+        self.cancel_pending();
         self.ramp = Some(Ramp { q0: cur.q, v0: cur.qd, a, t0: now });
     }
 

@@ -99,7 +99,8 @@ pub struct OfflineCell {
     period_s: f64,
     cycle: u64,
     params_seen: u64,
-    durations: crate::ingest::DurationBounds,
+    /// Ingest's checks, with the settings' bounds: what the daemon would refuse is refused.
+    checker: crate::ingest::Checker,
 }
 
 impl core::fmt::Debug for OfflineCell {
@@ -158,7 +159,9 @@ impl OfflineCell {
             period_s: 1.0 / cfg.loop_.rate_hz,
             cycle: 0,
             params_seen: 0,
-            durations: cfg.duration_bounds(),
+            checker: crate::ingest::Checker::new(cell.ensemble.joint_names().to_vec(), cell.ensemble.limits().to_vec())
+                .map_err(|e| OfflineError::Driver(DriverError(e)))?
+                .with_durations(cfg.duration_bounds()),
         };
         // Its caller holds the lease from the first cycle, and keeps it by beating.
         offline.heartbeat();
@@ -214,24 +217,15 @@ impl OfflineCell {
             ExecutorEvent { header: h, kind: event_kind::REJECTED, code, joint, reserved: 0, value, limit }
         };
         let refusal = (|| {
-            if msg.validate().is_err() {
-                return Some(reject(event_code::INVALID, u32::MAX, 0.0, 0.0));
-            }
-            if let Err(r) = self.durations.check(msg.duration_s) {
-                let (code, joint, value, limit) = r.event();
-                return Some(reject(code, joint, value, limit));
-            }
             if let StartPolicy::AtTime { .. } = msg.start() {
                 return Some(reject(event_code::INVALID, u32::MAX, 0.0, 0.0));
             }
             let Some(mut buf) = self.spare.pop() else { return Some(reject(event_code::BUSY, u32::MAX, 0.0, 0.0)) };
-            if buf.load(msg, self.cell.ensemble.joint_names()).is_err() {
+            // Exactly ingest's checks (validation, durations, joints, limits).
+            if let Err(r) = self.checker.prepare(msg, &mut buf) {
                 self.spare.push(buf);
-                return Some(reject(event_code::UNKNOWN_JOINT, u32::MAX, 0.0, 0.0));
-            }
-            if let Err(v) = buf.check_limits(self.cell.ensemble.limits()) {
-                self.spare.push(buf);
-                return Some(reject(v.event_code(), v.joint as u32, v.value, v.limit));
+                let (code, joint, value, limit) = r.event();
+                return Some(reject(code, joint, value, limit));
             }
             buf.owner = OFFLINE_OWNER;
             match self.inbox.push(Inbound::Trajectory(buf, 0.0)) {

@@ -174,7 +174,7 @@ pub fn markdown(outcomes: &[Outcome]) -> String {
                 return "–".to_string();
             }
             v.sort_by(f64::total_cmp);
-            format!("{:.0} / {:.0}", test_support_median(&v), v[v.len() - 1])
+            format!("{:.0} / {:.0}", test_support::median(&v), v[v.len() - 1])
         };
         s.push_str(&format!(
             "| {} | {} | {}/{} | {} | {} |\n",
@@ -187,12 +187,6 @@ pub fn markdown(outcomes: &[Outcome]) -> String {
         ));
     }
     s
-}
-
-/// Median of sorted values (the mean of the middle two for an even count).
-fn test_support_median(v: &[f64]) -> f64 {
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -281,17 +275,9 @@ fn second_owner_beats(
     let id = a.send(cell, st, 0.4, StartPolicy::Now)?;
     // A beats until its move has run 0.5 s; B beats all along, and tries to take over with a
     // move of its own.
-    let mut b_id = 0;
-    let t_started = obs.wait_for(Duration::from_secs(3), &mut [&mut a, &mut b], |e| {
-        e.kind == event_kind::STARTED && e.header.trajectory_id == id
-    });
-    let Some(t_started) = t_started else { return Err("the holder's move never started".into()) };
-    while shared::clock::now_ns() < t_started + 500_000_000 {
-        if b_id == 0 {
-            b_id = b.send(cell, st, -0.2, StartPolicy::Blend { blend_s: 0.5 })?;
-        }
-        obs.run_until(Duration::from_millis(5), &mut [&mut a, &mut b], |_| false);
-    }
+    let t_started = obs.started(id, &mut [&mut a, &mut b])?;
+    let b_id = b.send(cell, st, -0.2, StartPolicy::Blend { blend_s: 0.5 })?;
+    obs.run_to(t_started + 500_000_000, &mut [&mut a, &mut b]);
     let t_fault = a.last_beat_ns;
     // A is dead; B beats on.
     obs.run_until(Duration::from_secs(4), &mut [&mut b], |e| e.kind == event_kind::STOPPED);
@@ -329,14 +315,8 @@ fn release_mid_move(
     let mut a = Client::open(cfg, ns, "attacker-a")?;
     a.take_lease(obs)?;
     let id = a.send(cell, st, 0.4, StartPolicy::Now)?;
-    let Some(t_started) =
-        obs.wait_for(Duration::from_secs(3), &mut [&mut a], |e| e.kind == event_kind::STARTED && e.header.trajectory_id == id)
-    else {
-        return Err("the move never started".into());
-    };
-    while shared::clock::now_ns() < t_started + 500_000_000 {
-        obs.run_until(Duration::from_millis(5), &mut [&mut a], |_| false);
-    }
+    let t_started = obs.started(id, &mut [&mut a])?;
+    obs.run_to(t_started + 500_000_000, &mut [&mut a]);
     let t_fault = shared::clock::now_ns();
     a.release();
     obs.run_until(Duration::from_secs(4), &mut [], |e| e.kind == event_kind::STOPPED);
@@ -377,15 +357,9 @@ fn reversing_blend(
         .map_err(|e| e.to_string())?;
     let t_out = out.duration_s();
     let id = a.send_move(&out)?;
-    let Some(t_started) =
-        obs.wait_for(Duration::from_secs(3), &mut [&mut a], |e| e.kind == event_kind::STARTED && e.header.trajectory_id == id)
-    else {
-        return Err("the outward move never started".into());
-    };
+    let t_started = obs.started(id, &mut [&mut a])?;
     // At its peak speed: blend (0.6 s) into a straight line back at 0.9 × the limit from here.
-    while shared::clock::now_ns() < t_started + (t_out * 0.5e9) as u64 {
-        obs.run_until(Duration::from_millis(2), &mut [&mut a], |_| false);
-    }
+    obs.run_to(t_started + (t_out * 0.5e9) as u64, &mut [&mut a]);
     let here = obs.state.map(|s| s.q[..n].to_vec()).unwrap_or(q0.clone());
     let back_s = 0.4 / (0.9 * limit);
     let mut there = here.clone();
@@ -500,10 +474,7 @@ fn flood(cfg: &iceoryx2::config::Config, ns: &str, cell: &Cell, obs: &mut Observ
     let mut sent = Vec::new();
     let t0 = shared::clock::now_ns();
     for k in 0..108u64 {
-        let due = t0 + k * 1_000_000_000 / 54;
-        while shared::clock::now_ns() < due {
-            obs.run_until(Duration::from_millis(1), &mut [&mut a], |_| false);
-        }
+        obs.run_to(t0 + k * 1_000_000_000 / 54, &mut [&mut a]);
         let id = a.send(cell, st, 0.01, StartPolicy::Now)?;
         sent.push((id, shared::clock::now_ns()));
     }
@@ -651,22 +622,10 @@ struct Client {
 impl Client {
     fn open(cfg: &iceoryx2::config::Config, ns: &str, name: &str) -> Result<Client, String> {
         let node = ipc::node(cfg, name).map_err(|e| e.to_string())?;
-        let pubr = |e: String| format!("{name}: {e}");
-        let traj = ipc::open::<Trajectory>(&node, ns, service::TRAJECTORY)
-            .map_err(|e| e.to_string())?
-            .publisher_builder()
-            .create()
-            .map_err(|e| pubr(format!("{e:?}")))?;
-        let params = ipc::open::<ProcessParams>(&node, ns, service::PARAMS)
-            .map_err(|e| e.to_string())?
-            .publisher_builder()
-            .create()
-            .map_err(|e| pubr(format!("{e:?}")))?;
-        let beat = ipc::open::<Heartbeat>(&node, ns, service::HEARTBEAT)
-            .map_err(|e| e.to_string())?
-            .publisher_builder()
-            .create()
-            .map_err(|e| pubr(format!("{e:?}")))?;
+        let port = |e: ipc::IpcError| format!("{name}: {e}");
+        let traj = ipc::publisher::<Trajectory>(&node, ns, service::TRAJECTORY).map_err(port)?;
+        let params = ipc::publisher::<ProcessParams>(&node, ns, service::PARAMS).map_err(port)?;
+        let beat = ipc::publisher::<Heartbeat>(&node, ns, service::HEARTBEAT).map_err(port)?;
         let wake = ipc::ingest_notifier(&node, ns).ok();
         let owner = planner::link::new_owner_id();
         Ok(Client { _node: node, traj, params, beat, wake, owner, seq: 0, next_id: owner << 16, last_beat_ns: 0 })
@@ -758,16 +717,8 @@ struct Observer {
 impl Observer {
     fn open(cfg: &iceoryx2::config::Config, ns: &str) -> Result<Observer, String> {
         let node = ipc::node(cfg, "attack-observer").map_err(|e| e.to_string())?;
-        let events = ipc::open::<ExecutorEvent>(&node, ns, service::EVENTS)
-            .map_err(|e| e.to_string())?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| format!("{e:?}"))?;
-        let states = ipc::open::<RobotState>(&node, ns, service::STATE)
-            .map_err(|e| e.to_string())?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| format!("{e:?}"))?;
+        let events = ipc::subscriber::<ExecutorEvent>(&node, ns, service::EVENTS).map_err(|e| e.to_string())?;
+        let states = ipc::subscriber::<RobotState>(&node, ns, service::STATE).map_err(|e| e.to_string())?;
         Ok(Observer { _node: node, events, states, log: Vec::new(), state: None, seen_q: Vec::new() })
     }
 
@@ -821,6 +772,18 @@ impl Observer {
     fn wait_for(&mut self, d: Duration, clients: &mut [&mut Client], pred: impl Fn(&ExecutorEvent) -> bool) -> Option<u64> {
         self.run_until(d, clients, &pred);
         self.first(pred)
+    }
+
+    /// Waits up to 3 s (beating for `clients`) for trajectory `id` to start; when it did.
+    fn started(&mut self, id: u64, clients: &mut [&mut Client]) -> Result<u64, String> {
+        self.wait_for(Duration::from_secs(3), clients, |e| e.kind == event_kind::STARTED && e.header.trajectory_id == id)
+            .ok_or_else(|| format!("trajectory {id:#x} never started"))
+    }
+
+    /// Polls (beating for `clients`) until CLOCK_MONOTONIC reaches `t_ns`.
+    fn run_to(&mut self, t_ns: u64, clients: &mut [&mut Client]) {
+        let left = t_ns.saturating_sub(shared::clock::now_ns());
+        self.run_until(Duration::from_nanos(left), clients, |_| false);
     }
 
     fn first(&self, pred: impl Fn(&ExecutorEvent) -> bool) -> Option<u64> {

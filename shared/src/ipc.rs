@@ -296,6 +296,30 @@ pub fn open<T: Debug + WireType + 'static>(
         })
 }
 
+/// A publisher on one of the cell's services ([`open`], then the port).
+pub fn publisher<T: Debug + WireType + 'static>(
+    node: &Node<ipc::Service>,
+    namespace: &str,
+    svc: (&str, Qos),
+) -> Result<Pub<T>, IpcError> {
+    open::<T>(node, namespace, svc)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| failure(node.config(), format!("{} publisher", svc.0), format!("{e:?}")))
+}
+
+/// A subscriber on one of the cell's services ([`open`], then the port).
+pub fn subscriber<T: Debug + WireType + 'static>(
+    node: &Node<ipc::Service>,
+    namespace: &str,
+    svc: (&str, Qos),
+) -> Result<Sub<T>, IpcError> {
+    open::<T>(node, namespace, svc)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| failure(node.config(), format!("{} subscriber", svc.0), format!("{e:?}")))
+}
+
 /// Opens (or creates) one of the cell's event services with its fixed capacities.
 pub fn open_event(
     node: &Node<ipc::Service>,

@@ -41,16 +41,17 @@ fn dry_run(dir: &std::path::Path, name: &str, text: &str) -> (Option<i32>, Strin
 
 type Mutation = (&'static str, &'static str, Box<dyn Fn(&mut Value)>);
 
+/// The value that holds the last key of `path` (object keys or array indices).
+fn parent<'v>(f: &'v mut Value, path: &[&str]) -> &'v mut Value {
+    path[..path.len() - 1].iter().fold(f, |at, k| match k.parse::<usize>() {
+        Ok(i) => &mut at[i],
+        Err(_) => &mut at[*k],
+    })
+}
+
 fn set(path: &'static [&'static str], v: Value) -> Box<dyn Fn(&mut Value)> {
     Box::new(move |f: &mut Value| {
-        let mut at = f;
-        for k in &path[..path.len() - 1] {
-            at = match k.parse::<usize>() {
-                Ok(i) => &mut at[i],
-                Err(_) => &mut at[*k],
-            };
-        }
-        let last = path[path.len() - 1];
+        let (at, last) = (parent(f, path), path[path.len() - 1]);
         match last.parse::<usize>() {
             Ok(i) => at[i] = v.clone(),
             Err(_) => at[last] = v.clone(),
@@ -60,14 +61,7 @@ fn set(path: &'static [&'static str], v: Value) -> Box<dyn Fn(&mut Value)> {
 
 fn remove(path: &'static [&'static str]) -> Box<dyn Fn(&mut Value)> {
     Box::new(move |f: &mut Value| {
-        let mut at = f;
-        for k in &path[..path.len() - 1] {
-            at = match k.parse::<usize>() {
-                Ok(i) => &mut at[i],
-                Err(_) => &mut at[*k],
-            };
-        }
-        at.as_object_mut().unwrap().remove(path[path.len() - 1]);
+        parent(f, path).as_object_mut().unwrap().remove(path[path.len() - 1]);
     })
 }
 

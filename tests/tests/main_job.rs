@@ -223,6 +223,17 @@ fn bad_job_files_name_the_field() {
     assert!(err.contains("members[0].home[1]") && err.contains("iiwa_joint_2"), "{err}");
 }
 
+/// The main job (`cell`, no arguments) started in `dir`, its output captured.
+fn main_job_in(dir: &std::path::Path) -> cell_tests::Daemon {
+    let child = std::process::Command::new(bin("cell"))
+        .current_dir(dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    cell_tests::Daemon::from_child(child)
+}
+
 /// Ctrl-C in the middle of the main job (learning): the planner asks its executor to stop,
 /// the robot decelerates under control, both processes end within seconds, and the trials
 /// already measured are on disk.
@@ -230,13 +241,7 @@ fn bad_job_files_name_the_field() {
 fn ctrl_c_during_the_main_job_stops_the_robot_and_ends_both_processes() {
     let _l = cell_tests::daemon_lock();
     let dir = temp_dir("ctrl-c");
-    let child = std::process::Command::new(bin("cell"))
-        .current_dir(&dir)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let planner = cell_tests::Daemon::from_child(child);
+    let planner = main_job_in(&dir);
     // The first trials (the design's slowest feed: about 4 s each at 30x) are done by 9 s.
     std::thread::sleep(std::time::Duration::from_secs(9));
     planner.signal(2);
@@ -270,13 +275,7 @@ fn a_signal_at_any_point_of_the_main_job_ends_both_processes_and_keeps_the_recor
     let _l = cell_tests::daemon_lock();
     for (k, (after_ms, sig)) in [(300, 15), (1500, 2), (3000, 15), (5500, 2), (8000, 15), (11000, 2)].into_iter().enumerate() {
         let dir = temp_dir(&format!("signal-{k}"));
-        let child = std::process::Command::new(bin("cell"))
-            .current_dir(&dir)
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        let planner = cell_tests::Daemon::from_child(child);
+        let planner = main_job_in(&dir);
         std::thread::sleep(std::time::Duration::from_millis(after_ms));
         planner.signal(sig);
         let t = std::time::Instant::now();

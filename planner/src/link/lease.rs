@@ -52,11 +52,7 @@ impl Keepalive {
             .spawn(move || {
                 // iceoryx2 ports stay on the thread that made them.
                 let made = ipc::node(&cfg, &node_name).and_then(|node| {
-                    let publisher =
-                        ipc::open::<Heartbeat>(&node, &namespace, service::HEARTBEAT)?
-                            .publisher_builder()
-                            .create()
-                            .map_err(|e| IpcError::Other { what: "heartbeat publisher".into(), detail: format!("{e:?}") })?;
+                    let publisher = ipc::publisher::<Heartbeat>(&node, &namespace, service::HEARTBEAT)?;
                     Ok((node, publisher))
                 });
                 let (_node, publisher) = match made {

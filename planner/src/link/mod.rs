@@ -65,22 +65,10 @@ impl Link {
         let traj_factory = ipc::open::<Trajectory>(&node, namespace, service::TRAJECTORY)?;
         let other = |what: &str, e: String| IpcError::Other { what: what.into(), detail: e };
         let traj = traj_factory.publisher_builder().create().map_err(|e| other("trajectory publisher", format!("{e:?}")))?;
-        let params = ipc::open::<ProcessParams>(&node, namespace, service::PARAMS)?
-            .publisher_builder()
-            .create()
-            .map_err(|e| other("params publisher", format!("{e:?}")))?;
-        let state = ipc::open::<RobotState>(&node, namespace, service::STATE)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| other("state subscriber", format!("{e:?}")))?;
-        let events = ipc::open::<ExecutorEvent>(&node, namespace, service::EVENTS)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| other("events subscriber", format!("{e:?}")))?;
-        let feedback = ipc::open::<Feedback>(&node, namespace, service::FEEDBACK)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| other("feedback subscriber", format!("{e:?}")))?;
+        let params = ipc::publisher::<ProcessParams>(&node, namespace, service::PARAMS)?;
+        let state = ipc::subscriber::<RobotState>(&node, namespace, service::STATE)?;
+        let events = ipc::subscriber::<ExecutorEvent>(&node, namespace, service::EVENTS)?;
+        let feedback = ipc::subscriber::<Feedback>(&node, namespace, service::FEEDBACK)?;
         let notified = ipc::open_event(&node, namespace, ipc::event::NOTIFY)?
             .listener_builder()
             .create()

@@ -308,30 +308,74 @@ impl ControlTable {
                 *bnd = rate[r..r + p].iter().fold(0.0, |m: f64, &v| m.max(v));
             }
             for j in (0..d).filter(|&j| !slow[j]) {
-                let c = &self.ctrl[j * n + i0..j * n + i0 + len + 1];
-                let sc = &self.dscale[i0..i0 + len];
-                let vm = vmax[j];
-                if all_slow_rated(c, sc, &bound[..len], vm) {
+                let rate = SpeedBlock { i0, bound: &bound[..len], profile, duration_s };
+                self.speed_block_exact(&mut exact, j, &rate, vmax[j], &mut checked_to[j])?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Tiers 2 and 3 of the speed check for coordinate `j` on one block of derivative points:
+    /// the rated hulls `|D_i| · R_i ≤ vmax` at once, then the exact test on the spans next to
+    /// each failing `D_i`, each span once (`checked_to`: spans below it were tested). Shared
+    /// by [`ControlTable::check_within`] and the one-pass check (`screen`).
+    fn speed_block_exact(
+        &self,
+        exact: &mut ExactSpan<'_>,
+        j: usize,
+        rate: &SpeedBlock<'_>,
+        vmax: f64,
+        checked_to: &mut usize,
+    ) -> Result<(), (usize, Quantity, f64, f64)> {
+        let (p, n) = (self.degree, self.n_ctrl);
+        let (i0, len) = (rate.i0, rate.bound.len());
+        let c = &self.ctrl[j * n + i0..j * n + i0 + len + 1];
+        let sc = &self.dscale[i0..i0 + len];
+        if all_slow_rated(c, sc, rate.bound, vmax) {
+            return Ok(());
+        }
+        for r in 0..len {
+            if (c[r + 1] - c[r]).abs() * sc[r] * rate.bound[r] <= vmax {
+                continue;
+            }
+            let i = i0 + r;
+            for k in (i + 1).max(p).max(*checked_to)..=(i + p).min(n - 1) {
+                *checked_to = k + 1;
+                let (a, b) = (self.knots[k], self.knots[k + 1]);
+                if b <= a {
                     continue;
                 }
-                for r in 0..len {
-                    if (c[r + 1] - c[r]).abs() * sc[r] * bound[r] <= vm {
-                        continue;
-                    }
-                    let i = i0 + r;
-                    for k in (i + 1).max(p).max(checked_to[j])..=(i + p).min(n - 1) {
-                        checked_to[j] = k + 1;
-                        let (a, b) = (self.knots[k], self.knots[k + 1]);
-                        if b <= a {
-                            continue;
-                        }
-                        let rk = profile.peak_rate_on(a, b) / duration_s;
-                        let slope = exact.slope_max(k, j);
-                        if slope * rk > vm {
-                            return Err((j, Quantity::Speed, slope * rk, vm));
-                        }
-                    }
+                let rk = rate.profile.peak_rate_on(a, b) / rate.duration_s;
+                let slope = exact.slope_max(k, j);
+                if slope * rk > vmax {
+                    return Err((j, Quantity::Speed, slope * rk, vmax));
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// Positions of coordinate `j`: span hulls, then the exact extremes on the spans whose
+    /// hull crosses `[lo, hi]`. Shared by [`ControlTable::check_within`] and `screen`.
+    fn position_row_exact(
+        &self,
+        exact: &mut ExactSpan<'_>,
+        j: usize,
+        lo: f64,
+        hi: f64,
+    ) -> Result<(), (usize, Quantity, f64, f64)> {
+        let (p, n) = (self.degree, self.n_ctrl);
+        let c = &self.ctrl[j * n..(j + 1) * n];
+        for k in p..n {
+            if self.knots[k + 1] <= self.knots[k] || all_within(&c[k - p..=k], lo, hi) {
+                continue;
+            }
+            let (mn, mx) = exact.value_range(k, j);
+            if mn < lo {
+                return Err((j, Quantity::Position, mn, lo));
+            }
+            if mx > hi {
+                return Err((j, Quantity::Position, mx, hi));
             }
         }
         Ok(())
@@ -340,25 +384,11 @@ impl ControlTable {
     /// Positions: the control points, then for coordinates whose control points leave the
     /// range the span hulls, then the exact extremes where a hull crosses a limit.
     fn check_position(&self, lower: &[f64], upper: &[f64]) -> Result<(), (usize, Quantity, f64, f64)> {
-        let (p, n, d) = (self.degree, self.n_ctrl, self.dim);
+        let (n, d) = (self.n_ctrl, self.dim);
         let mut exact = ExactSpan::new(self);
         for j in 0..d {
-            let c = &self.ctrl[j * n..(j + 1) * n];
-            let (lo, hi) = (lower[j], upper[j]);
-            if all_within(c, lo, hi) {
-                continue;
-            }
-            for k in p..n {
-                if self.knots[k + 1] <= self.knots[k] || all_within(&c[k - p..=k], lo, hi) {
-                    continue;
-                }
-                let (mn, mx) = exact.value_range(k, j);
-                if mn < lo {
-                    return Err((j, Quantity::Position, mn, lo));
-                }
-                if mx > hi {
-                    return Err((j, Quantity::Position, mx, hi));
-                }
+            if !all_within(&self.ctrl[j * n..(j + 1) * n], lower[j], upper[j]) {
+                self.position_row_exact(&mut exact, j, lower[j], upper[j])?;
             }
         }
         Ok(())
@@ -508,6 +538,15 @@ fn all_within(c: &[f64], lo: f64, hi: f64) -> bool {
 
 /// Power forms of single spans for the exact tier; the Taylor matrix is shared by spans
 /// with the same knot neighbourhood (all interior spans of a uniform vector).
+/// The rates of one block of derivative points for the exact speed tier: `bound[r]` is
+/// `R_{i0+r}`, the largest rate on the spans where `D_{i0+r}` is active.
+struct SpeedBlock<'a> {
+    i0: usize,
+    bound: &'a [f64],
+    profile: TimeProfile,
+    duration_s: f64,
+}
+
 struct ExactSpan<'a> {
     table: &'a ControlTable,
     m: Taylor,

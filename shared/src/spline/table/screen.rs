@@ -207,7 +207,7 @@ impl ControlTable {
         screen: &[RowScreen; MAX_DOF],
         limits: &ScreenLimits<'_>,
     ) -> Result<(), (usize, Quantity, f64, f64)> {
-        let (p, n, d) = (self.degree, self.n_ctrl, self.dim);
+        let (n, d) = (self.n_ctrl, self.dim);
         let (profile, duration_s) = (limits.profile, limits.duration_s);
         let mut exact = ExactSpan::new(self);
         if screen[..d].iter().any(|s| !s.slow) {
@@ -218,31 +218,8 @@ impl ControlTable {
                 let len = BLOCK.min(n - 1 - i0);
                 let b = i0 / BLOCK;
                 for j in (0..d).filter(|&j| !screen[j].slow && (b >= 64 || screen[j].open_blocks & (1 << b) != 0)) {
-                    let c = &self.ctrl[j * n + i0..j * n + i0 + len + 1];
-                    let sc = &self.dscale[i0..i0 + len];
-                    let bound = &self.sbound[i0..i0 + len];
-                    let vm = limits.vmax[j];
-                    if super::all_slow_rated(c, sc, bound, vm) {
-                        continue;
-                    }
-                    for r in 0..len {
-                        if (c[r + 1] - c[r]).abs() * sc[r] * bound[r] <= vm {
-                            continue;
-                        }
-                        let i = i0 + r;
-                        for k in (i + 1).max(p).max(checked_to[j])..=(i + p).min(n - 1) {
-                            checked_to[j] = k + 1;
-                            let (a, b) = (self.knots[k], self.knots[k + 1]);
-                            if b <= a {
-                                continue;
-                            }
-                            let rk = profile.peak_rate_on(a, b) / duration_s;
-                            let slope = exact.slope_max(k, j);
-                            if slope * rk > vm {
-                                return Err((j, Quantity::Speed, slope * rk, vm));
-                            }
-                        }
-                    }
+                    let rate = super::SpeedBlock { i0, bound: &self.sbound[i0..i0 + len], profile, duration_s };
+                    self.speed_block_exact(&mut exact, j, &rate, limits.vmax[j], &mut checked_to[j])?;
                 }
             }
         }
@@ -252,20 +229,7 @@ impl ControlTable {
         // could move a reported extreme by an ulp.
         let mut exact = ExactSpan::new(self);
         for j in (0..d).filter(|&j| !screen[j].within) {
-            let c = &self.ctrl[j * n..(j + 1) * n];
-            let (lo, hi) = (limits.lower[j], limits.upper[j]);
-            for k in p..n {
-                if self.knots[k + 1] <= self.knots[k] || super::all_within(&c[k - p..=k], lo, hi) {
-                    continue;
-                }
-                let (mn, mx) = exact.value_range(k, j);
-                if mn < lo {
-                    return Err((j, Quantity::Position, mn, lo));
-                }
-                if mx > hi {
-                    return Err((j, Quantity::Position, mx, hi));
-                }
-            }
+            self.position_row_exact(&mut exact, j, limits.lower[j], limits.upper[j])?;
         }
         self.check_acceleration(profile, duration_s, limits.amax)
     }
