@@ -31,6 +31,7 @@ pub mod job;
 pub mod learn;
 pub mod link;
 mod logging;
+pub mod p2p;
 pub mod path;
 pub mod pathcon;
 pub mod trajectory;

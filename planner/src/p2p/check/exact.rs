@@ -1,0 +1,129 @@
+//! The exact checker: the robot's real collision geometry (URDF primitives, convex mesh
+//! pieces, attached bodies) posed by the chain's forward kinematics and tested pair by pair
+//! with parry3d; bounding spheres skip distant pairs. It is the reference every planner's
+//! path is re-validated with, and the narrow phase of the sphere checker.
+
+use nalgebra::Point3;
+use parry3d::math::Pose as PPose;
+use shared::math::Pose;
+
+use super::CollisionCheck;
+use crate::collision::to_parry;
+use crate::p2p::scene::{Body, Scene};
+
+/// Exact checks on one scene (module docs). Holds its buffers: checking allocates nothing.
+#[derive(Debug, Clone)]
+pub struct ExactChecker<'s> {
+    scene: &'s Scene,
+    links: Vec<Pose>,
+    /// Placed shapes of each robot body.
+    robot: Vec<Vec<PPose>>,
+    /// World centre of each robot body's bound.
+    centres: Vec<Point3<f64>>,
+    /// Placed shapes of each obstacle (fixed).
+    obstacles: Vec<Vec<PPose>>,
+    obstacle_centres: Vec<Point3<f64>>,
+    checks: u64,
+}
+
+/// Which pair touches.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Touch {
+    /// Two bodies of the robot (names).
+    SelfCollision(String, String),
+    /// A robot body and an obstacle.
+    Obstacle(String, String),
+}
+
+impl core::fmt::Display for Touch {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Touch::SelfCollision(a, b) => write!(f, "robot bodies '{a}' and '{b}' collide"),
+            Touch::Obstacle(a, b) => write!(f, "robot body '{a}' collides with obstacle '{b}'"),
+        }
+    }
+}
+
+fn centre(b: &Body) -> Point3<f64> {
+    Point3::new(b.bound[0], b.bound[1], b.bound[2])
+}
+
+impl<'s> ExactChecker<'s> {
+    /// A checker for `scene`.
+    pub fn new(scene: &'s Scene) -> ExactChecker<'s> {
+        let obstacles = scene.obstacles.iter().map(|b| b.shapes.iter().map(|(p, _)| to_parry(p)).collect()).collect();
+        let obstacle_centres = scene.obstacles.iter().map(centre).collect();
+        ExactChecker {
+            scene,
+            links: vec![Pose::identity(); scene.chain.links().len()],
+            robot: scene.robot.iter().map(|b| vec![PPose::IDENTITY; b.shapes.len()]).collect(),
+            centres: vec![Point3::origin(); scene.robot.len()],
+            obstacles,
+            obstacle_centres,
+            checks: 0,
+        }
+    }
+
+    fn place(&mut self, q: &[f64]) {
+        // A configuration of the wrong length is a caller's bug: the scene checked the request.
+        self.scene.chain.link_poses(q, &mut self.links).expect("configuration of the chain's length");
+        for (k, b) in self.scene.robot.iter().enumerate() {
+            let t = &self.links[b.link];
+            for (slot, (p, _)) in self.robot[k].iter_mut().zip(&b.shapes) {
+                *slot = to_parry(&(t * p));
+            }
+            self.centres[k] = t * centre(b);
+        }
+    }
+
+    fn robot_pair(&self, a: usize, b: usize) -> bool {
+        let (ba, bb) = (&self.scene.robot[a], &self.scene.robot[b]);
+        if (self.centres[a] - self.centres[b]).norm() > ba.bound[3] + bb.bound[3] {
+            return false;
+        }
+        ba.shapes.iter().zip(&self.robot[a]).any(|((_, sa), pa)| {
+            bb.shapes.iter().zip(&self.robot[b]).any(|((_, sb), pb)| {
+                parry3d::query::intersection_test(pa, sa.0.as_ref(), pb, sb.0.as_ref()).map_or(true, |r| r.intersecting)
+            })
+        })
+    }
+
+    fn obstacle_pair(&self, a: usize, o: usize) -> bool {
+        let (ba, bo) = (&self.scene.robot[a], &self.scene.obstacles[o]);
+        if (self.centres[a] - self.obstacle_centres[o]).norm() > ba.bound[3] + bo.bound[3] {
+            return false;
+        }
+        ba.shapes.iter().zip(&self.robot[a]).any(|((_, sa), pa)| {
+            bo.shapes.iter().zip(&self.obstacles[o]).any(|((_, so), po)| {
+                parry3d::query::intersection_test(pa, sa.0.as_ref(), po, so.0.as_ref()).map_or(true, |r| r.intersecting)
+            })
+        })
+    }
+
+    /// The first pair that touches at `q` (obstacles first), or none.
+    pub fn first_touch(&mut self, q: &[f64]) -> Option<Touch> {
+        self.checks += 1;
+        self.place(q);
+        let s = self.scene;
+        if let Some(&(a, o)) = s.env_pairs.iter().find(|&&(a, o)| self.obstacle_pair(a, o)) {
+            return Some(Touch::Obstacle(s.robot[a].name.clone(), s.obstacles[o].name.clone()));
+        }
+        s.self_pairs
+            .iter()
+            .find(|&&(a, b)| self.robot_pair(a, b))
+            .map(|&(a, b)| Touch::SelfCollision(s.robot[a].name.clone(), s.robot[b].name.clone()))
+    }
+}
+
+impl CollisionCheck for ExactChecker<'_> {
+    fn collides(&mut self, q: &[f64]) -> bool {
+        self.checks += 1;
+        self.place(q);
+        let s = self.scene;
+        s.env_pairs.iter().any(|&(a, o)| self.obstacle_pair(a, o)) || s.self_pairs.iter().any(|&(a, b)| self.robot_pair(a, b))
+    }
+
+    fn checks(&self) -> u64 {
+        self.checks
+    }
+}
