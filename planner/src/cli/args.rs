@@ -145,6 +145,33 @@ pub enum Command {
         #[arg(long, default_value_t = 1)]
         rng_seed: u64,
     },
+    /// Point-to-point planning (chapter 3): a collision-free path and its trajectory for a
+    /// JSON request (robot, attached bodies, scene, start, goal, planner, time limit, seed).
+    #[command(group(clap::ArgGroup::new("input").required(true).args(["request", "batch"])))]
+    P2p {
+        /// The request file (JSON); paths in it are relative to its folder.
+        #[arg(long, value_name = "REQ.json")]
+        request: Option<String>,
+        /// Write the result here instead of stdout.
+        #[arg(long, value_name = "RESULT.json", requires = "request")]
+        out: Option<String>,
+        /// Read one request per line on stdin and print one result per line.
+        #[arg(long)]
+        batch: bool,
+    },
+    /// Generate an SRDF that disables the self-collision pairs that always touch (or touch
+    /// at the zero configuration), as MoveIt's Setup Assistant does, for `p2p` requests.
+    Srdf {
+        /// The chain.
+        #[command(flatten)]
+        chain: ChainArgs,
+        /// Random configurations sampled.
+        #[arg(long, default_value_t = 10_000)]
+        samples: usize,
+        /// Write it here instead of stdout.
+        #[arg(long)]
+        out: Option<String>,
+    },
     /// Generate the sphere set of a URDF's collision primitives (TOML).
     Spheres {
         /// URDF file.

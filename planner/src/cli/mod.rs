@@ -12,6 +12,7 @@ mod args;
 pub mod ik;
 pub mod kin;
 pub mod learn;
+pub mod p2p;
 pub mod plan;
 mod send;
 
@@ -264,6 +265,18 @@ pub fn run(args: Args, launcher: &ExecutorLauncher) -> Result<(), CliError> {
                 ..IkSettings::default()
             };
             println!("{}", ik::run(&chain, settings, &stdin()?)?);
+        }
+        Command::P2p { request, out, batch } => match request {
+            Some(path) => p2p::request(&path, out.as_deref())?,
+            None if batch => p2p::batch()?,
+            None => return Err(CliError::bad("p2p: give --request REQ.json or --batch")),
+        },
+        Command::Srdf { chain, samples, out } => {
+            let text = p2p::srdf(&chain.urdf, &chain.base, &chain.tip, samples)?;
+            match out {
+                Some(path) => std::fs::write(&path, text).map_err(|e| CliError::failed(format!("{path}: {e}")))?,
+                None => print!("{text}"),
+            }
         }
         Command::Spheres { urdf, out } => {
             let model = RobotModel::from_urdf_file(&urdf).map_err(|e| CliError::bad(format!("{urdf}: {e}")))?;

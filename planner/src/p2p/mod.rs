@@ -8,14 +8,19 @@
 //! velocity and acceleration limits.
 //!
 //! Rooms: [`request`] (the JSON contract of `planner p2p`), [`scene`] (bodies, pairs, files
-//! loaded once per batch), [`check`] (exact and sphere collision checking, motions).
+//! loaded once per batch), [`check`] (exact and sphere collision checking, motions),
+//! [`search`] (CODES3 and the chapter's baselines), `plan` (answering a request:
+//! [`P2pPlanner`]).
 //!
 //! Owns: free motion. Must not touch: path-constrained planning (`pathcon`), the job layer.
 
 pub mod check;
+mod plan;
 pub mod request;
 pub mod scene;
+pub mod search;
 
 pub use check::{CollisionCheck, ExactChecker, Touch, path_free, segment_free};
+pub use plan::P2pPlanner;
 pub use request::{P2pResult, PlannerName, Request, RequestError, Status};
 pub use scene::{Scene, SceneCache};

@@ -8,7 +8,8 @@
 //!       "start": [..], "goal": [..],     joint values in chain order (rad or m)
 //!       "goal_tolerance": 0.0,           ε of §3.2, max-norm over joints
 //!       "planner": "auto" | "codes3" | "rrt-connect" | "ara-star" | "bfs",
-//!       "time_limit_s": 5.0, "seed": 0}
+//!       "time_limit_s": 5.0, "seed": 0,
+//!       "subgoals": [[..], ..]}          (optional: configurations to pass through, §3.7)
 //! SHAPE: {"box": [sx, sy, sz]} | {"sphere": r} | {"cylinder": {"radius": r, "length": l}}
 //!        | {"mesh": {"path": PATH, "scale": [1, 1, 1]}}
 //! POSE:  {"xyz": [x, y, z], "quat_xyzw": [qx, qy, qz, qw]}
@@ -53,6 +54,10 @@ pub struct Request {
     /// Seed of every random choice (same request and seed: the same result).
     #[serde(default)]
     pub seed: u64,
+    /// Intermediate configurations to pass through, in order (§3.7: the human subgoal; any
+    /// caller may give them). Optional; not part of the chapter's request.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub subgoals: Vec<Vec<f64>>,
 }
 
 fn default_time_limit() -> f64 {
@@ -313,7 +318,9 @@ impl Request {
         if !(self.time_limit_s.is_finite() && self.time_limit_s > 0.0) {
             return Err(RequestError::new("time_limit_s", format!("{} must be finite and positive", self.time_limit_s)));
         }
-        for (name, q) in [("start", &self.start), ("goal", &self.goal)] {
+        let named = [("start".to_string(), &self.start), ("goal".to_string(), &self.goal)];
+        let subs = self.subgoals.iter().enumerate().map(|(k, q)| (format!("subgoals[{k}]"), q));
+        for (name, q) in named.into_iter().chain(subs) {
             if let Some(i) = q.iter().position(|v| !v.is_finite()) {
                 return Err(RequestError::new(format!("{name}[{i}]"), format!("{} is not finite", q[i])));
             }

@@ -92,10 +92,7 @@ fn bound_of(spheres: &[Sphere]) -> Sphere {
 }
 
 fn body(name: String, link: usize, group: usize, elements: Vec<Element>) -> Body {
-    let shapes = elements
-        .iter()
-        .flat_map(|el| el.geometry.parry_shapes().into_iter().map(|(p, s)| (el.origin * p, s)))
-        .collect();
+    let shapes = elements.iter().flat_map(|el| el.geometry.parry_shapes().into_iter().map(|(p, s)| (el.origin * p, s))).collect();
     let spheres: Vec<Sphere> = elements.iter().flat_map(|e| cover(&e.origin, &e.geometry)).collect();
     let bound = bound_of(&spheres);
     Body { name, link, group, elements, shapes, spheres, bound }
@@ -112,6 +109,12 @@ impl SceneCache {
         let s = Arc::new(self.build(req, dir)?);
         self.scenes.insert(key, s.clone());
         Ok(s)
+    }
+
+    /// The scene of `req` without checking its start and goal (for tools that only need the
+    /// bodies).
+    pub fn scene_unchecked(&mut self, req: &Request, dir: &Path) -> Result<Scene, RequestError> {
+        self.build_bodies(req, dir)
     }
 
     fn robot(&mut self, file: &Path) -> Result<Arc<(RobotModel, Vec<crate::collision::LinkElements>)>, RequestError> {
@@ -144,18 +147,21 @@ impl SceneCache {
         if let Some(s) = self.srdfs.get(file) {
             return Ok(s.clone());
         }
-        let text = std::fs::read_to_string(file)
-            .map_err(|e| RequestError::new("robot.srdf", format!("'{}': {e}", file.display())))?;
-        let s = Arc::new(
-            disabled_pairs(&text).map_err(|e| RequestError::new("robot.srdf", format!("'{}': {e}", file.display())))?,
-        );
+        let text =
+            std::fs::read_to_string(file).map_err(|e| RequestError::new("robot.srdf", format!("'{}': {e}", file.display())))?;
+        let s =
+            Arc::new(disabled_pairs(&text).map_err(|e| RequestError::new("robot.srdf", format!("'{}': {e}", file.display())))?);
         self.srdfs.insert(file.to_path_buf(), s.clone());
         Ok(s)
     }
 
     fn geometry(&mut self, shape: &ShapeSpec, dir: &Path, field: &str) -> Result<Geometry, RequestError> {
         let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(v) } else { Err(RequestError::new(format!("{field}.{name}"), format!("{v} must be positive"))) }
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(RequestError::new(format!("{field}.{name}"), format!("{v} must be positive")))
+            }
         };
         let prim = |s: Shape| Geometry::primitive(s).map_err(|r| RequestError::new(field, r));
         match shape {
@@ -176,6 +182,13 @@ impl SceneCache {
     }
 
     fn build(&mut self, req: &Request, dir: &Path) -> Result<Scene, RequestError> {
+        let scene = self.build_bodies(req, dir)?;
+        scene.check_configuration("start", &req.start)?;
+        scene.check_configuration("goal", &req.goal)?;
+        Ok(scene)
+    }
+
+    fn build_bodies(&mut self, req: &Request, dir: &Path) -> Result<Scene, RequestError> {
         let urdf = resolve(dir, &req.robot.urdf);
         let robot = self.robot(&urdf)?;
         let (model, link_elements) = (&robot.0, &robot.1);
@@ -259,17 +272,15 @@ impl SceneCache {
         let srdf_unknown = disabled
             .iter()
             .filter(|(x, y)| {
-                let known = |n: &str| robot_bodies.iter().any(|b| b.name == n || link_name(b) == n) || links.iter().any(|l| l.name == n);
+                let known =
+                    |n: &str| robot_bodies.iter().any(|b| b.name == n || link_name(b) == n) || links.iter().any(|l| l.name == n);
                 !(known(x) && known(y))
             })
             .cloned()
             .collect();
         let joint_names = chain.joints().iter().map(|j| j.name.clone()).collect();
         let limits = chain.limits().copied().collect();
-        let scene = Scene { chain, joint_names, limits, robot: robot_bodies, obstacles, self_pairs, env_pairs, srdf_unknown };
-        scene.check_configuration("start", &req.start)?;
-        scene.check_configuration("goal", &req.goal)?;
-        Ok(scene)
+        Ok(Scene { chain, joint_names, limits, robot: robot_bodies, obstacles, self_pairs, env_pairs, srdf_unknown })
     }
 }
 
@@ -313,4 +324,72 @@ pub fn disabled_pairs(srdf: &str) -> Result<Vec<(String, String)>, String> {
         out.push((a.to_string(), b.to_string()));
     }
     Ok(out)
+}
+
+/// Why a generated SRDF disables a pair (MoveIt Setup Assistant's names).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DisableReason {
+    /// The pair touches at the all-zero configuration.
+    Default,
+    /// The pair touches in at least 95 % of the sampled configurations.
+    Always,
+}
+
+impl DisableReason {
+    /// The SRDF `reason` attribute.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DisableReason::Default => "Default",
+            DisableReason::Always => "Always",
+        }
+    }
+}
+
+/// The self-collision pairs of `scene` a robot description should disable, found the way
+/// MoveIt's Setup Assistant does: pairs (of links with geometry, two or more joints apart)
+/// that touch at the zero configuration or in ≥ 95 % of `samples` uniform configurations
+/// within the limits (continuous joints: ±π). Deterministic for a seed.
+pub fn colliding_pairs(scene: &Scene, samples: usize, seed: u64) -> Vec<(String, String, DisableReason)> {
+    use rand::{RngExt, SeedableRng};
+    let mut exact = super::check::ExactChecker::new(scene);
+    let n = scene.dof();
+    let zero = vec![0.0; n];
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut hits = vec![0usize; scene.self_pairs.len()];
+    let touching = |ex: &mut super::check::ExactChecker<'_>, q: &[f64]| ex.touching_self_pairs(q);
+    let at_zero = touching(&mut exact, &zero);
+    let mut q = vec![0.0; n];
+    for _ in 0..samples {
+        for (v, l) in q.iter_mut().zip(&scene.limits) {
+            let (lo, hi) = (l.lower.max(-core::f64::consts::PI), l.upper.min(core::f64::consts::PI));
+            *v = rng.random_range(lo..=hi);
+        }
+        for k in touching(&mut exact, &q) {
+            hits[k] += 1;
+        }
+    }
+    let mut out = Vec::new();
+    for (k, &(a, b)) in scene.self_pairs.iter().enumerate() {
+        let why = if at_zero.contains(&k) {
+            Some(DisableReason::Default)
+        } else if samples > 0 && hits[k] * 100 >= samples * 95 {
+            Some(DisableReason::Always)
+        } else {
+            None
+        };
+        if let Some(w) = why {
+            out.push((scene.robot[a].name.clone(), scene.robot[b].name.clone(), w));
+        }
+    }
+    out
+}
+
+/// An SRDF with `pairs` as `<disable_collisions>`.
+pub fn srdf_text(robot: &str, pairs: &[(String, String, DisableReason)]) -> String {
+    let mut s = format!("<?xml version=\"1.0\"?>\n<robot name=\"{robot}\">\n");
+    for (a, b, w) in pairs {
+        s.push_str(&format!("  <disable_collisions link1=\"{a}\" link2=\"{b}\" reason=\"{}\"/>\n", w.as_str()));
+    }
+    s.push_str("</robot>\n");
+    s
 }

@@ -115,6 +115,20 @@ impl<'s> ExactChecker<'s> {
     }
 }
 
+impl ExactChecker<'_> {
+    /// Indices into `scene.self_pairs` of every self pair touching at `q`.
+    pub fn touching_self_pairs(&mut self, q: &[f64]) -> Vec<usize> {
+        self.checks += 1;
+        self.place(q);
+        (0..self.scene.self_pairs.len())
+            .filter(|&k| {
+                let (a, b) = self.scene.self_pairs[k];
+                self.robot_pair(a, b)
+            })
+            .collect()
+    }
+}
+
 impl CollisionCheck for ExactChecker<'_> {
     fn collides(&mut self, q: &[f64]) -> bool {
         self.checks += 1;

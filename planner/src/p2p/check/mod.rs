@@ -51,7 +51,7 @@ pub fn segment_free(c: &mut impl CollisionCheck, a: &[f64], b: &[f64], max_step:
         let half = stride / 2;
         let mut k = half;
         while k < n {
-            if k % stride != 0 {
+            if !k.is_multiple_of(stride) {
                 at(k, scratch);
                 if c.collides(scratch) {
                     return false;

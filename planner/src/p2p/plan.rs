@@ -1,0 +1,288 @@
+//! Answering requests: checks, the chosen search, exact re-validation, repair, timing.
+//!
+//! For each request: the scene (cached across a batch), start and goal within limits and
+//! free (else `invalid_start` / `invalid_goal` naming the joint or the touching pair), the
+//! search, then every segment of its path re-checked with the exact checker at 0.5° per
+//! joint. A segment that fails there (a search checks at its own resolution) is repaired by
+//! RRT-Connect between its ends at 0.5°, within the remaining time; a path that cannot be
+//! repaired is never returned. `auto` answers with the straight line when it is free and
+//! with CODES3 otherwise.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use nalgebra::Point3;
+
+use super::check::{CollisionCheck, ExactChecker, VALIDATION_STEP, segment_free};
+use super::request::{P2pResult, PlannerName, Request, Status};
+use super::scene::{Scene, SceneCache};
+use super::search::codes3::{self, Codes3Settings, Workspace};
+use super::search::fmm::{DistanceField, Occupancy};
+use super::search::grid::{self, GridCost};
+use super::search::rrt::{self, RrtSettings};
+use super::search::{Found, Problem, SearchOutcome};
+
+/// Answers requests, keeping what later requests can reuse: scenes, and distance fields per
+/// start and goal.
+#[derive(Default)]
+pub struct P2pPlanner {
+    scenes: SceneCache,
+    fields: HashMap<(usize, [u64; 3], [u64; 3]), Arc<DistanceField>>,
+    /// CODES3's settings (M4 unless a bench sets an ablation).
+    pub codes3: Codes3Settings,
+    /// RRT-Connect's settings.
+    pub rrt: RrtSettings,
+}
+
+impl Default for Codes3Settings {
+    fn default() -> Self {
+        Codes3Settings::m4()
+    }
+}
+
+/// A search's answer before timing.
+struct Searched {
+    out: SearchOutcome,
+    planner: PlannerName,
+}
+
+impl P2pPlanner {
+    /// A planner with the default settings.
+    pub fn new() -> P2pPlanner {
+        P2pPlanner::default()
+    }
+
+    /// Answers one request; paths in it are relative to `dir`. Never panics on bad input:
+    /// every problem is a status with a reason.
+    pub fn solve(&mut self, req: &Request, dir: &Path) -> P2pResult {
+        let t0 = Instant::now();
+        let mut r = self.solve_inner(req, dir, t0);
+        r.planning_time_s = t0.elapsed().as_secs_f64();
+        r
+    }
+
+    fn solve_inner(&mut self, req: &Request, dir: &Path, t0: Instant) -> P2pResult {
+        let fail = |status, reason: String| P2pResult::failed(status, reason, req.planner);
+        let scene = match self.scenes.scene(req, dir) {
+            Ok(s) => s,
+            Err(e) => return fail(Status::InvalidRequest, e.to_string()),
+        };
+        for (k, sg) in req.subgoals.iter().enumerate() {
+            if let Err(e) = scene.check_configuration(&format!("subgoals[{k}]"), sg) {
+                return fail(Status::InvalidRequest, e.to_string());
+            }
+        }
+        let mut exact = ExactChecker::new(&scene);
+        for (status, name, q) in [(Status::InvalidStart, "start", &req.start), (Status::InvalidGoal, "goal", &req.goal)] {
+            if let Some((joint, v, lo, hi)) = scene.outside_limits(q) {
+                return fail(status, format!("{name}: joint '{joint}' at {v} is outside its limits [{lo}, {hi}]"));
+            }
+            if let Some(t) = exact.first_touch(q) {
+                return fail(status, format!("{name}: {t}"));
+            }
+        }
+        for (k, sg) in req.subgoals.iter().enumerate() {
+            if scene.outside_limits(sg).is_some() || exact.collides(sg) {
+                return fail(Status::InvalidRequest, format!("subgoals[{k}] is outside the limits or in collision"));
+            }
+        }
+        let deadline = t0 + Duration::from_secs_f64(req.time_limit_s);
+        let lower: Vec<f64> = scene.limits.iter().map(|l| l.lower).collect();
+        let upper: Vec<f64> = scene.limits.iter().map(|l| l.upper).collect();
+        let problem = Problem {
+            start: &req.start,
+            goal: &req.goal,
+            goal_tolerance: req.goal_tolerance,
+            lower: &lower,
+            upper: &upper,
+            deadline,
+            seed: req.seed,
+        };
+        // The planning checker: exact (the sphere checker replaces it where it is faster and
+        // answers the same).
+        let mut checker = ExactChecker::new(&scene);
+        let searched = self.search(&scene, &mut checker, &problem, req);
+        let mut checks = checker.checks();
+        let mut result = P2pResult::failed(Status::NoPath, String::new(), searched.planner);
+        result.expanded = searched.out.expanded;
+        let notes = searched.out.notes.join("; ");
+        let mut path = match searched.out.found {
+            Found::Path(p) => p,
+            Found::Exhausted => {
+                result.reason = format!("the search space was exhausted: no path at the planner's resolution{}", tail(&notes));
+                result.collision_checks = checks;
+                return result;
+            }
+            Found::TimedOut => {
+                result.status = Status::TimedOut;
+                result.reason = format!("no path within {} s{}", req.time_limit_s, tail(&notes));
+                result.collision_checks = checks;
+                return result;
+            }
+        };
+        // Exact re-validation at 0.5°, repairing what fails.
+        let validated = validate_and_repair(&mut exact, &mut path, &problem, &self.rrt);
+        checks += exact.checks();
+        result.collision_checks = checks;
+        if let Err(k) = validated {
+            result.status = if Instant::now() >= deadline { Status::TimedOut } else { Status::NoPath };
+            result.reason = format!("segment {k} of the found path failed the exact check and could not be repaired");
+            return result;
+        }
+        result.status = Status::Solved;
+        result.reason = notes;
+        result.path = path;
+        result
+    }
+
+    fn search(&mut self, scene: &Arc<Scene>, c: &mut impl CollisionCheck, p: &Problem<'_>, req: &Request) -> Searched {
+        let planner = req.planner;
+        let mut scratch = Vec::new();
+        match planner {
+            PlannerName::Auto => {
+                if segment_free(c, p.start, p.goal, VALIDATION_STEP, &mut scratch) {
+                    let out =
+                        SearchOutcome { found: Found::Path(vec![p.start.to_vec(), p.goal.to_vec()]), expanded: 0, notes: vec![] };
+                    return Searched { out, planner: PlannerName::Auto };
+                }
+                let out = self.codes3_via(scene, c, p, &req.subgoals);
+                Searched { out, planner: PlannerName::Codes3 }
+            }
+            PlannerName::Codes3 => Searched { out: self.codes3_via(scene, c, p, &req.subgoals), planner },
+            PlannerName::RrtConnect => Searched { out: via(c, p, &req.subgoals, |c, leg| rrt::plan(c, leg, &self.rrt)), planner },
+            PlannerName::AraStar => Searched {
+                out: via(c, p, &req.subgoals, |c, leg| grid::plan(c, leg, GridCost::Inflated { epsilon: 5.0 })),
+                planner,
+            },
+            PlannerName::Bfs => {
+                Searched { out: via(c, p, &req.subgoals, |c, leg| grid::plan(c, leg, GridCost::BestFirst)), planner }
+            }
+        }
+    }
+
+    fn codes3_via(
+        &mut self,
+        scene: &Arc<Scene>,
+        c: &mut impl CollisionCheck,
+        p: &Problem<'_>,
+        subgoals: &[Vec<f64>],
+    ) -> SearchOutcome {
+        let point = codes3::tool_point(scene);
+        let settings = self.codes3.clone();
+        let mut legs = vec![p.start.to_vec()];
+        legs.extend(subgoals.iter().cloned());
+        legs.push(p.goal.to_vec());
+        let mut fields = Vec::new();
+        for w in legs.windows(2) {
+            fields.push(self.field(scene, &point, &w[0], &w[1]));
+        }
+        let mut k = 0;
+        via(c, p, subgoals, |c, leg| {
+            let field = &fields[k];
+            k += 1;
+            let goal_rotation = scene.chain.tip_pose(leg.goal).expect("checked length").rotation;
+            let ws = Workspace { scene, tool_point: point, field, goal_rotation };
+            codes3::plan(c, leg, &settings, &ws)
+        })
+    }
+
+    /// The distance field toward `goal`'s tool point, over the grid around both tool points
+    /// (once per scene, start and goal).
+    fn field(&mut self, scene: &Arc<Scene>, point: &nalgebra::Vector3<f64>, start: &[f64], goal: &[f64]) -> Arc<DistanceField> {
+        let id = Arc::as_ptr(scene) as usize;
+        let x = |q: &[f64]| codes3::tool_pose(scene, point, q).0;
+        let (xs, xg) = (x(start), x(goal));
+        let bits = |p: &Point3<f64>| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+        let key = (id, bits(&xs), bits(&xg));
+        self.fields
+            .entry(key)
+            .or_insert_with(|| Arc::new(DistanceField::new(Arc::new(workspace_grid(scene, &[xs, xg])), &xg, Some(&xs))))
+            .clone()
+    }
+}
+
+/// The occupancy grid of a scene around the given tool points (start and goal): their box,
+/// padded by 0.25 m — where a tool travels between them; beyond it, k^w continues as the
+/// straight distance to the grid ([`DistanceField::at`]).
+fn workspace_grid(scene: &Scene, points: &[Point3<f64>]) -> Occupancy {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let pad = 0.25;
+    Occupancy::new(scene, lo.map(|v| v - pad), hi.map(|v| v + pad))
+}
+
+/// Runs `leg` over start → subgoals → goal and joins the legs.
+fn via<C: CollisionCheck>(
+    c: &mut C,
+    p: &Problem<'_>,
+    subgoals: &[Vec<f64>],
+    mut leg: impl FnMut(&mut C, &Problem<'_>) -> SearchOutcome,
+) -> SearchOutcome {
+    let mut points = vec![p.start.to_vec()];
+    points.extend(subgoals.iter().cloned());
+    points.push(p.goal.to_vec());
+    let mut path = vec![p.start.to_vec()];
+    let mut expanded = 0;
+    let mut notes = Vec::new();
+    let last = points.len() - 2;
+    for (k, w) in points.windows(2).enumerate() {
+        let tol = if k == last { p.goal_tolerance } else { 0.0 };
+        let lp = Problem { start: &w[0], goal: &w[1], goal_tolerance: tol, ..p.clone() };
+        let out = leg(c, &lp);
+        expanded += out.expanded;
+        notes.extend(out.notes);
+        match out.found {
+            Found::Path(mut lpth) => {
+                lpth.remove(0);
+                path.extend(lpth);
+            }
+            other => return SearchOutcome { found: other, expanded, notes },
+        }
+    }
+    SearchOutcome { found: Found::Path(path), expanded, notes }
+}
+
+fn tail(notes: &str) -> String {
+    if notes.is_empty() { String::new() } else { format!(" ({notes})") }
+}
+
+/// Re-checks every segment of `path` exactly at 0.5°; a failing segment is replaced by an
+/// RRT-Connect path between its ends (checked at 0.5° by the exact checker itself). Err: the
+/// index of a segment that could not be repaired.
+fn validate_and_repair(
+    exact: &mut ExactChecker<'_>,
+    path: &mut Vec<Vec<f64>>,
+    p: &Problem<'_>,
+    rrt_settings: &RrtSettings,
+) -> Result<(), usize> {
+    let mut scratch = Vec::new();
+    let mut k = 0;
+    let settings = RrtSettings { step: VALIDATION_STEP, ..*rrt_settings };
+    while k + 1 < path.len() {
+        if segment_free(exact, &path[k], &path[k + 1], VALIDATION_STEP, &mut scratch) {
+            k += 1;
+            continue;
+        }
+        let (a, b) = (path[k].clone(), path[k + 1].clone());
+        let leg = Problem { start: &a, goal: &b, goal_tolerance: 0.0, ..p.clone() };
+        match rrt::plan(exact, &leg, &settings).found {
+            Found::Path(mut fix) => {
+                fix.remove(0);
+                fix.pop();
+                let n = fix.len();
+                path.splice(k + 1..k + 1, fix);
+                k += n + 1;
+            }
+            _ => return Err(k),
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,324 @@
+//! The workspace distance k^w is built on (§3.3.4): the fast-marching (FMM) solution of the
+//! eikonal equation |∇T(x)| = 1 over a 3-D grid of the workspace, T = 0 at the goal's tool
+//! point, through cells the tool point can occupy. T(x) is the length of the shortest path
+//! from x to the goal around the obstacles (to first order in the cell size h).
+//!
+//! **Occupancy.** A cell is blocked when its centre is closer than h/2 to an obstacle: a wall
+//! of any thickness then blocks at least one centre of every axis-aligned line of cells
+//! crossing it (consecutive centres are h apart), and the first-order scheme only couples
+//! axis neighbours, so distances never leak through walls; an opening of width w keeps about
+//! w − h of free cells. The grid spans the obstacles within the robot's reach and the start
+//! and goal tool points, padded; h is the chapter's 0.01 m unless that exceeds
+//! [`MAX_CELLS`], when it grows. Occupancy depends on the scene only and is computed once per
+//! scene; T once per goal.
+//!
+//! **Scheme.** Sethian's fast marching: accepted cells in order of T from a binary heap; a
+//! cell's tentative T solves Σ_axes max(0, T − a_k)² = h² with a_k the smaller accepted
+//! neighbour along axis k (the largest root, dropping axes whose a_k exceeds it).
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use nalgebra::Point3;
+use parry3d::bounding_volume::BoundingVolume;
+use parry3d::math::Vec3;
+
+use crate::collision::to_parry;
+use crate::p2p::scene::Scene;
+
+/// Most cells of a grid (h grows above 0.01 m beyond this).
+pub const MAX_CELLS: usize = 150_000;
+
+/// The chapter's workspace resolution (m).
+pub const CELL_M: f64 = 0.01;
+
+/// Which cells the tool point can occupy.
+#[derive(Debug, Clone)]
+pub struct Occupancy {
+    /// Corner of cell (0, 0, 0) (m, base frame).
+    pub origin: [f64; 3],
+    /// Cell size (m).
+    pub h: f64,
+    /// Cells per axis.
+    pub dims: [usize; 3],
+    /// Blocked cells, x fastest.
+    pub blocked: Vec<bool>,
+}
+
+impl Occupancy {
+    /// The grid over `lo`–`hi` (padded by the caller) for `scene`'s obstacles.
+    pub fn new(scene: &Scene, lo: [f64; 3], hi: [f64; 3]) -> Occupancy {
+        let vol: f64 = (0..3).map(|k| (hi[k] - lo[k]).max(CELL_M)).product();
+        let h = CELL_M.max((vol / MAX_CELLS as f64).cbrt());
+        let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / h).ceil() as usize).max(1));
+        let mut blocked = vec![false; dims[0] * dims[1] * dims[2]];
+        let half = 0.5 * h;
+        for ob in &scene.obstacles {
+            for (pose, shape) in &ob.shapes {
+                let pp = to_parry(pose);
+                let aabb = shape.compute_aabb(&pp).loosened(half as f32);
+                let range = |k: usize| {
+                    let (mn, mx) = (aabb.mins[k] as f64, aabb.maxs[k] as f64);
+                    let a = (((mn - lo[k]) / h - 0.5).floor().max(0.0)) as usize;
+                    let b = (((mx - lo[k]) / h - 0.5).ceil().max(0.0) as usize).min(dims[k].saturating_sub(1));
+                    a..=b
+                };
+                let (rx, ry, rz) = (range(0), range(1), range(2));
+                for z in rz.clone() {
+                    for y in ry.clone() {
+                        for x in rx.clone() {
+                            let i = x + dims[0] * (y + dims[1] * z);
+                            if blocked[i] {
+                                continue;
+                            }
+                            let c = [0, 1, 2].map(|k| lo[k] + ([x, y, z][k] as f64 + 0.5) * h);
+                            let p = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32);
+                            if (shape.distance_to_point(&pp, p, true) as f64) < half {
+                                blocked[i] = true;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Occupancy { origin: lo, h, dims, blocked }
+    }
+
+    fn cell_of(&self, p: &Point3<f64>) -> [usize; 3] {
+        [0, 1, 2].map(|k| (((p[k] - self.origin[k]) / self.h).floor().max(0.0) as usize).min(self.dims[k] - 1))
+    }
+
+    fn centre(&self, c: [usize; 3]) -> Point3<f64> {
+        Point3::new(
+            self.origin[0] + (c[0] as f64 + 0.5) * self.h,
+            self.origin[1] + (c[1] as f64 + 0.5) * self.h,
+            self.origin[2] + (c[2] as f64 + 0.5) * self.h,
+        )
+    }
+
+    fn index(&self, c: [usize; 3]) -> usize {
+        c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])
+    }
+}
+
+/// T(x) for one goal (module docs).
+#[derive(Debug, Clone)]
+pub struct DistanceField {
+    /// T per cell (m; ∞ where blocked, cut off, or beyond where the march stopped).
+    pub t: Vec<f64>,
+    occ: std::sync::Arc<Occupancy>,
+    /// The march stopped once T passed this (m; ∞ when it ran to the end).
+    stopped_at: f64,
+    goal: Point3<f64>,
+}
+
+/// How far past the start's T the march goes before it stops: 1.5 × T(start) + this (m).
+pub const MARCH_BEYOND_M: f64 = 0.15;
+
+#[derive(PartialEq)]
+struct Item(f64, usize);
+
+impl Eq for Item {}
+
+impl Ord for Item {
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+    }
+}
+
+impl PartialOrd for Item {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
+impl DistanceField {
+    /// Marches from `goal` (its cell and, if that is blocked, the nearest free cell found by
+    /// growing the search box). With `start`, the march stops once T exceeds
+    /// 1.5·T(start) + [`MARCH_BEYOND_M`]: a search from the start rarely strays farther, and
+    /// the cells beyond get the stop value plus their straight distance to the goal.
+    pub fn new(occ: std::sync::Arc<Occupancy>, goal: &Point3<f64>, from: Option<&Point3<f64>>) -> DistanceField {
+        let n = occ.blocked.len();
+        let mut t = vec![f64::INFINITY; n];
+        let mut done = vec![false; n];
+        let [nx, ny, nz] = occ.dims;
+        let mut heap = BinaryHeap::new();
+        let g = occ.cell_of(goal);
+        let gi = occ.index(g);
+        let seed = if occ.blocked[gi] { nearest_free(&occ, g) } else { Some(gi) };
+        if let Some(s) = seed {
+            t[s] = (occ.centre([s % nx, (s / nx) % ny, s / (nx * ny)]) - goal).norm();
+            heap.push(Item(t[s], s));
+        }
+        let h = occ.h;
+        let start_cell = from.map(|p| occ.index(occ.cell_of(p)));
+        let mut stop = f64::INFINITY;
+        while let Some(Item(ti, i)) = heap.pop() {
+            if done[i] || ti > t[i] {
+                continue;
+            }
+            if ti > stop {
+                break;
+            }
+            done[i] = true;
+            if Some(i) == start_cell {
+                stop = 1.5 * ti + MARCH_BEYOND_M;
+            }
+            let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
+            let mut visit = |j: usize| {
+                if done[j] || occ.blocked[j] {
+                    return;
+                }
+                let (jx, jy, jz) = (j % nx, (j / nx) % ny, j / (nx * ny));
+                let axis_min = |a: Option<usize>, b: Option<usize>| {
+                    let v = |k: Option<usize>| k.map_or(f64::INFINITY, |k| if done[k] { t[k] } else { f64::INFINITY });
+                    v(a).min(v(b))
+                };
+                let mut a = [
+                    axis_min(jx.checked_sub(1).map(|q| j - jx + q), (jx + 1 < nx).then(|| j + 1)),
+                    axis_min(jy.checked_sub(1).map(|_| j - nx), (jy + 1 < ny).then(|| j + nx)),
+                    axis_min(jz.checked_sub(1).map(|_| j - nx * ny), (jz + 1 < nz).then(|| j + nx * ny)),
+                ];
+                a.sort_by(f64::total_cmp);
+                let tj = solve_eikonal(&a, h);
+                if tj < t[j] {
+                    t[j] = tj;
+                    heap.push(Item(tj, j));
+                }
+            };
+            if x > 0 {
+                visit(i - 1);
+            }
+            if x + 1 < nx {
+                visit(i + 1);
+            }
+            if y > 0 {
+                visit(i - nx);
+            }
+            if y + 1 < ny {
+                visit(i + nx);
+            }
+            if z > 0 {
+                visit(i - nx * ny);
+            }
+            if z + 1 < nz {
+                visit(i + nx * ny);
+            }
+        }
+        // Cells tentatively valued but not accepted are beyond the stop as well.
+        if stop.is_finite() {
+            for (v, d) in t.iter_mut().zip(&done) {
+                if !d {
+                    *v = f64::INFINITY;
+                }
+            }
+        }
+        DistanceField { t, occ, stopped_at: stop, goal: *goal }
+    }
+
+    /// T at `p`: the value of its cell plus the distance from its cell's centre to `p` (which
+    /// also covers points outside the grid, clamped to its border). ∞ when that cell is
+    /// blocked or cut off.
+    pub fn at(&self, p: &Point3<f64>) -> f64 {
+        let c = self.occ.cell_of(p);
+        let i = self.occ.index(c);
+        let t = self.t[i];
+        if t.is_infinite() && self.stopped_at.is_finite() && !self.occ.blocked[i] {
+            return self.stopped_at + (p - self.goal).norm();
+        }
+        t + (self.occ.centre(c) - p).norm()
+    }
+
+    /// The grid's cell size (m).
+    pub fn cell_m(&self) -> f64 {
+        self.occ.h
+    }
+}
+
+/// Largest root of Σ_k max(0, T − a_k)² = h² over the sorted finite a_k.
+fn solve_eikonal(a: &[f64; 3], h: f64) -> f64 {
+    let mut best = a[0] + h;
+    for m in 2..=3 {
+        if !a[m - 1].is_finite() || a[m - 1] >= best {
+            break;
+        }
+        let s: f64 = a[..m].iter().sum();
+        let s2: f64 = a[..m].iter().map(|v| v * v).sum();
+        let mf = m as f64;
+        let disc = s * s - mf * (s2 - h * h);
+        if disc < 0.0 {
+            break;
+        }
+        best = (s + disc.sqrt()) / mf;
+    }
+    best
+}
+
+/// The nearest free cell to `c` (in growing boxes), if any.
+fn nearest_free(occ: &Occupancy, c: [usize; 3]) -> Option<usize> {
+    let max_r = occ.dims.iter().copied().max().unwrap_or(1);
+    for r in 1..max_r {
+        let mut best: Option<(usize, usize)> = None;
+        let lo = |k: usize| c[k].saturating_sub(r);
+        let hi = |k: usize| (c[k] + r).min(occ.dims[k] - 1);
+        for z in lo(2)..=hi(2) {
+            for y in lo(1)..=hi(1) {
+                for x in lo(0)..=hi(0) {
+                    let i = occ.index([x, y, z]);
+                    let d = x.abs_diff(c[0]).pow(2) + y.abs_diff(c[1]).pow(2) + z.abs_diff(c[2]).pow(2);
+                    if !occ.blocked[i] && best.is_none_or(|(bd, _)| d < bd) {
+                        best = Some((d, i));
+                    }
+                }
+            }
+        }
+        if let Some((_, i)) = best {
+            return Some(i);
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// In free space T is the straight-line distance to first order: within a few cells.
+    #[test]
+    fn free_space_distance_is_euclidean() {
+        let occ = std::sync::Arc::new(Occupancy { origin: [0.0; 3], h: 0.01, dims: [40, 40, 40], blocked: vec![false; 64_000] });
+        let goal = Point3::new(0.205, 0.205, 0.205);
+        let f = DistanceField::new(occ, &goal, None);
+        for p in [Point3::new(0.005, 0.205, 0.205), Point3::new(0.005, 0.005, 0.005), Point3::new(0.395, 0.1, 0.3)] {
+            let exact = (p - goal).norm();
+            let got = f.at(&p);
+            // First-order FMM overestimates diagonals by at most a few per cent.
+            assert!(got >= exact - 1e-9 && got <= exact * 1.1 + 0.01, "{p:?}: {got} vs {exact}");
+        }
+    }
+
+    /// A wall with one hole: T around it equals the path through the hole.
+    #[test]
+    fn wall_forces_detour_through_hole() {
+        let dims = [60, 20, 60];
+        let mut blocked = vec![false; dims[0] * dims[1] * dims[2]];
+        // A wall at x = 30 (all y), a hole at z = 50..54.
+        for z in 0..60 {
+            if (50..54).contains(&z) {
+                continue;
+            }
+            for y in 0..20 {
+                blocked[30 + 60 * (y + 20 * z)] = true;
+            }
+        }
+        let occ = std::sync::Arc::new(Occupancy { origin: [0.0; 3], h: 0.01, dims, blocked });
+        let goal = Point3::new(0.505, 0.105, 0.105);
+        let f = DistanceField::new(occ, &goal, None);
+        let p = Point3::new(0.105, 0.105, 0.105);
+        let hole = Point3::new(0.305, 0.105, 0.52);
+        let detour = (p - hole).norm() + (hole - goal).norm();
+        let got = f.at(&p);
+        assert!(got > 0.9 * detour && got < 1.12 * detour, "{got} vs detour {detour}");
+        assert!(got > 1.5 * (p - goal).norm());
+    }
+}
