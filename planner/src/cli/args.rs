@@ -159,6 +159,24 @@ pub enum Command {
         #[arg(long)]
         batch: bool,
     },
+    /// The chapter 3 tables (3.1–3.3) and the open-scene figures on a scenario suite, in one run.
+    P2pBench {
+        /// The suite folder (with `confined/` and `open/`).
+        #[arg(long, default_value = "configs/p2p")]
+        suite: String,
+        /// Repetitions per cell (planning times are medians).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Override every request's time limit (s).
+        #[arg(long)]
+        time_limit_s: Option<f64>,
+        /// Only CODES3 and RRT-Connect (no ±1° baselines, no ablation).
+        #[arg(long)]
+        quick: bool,
+        /// Also write the report here (markdown).
+        #[arg(long)]
+        out: Option<String>,
+    },
     /// Generate an SRDF that disables the self-collision pairs that always touch (or touch
     /// at the zero configuration), as MoveIt's Setup Assistant does, for `p2p` requests.
     Srdf {

@@ -14,6 +14,7 @@
 //!
 //! Owns: free motion. Must not touch: path-constrained planning (`pathcon`), the job layer.
 
+pub mod bench;
 pub mod check;
 mod plan;
 pub mod request;
