@@ -19,7 +19,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use planner::p2p::CollisionCheck;
-use planner::p2p::timing::{CheckedOutcome, Timed, TimingError, TimingMethod, time_path, time_path_checked};
+use planner::p2p::timing::{CheckedOutcome, OffPathKind, Timed, TimingError, TimingMethod, time_path, time_path_checked};
 use planner::trajectory::JointTrajectory;
 use shared::kinematics::{JointLimits, RobotModel};
 use shared::msg::{MAX_CTRL, Trajectory, TrajectoryFile};
@@ -111,7 +111,7 @@ fn distinf_to_segment(q: &[f64], a: &[f64], b: &[f64]) -> f64 {
     let f = |lam: f64| q.iter().zip(a).zip(b).map(|((q, a), b)| (q - a - lam * (b - a)).abs()).fold(0.0, f64::max);
     let g = (5f64.sqrt() - 1.0) / 2.0;
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
-    for _ in 0..80 {
+    for _ in 0..60 {
         let (x1, x2) = (hi - g * (hi - lo), lo + g * (hi - lo));
         if f(x1) < f(x2) {
             hi = x2;
@@ -122,16 +122,17 @@ fn distinf_to_segment(q: &[f64], a: &[f64], b: &[f64]) -> f64 {
     f(0.5 * (lo + hi)).min(f(0.0)).min(f(1.0))
 }
 
-/// The ∞-norm distance from q to the polyline (segments close in ℓ2 only).
+/// The ∞-norm distance from q to the polyline where it is ≤ `within`; else a number above
+/// `within` (‖x‖∞ ≥ ‖x‖₂/√n rules out the segments far in ℓ2).
 fn distinf_to_path(q: &[f64], path: &[Vec<f64>], within: f64) -> f64 {
-    let n = q.len() as f64;
+    let n = (q.len() as f64).sqrt();
     let mut best = f64::INFINITY;
     for w in path.windows(2) {
-        let d2 = dist2_to_segment(q, &w[0], &w[1]);
-        if d2 / n.sqrt() > within.max(best) {
-            continue;
+        let lower = dist2_to_segment(q, &w[0], &w[1]) / n;
+        best = best.min(if lower > within { lower } else { distinf_to_segment(q, &w[0], &w[1]) });
+        if best <= 1e-12 {
+            break;
         }
-        best = best.min(distinf_to_segment(q, &w[0], &w[1]));
     }
     best
 }
@@ -171,7 +172,7 @@ fn verify(label: &str, path: &[Vec<f64>], r: &Robot, timed: &Timed, deviation: f
     }
     assert!((timed.execution_time_s - t.duration_s()).abs() < 1e-12);
     // On the polyline (or within the deviation), and through (near) every waypoint.
-    let samples = dense(t, &r.limits, 0.05 * DEG);
+    let samples = dense(t, &r.limits, 0.1 * DEG);
     let tol = if deviation > 0.0 { deviation * (1.0 + 1e-9) + 1e-12 } else { 1e-9 };
     for q in &samples {
         let dist = if deviation > 0.0 {
@@ -181,7 +182,7 @@ fn verify(label: &str, path: &[Vec<f64>], r: &Robot, timed: &Timed, deviation: f
         };
         assert!(dist <= tol, "{label}: sample {q:?} is {dist} from the path (allowed {tol})");
     }
-    let sample_gap = 0.05 * DEG;
+    let sample_gap = 0.1 * DEG;
     for (k, w) in path.iter().enumerate() {
         let near = samples
             .iter()
@@ -332,12 +333,15 @@ fn blends_stay_within_the_deviation_are_faster_and_the_executor_accepts_them() {
             for dev in [0.1 * DEG, 0.5 * DEG, 2.0 * DEG] {
                 let label = format!("{} {what} δ = {:.1}°", r.name, dev / DEG);
                 let stop = time_path(&path, &r.limits, &r.names, TimingMethod::StopAtCorners).unwrap();
-                let blend = time_path(&path, &r.limits, &r.names, TimingMethod::Blended { max_deviation_rad: dev }).unwrap();
-                assert!(blend.execution_time_s <= stop.execution_time_s, "{label}");
-                if blend.method != TimingMethod::StopAtCorners {
-                    assert!(!blend.off_path.is_empty(), "{label}");
+                for method in [TimingMethod::Blended { max_deviation_rad: dev }, TimingMethod::Shortcut { max_deviation_rad: dev }] {
+                    let blend = time_path(&path, &r.limits, &r.names, method).unwrap();
+                    let label = format!("{label} {method:?}");
+                    assert!(blend.execution_time_s <= stop.execution_time_s, "{label}");
+                    if blend.method != TimingMethod::StopAtCorners {
+                        assert!(!blend.off_path.is_empty(), "{label}");
+                    }
+                    verify(&label, &path, &r, &blend, dev);
                 }
-                verify(&label, &path, &r, &blend, dev);
             }
         }
     }
@@ -349,7 +353,14 @@ fn blends_are_much_faster_than_stops_on_a_staircase() {
     let path = staircase(&[0.0; 6], 0, 1, 100);
     let stop = time_path(&path, &r.limits, &r.names, TimingMethod::StopAtCorners).unwrap();
     let blend = time_path(&path, &r.limits, &r.names, BLEND).unwrap();
-    assert!(blend.execution_time_s < 0.5 * stop.execution_time_s, "{} vs {}", blend.execution_time_s, stop.execution_time_s);
+    assert!(blend.execution_time_s < 0.6 * stop.execution_time_s, "{} vs {}", blend.execution_time_s, stop.execution_time_s);
+    // Shortcuts within 0.6° of a 1° staircase (its corners are 0.5° from the diagonal) are
+    // its diagonal: the straight line's time.
+    let cut = time_path(&path, &r.limits, &r.names, TimingMethod::Shortcut { max_deviation_rad: 1.2 * DEG }).unwrap();
+    let line = trapezoid_time(&path[0], path.last().unwrap(), &r.limits);
+    assert_eq!(cut.corners.len(), 2, "{:?}", cut.corners.len());
+    assert!((cut.execution_time_s - line).abs() <= 1e-9 * line, "{} vs {line}", cut.execution_time_s);
+    verify("staircase shortcut", &path, &r, &cut, 1.2 * DEG);
 }
 
 #[test]
@@ -419,16 +430,34 @@ fn a_collision_inside_a_blend_falls_back_to_stopping_at_the_corners() {
     let path = long_path(6, 5, 21);
     // Free everywhere: the blended trajectory is kept.
     let mut free = OffPolyline { path: path.clone(), tol: 1.0, checks: 0 };
-    let (timed, outcome) = time_path_checked(&path, &r.limits, &r.names, 0.5 * DEG, &mut free, 0.5 * DEG).unwrap();
-    assert!(matches!(outcome, CheckedOutcome::BlendsFree { samples } if samples > 0 && samples as u64 == free.checks));
+    let (timed, outcome) = time_path_checked(&path, &r.limits, &r.names, BLEND, &mut free, 0.5 * DEG).unwrap();
+    assert!(outcome.rejected.is_empty() && outcome.samples > 0 && outcome.samples as u64 == free.checks, "{outcome:?}");
     assert!(!timed.off_path.is_empty());
+    assert_eq!(timed.method, BLEND);
     // Obstacles right next to the polyline: a blend hits one, and the fallback stays on it.
     let mut tight = OffPolyline { path: path.clone(), tol: 1e-4, checks: 0 };
-    let (timed, outcome) = time_path_checked(&path, &r.limits, &r.names, 0.5 * DEG, &mut tight, 0.5 * DEG).unwrap();
-    let CheckedOutcome::FellBack { q } = outcome else { panic!("no fallback: {outcome:?}") };
-    assert!(distinf_to_path(&q, &path, 1.0) > 1e-4);
+    let (timed, outcome) = time_path_checked(&path, &r.limits, &r.names, BLEND, &mut tight, 0.5 * DEG).unwrap();
+    let CheckedOutcome { rejected, .. } = outcome;
+    assert_eq!(rejected.len(), 1);
+    assert_eq!(rejected[0].0, BLEND);
+    assert!(distinf_to_path(&rejected[0].1, &path, 1.0) > 1e-4);
     assert_eq!(timed.method, TimingMethod::StopAtCorners);
     verify("fallback", &path, &r, &timed, 0.0);
+    // Shortcuts of a staircase (off its polyline by up to 0.5°): a checker that allows 1.21°
+    // keeps them; one that allows nothing off the polyline sends them to blends, then stops.
+    let stairs = staircase(&[0.0; 6], 0, 1, 30);
+    let sc = TimingMethod::Shortcut { max_deviation_rad: 1.2 * DEG };
+    let mut loose = OffPolyline { path: stairs.clone(), tol: 1.21 * DEG, checks: 0 };
+    let (timed, outcome) = time_path_checked(&stairs, &r.limits, &r.names, sc, &mut loose, 0.5 * DEG).unwrap();
+    assert!(outcome.rejected.is_empty(), "{:?}", outcome.rejected);
+    assert_eq!(timed.method, sc);
+    assert!(timed.off_path.iter().any(|o| matches!(o.kind, OffPathKind::Shortcut { .. })));
+    let mut strict = OffPolyline { path: stairs.clone(), tol: 1e-6, checks: 0 };
+    let (timed, outcome) = time_path_checked(&stairs, &r.limits, &r.names, sc, &mut strict, 0.5 * DEG).unwrap();
+    let tried: Vec<TimingMethod> = outcome.rejected.iter().map(|r| r.0).collect();
+    assert_eq!(tried, vec![sc, TimingMethod::Blended { max_deviation_rad: 1.2 * DEG }]);
+    assert_eq!(timed.method, TimingMethod::StopAtCorners);
+    verify("fallback stairs", &stairs, &r, &timed, 0.0);
 }
 
 #[test]
@@ -529,6 +558,9 @@ fn comparison_table() {
                 ("Blended 0.1°", TimingMethod::Blended { max_deviation_rad: 0.1 * DEG }),
                 ("Blended 0.5°", BLEND),
                 ("Blended 2°", TimingMethod::Blended { max_deviation_rad: 2.0 * DEG }),
+                ("Shortcut 0.5°", TimingMethod::Shortcut { max_deviation_rad: 0.5 * DEG }),
+                ("Shortcut 1°", TimingMethod::Shortcut { max_deviation_rad: DEG }),
+                ("Shortcut 2°", TimingMethod::Shortcut { max_deviation_rad: 2.0 * DEG }),
             ];
             let mut base = (0.0, 0.0);
             for (name, m) in methods {

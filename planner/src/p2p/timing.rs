@@ -70,21 +70,56 @@ pub enum TimingMethod {
         /// Largest deviation from the polyline (rad), > 0.
         max_deviation_rad: f64,
     },
+    /// Replace runs of waypoints by straight shortcuts that stay within part of
+    /// `max_deviation_rad` of them (both ways), then blend the corners of the result with the
+    /// rest. The shortcuts leave the checked segments and are re-checked like the blends.
+    Shortcut {
+        /// Largest deviation from the polyline, shortcuts and blends together (rad), > 0.
+        max_deviation_rad: f64,
+    },
+}
+
+impl TimingMethod {
+    /// The method to fall back on when this one's off-path configurations collide: shortcuts
+    /// → blends → stops (`None` for the on-path methods).
+    pub fn fallback(&self) -> Option<TimingMethod> {
+        match *self {
+            TimingMethod::Shortcut { max_deviation_rad } => Some(TimingMethod::Blended { max_deviation_rad }),
+            TimingMethod::Blended { .. } => Some(TimingMethod::StopAtCorners),
+            TimingMethod::SeedRule | TimingMethod::StopAtCorners => None,
+        }
+    }
 }
 
 /// Two directions closer than this (relative, ∞-norm of the unit difference) are collinear.
 pub const COLLINEAR_TOL: f64 = 1e-9;
 
-/// A time interval in which the trajectory leaves the straight segments (a blend).
+/// What leaves the checked segments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OffPathKind {
+    /// The blend around waypoint `corner` of [`Timed::corners`].
+    Blend {
+        /// Index in [`Timed::corners`].
+        corner: usize,
+    },
+    /// The straight shortcut from [`Timed::corners`]`[from]` to `[from + 1]`, which replaces
+    /// several given segments.
+    Shortcut {
+        /// Index in [`Timed::corners`] of its start.
+        from: usize,
+    },
+}
+
+/// A time interval in which the trajectory leaves the straight segments of the given path.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OffPath {
     /// Start (s).
     pub t0_s: f64,
     /// End (s).
     pub t1_s: f64,
-    /// Index (in [`Timed::corners`]) of the waypoint it rounds.
-    pub corner: usize,
-    /// Bound on the ∞-norm distance to the polyline inside it (rad).
+    /// A blend or a shortcut.
+    pub kind: OffPathKind,
+    /// Bound on the ∞-norm distance to the given polyline inside it (rad).
     pub deviation_rad: f64,
     /// Largest ∞-norm joint speed (rad/s) inside it (speeds are linear in t there).
     pub max_speed: f64,
@@ -218,7 +253,7 @@ pub fn time_path(
     method: TimingMethod,
 ) -> Result<Timed, TimingError> {
     validate(path, limits, names)?;
-    if let TimingMethod::Blended { max_deviation_rad } = method
+    if let TimingMethod::Blended { max_deviation_rad } | TimingMethod::Shortcut { max_deviation_rad } = method
         && !(max_deviation_rad.is_finite() && max_deviation_rad > 0.0)
     {
         return Err(TimingError::BadDeviation { value: max_deviation_rad });
@@ -230,6 +265,7 @@ pub fn time_path(
     if merged.len() < 2 {
         return Err(TimingError::ZeroLength);
     }
+    let mut shortcuts: Vec<(usize, f64)> = Vec::new();
     let (corners, x) = match method {
         TimingMethod::SeedRule => {
             let w: Vec<Vec<f64>> = dedup(path);
@@ -244,55 +280,73 @@ pub fn time_path(
             let x = corner_speeds(&merged, &v, &a, max_deviation_rad);
             (merged, x)
         }
+        TimingMethod::Shortcut { max_deviation_rad } => {
+            let (w, cuts) = simplify(&merged, 0.5 * max_deviation_rad);
+            let used = cuts.iter().map(|c| c.1).fold(0.0, f64::max);
+            shortcuts = cuts;
+            let x = corner_speeds(&w, &v, &a, max_deviation_rad - used);
+            (w, x)
+        }
     };
-    let (breaks, off_path) = motion(&corners, &x, &v, &a);
+    let (breaks, mut off_path, spans) = motion(&corners, &x, &v, &a);
+    // The shortcut segments are off the given path for their whole traverse; the blends at
+    // their ends deviate from the shortcut polyline, which is itself within its error.
+    let cut_err = shortcuts.iter().map(|c| c.1).fold(0.0, f64::max);
+    for o in &mut off_path {
+        o.deviation_rad += cut_err;
+    }
+    for &(from, err) in &shortcuts {
+        let (t0, t1) = spans[from];
+        off_path.push(OffPath { t0_s: t0, t1_s: t1, kind: OffPathKind::Shortcut { from }, deviation_rad: err, max_speed: 0.0 });
+    }
+    off_path.sort_by(|p, q| p.t0_s.total_cmp(&q.t0_s));
     let mut timed = build(breaks, off_path, corners, limits, names, rule_time_s, method)?;
-    if let TimingMethod::Blended { .. } = method {
+    if let TimingMethod::Blended { .. } | TimingMethod::Shortcut { .. } = method {
         // Never slower than stopping: the forward–backward passes are a heuristic once
         // blends eat segment length.
-        let n = timed.corners.len();
-        let (sb, so) = motion(&timed.corners, &vec![0.0; n], &v, &a);
+        let m = merge_collinear(path, &v);
+        let (sb, so, _) = motion(&m, &vec![0.0; m.len()], &v, &a);
         if sb.last().expect("breaks").t < timed.execution_time_s {
-            let corners = std::mem::take(&mut timed.corners);
-            timed = build(sb, so, corners, limits, names, rule_time_s, TimingMethod::StopAtCorners)?;
+            timed = build(sb, so, m, limits, names, rule_time_s, TimingMethod::StopAtCorners)?;
         }
     }
     Ok(timed)
 }
 
-/// How [`time_path_checked`] ended.
+/// What [`time_path_checked`] checked.
 #[derive(Debug, Clone, PartialEq)]
-pub enum CheckedOutcome {
-    /// The blended trajectory's off-path samples are all free.
-    BlendsFree {
-        /// Configurations checked.
-        samples: usize,
-    },
-    /// A blend sample collided at `q`; the trajectory stops at the corners instead.
-    FellBack {
-        /// The colliding configuration.
-        q: Vec<f64>,
-    },
+pub struct CheckedOutcome {
+    /// Off-path configurations checked (all of them free for the method returned).
+    pub samples: usize,
+    /// The methods given up, each with the configuration of it that collided.
+    pub rejected: Vec<(TimingMethod, Vec<f64>)>,
 }
 
-/// [`TimingMethod::Blended`], with every configuration it passes off the segments checked by
-/// `checker` at ≤ `max_step_rad` per joint; on a collision, [`TimingMethod::StopAtCorners`]
-/// (which stays on the checked segments).
+/// `method`, with every configuration it passes off the given segments checked by `checker`
+/// at ≤ `max_step_rad` per joint; on a collision its [`TimingMethod::fallback`], down to
+/// [`TimingMethod::StopAtCorners`], which stays on the checked segments and is returned
+/// without checks.
 pub fn time_path_checked(
     path: &[Vec<f64>],
     limits: &[JointLimits],
     names: &[String],
-    max_deviation_rad: f64,
+    method: TimingMethod,
     checker: &mut impl CollisionCheck,
     max_step_rad: f64,
 ) -> Result<(Timed, CheckedOutcome), TimingError> {
-    let blended = time_path(path, limits, names, TimingMethod::Blended { max_deviation_rad })?;
-    let samples = blended.samples_off_path(max_step_rad);
-    match samples.iter().find(|q| checker.collides(q)) {
-        None => Ok((blended, CheckedOutcome::BlendsFree { samples: samples.len() })),
-        Some(q) => {
-            let q = q.clone();
-            Ok((time_path(path, limits, names, TimingMethod::StopAtCorners)?, CheckedOutcome::FellBack { q }))
+    let mut out = CheckedOutcome { samples: 0, rejected: Vec::new() };
+    let mut m = method;
+    loop {
+        let timed = time_path(path, limits, names, m)?;
+        let samples = timed.samples_off_path(max_step_rad);
+        out.samples += samples.len();
+        match samples.into_iter().find(|q| checker.collides(q)) {
+            None => return Ok((timed, out)),
+            Some(q) => {
+                out.rejected.push((m, q));
+                // Off-path samples exist only for the blending methods, which have a fallback.
+                m = m.fallback().unwrap_or(TimingMethod::StopAtCorners);
+            }
         }
     }
 }
@@ -516,12 +570,14 @@ fn corner_speeds(w: &[Vec<f64>], v: &[f64], a: &[f64], delta: f64) -> Vec<f64> {
 
 /// The break states of the motion through corners `w` at speed fractions √x (module docs),
 /// and its off-path intervals.
-fn motion(w: &[Vec<f64>], x: &[f64], v: &[f64], a: &[f64]) -> (Vec<Break>, Vec<OffPath>) {
+/// Also the time span of each segment's straight part (between its blends).
+fn motion(w: &[Vec<f64>], x: &[f64], v: &[f64], a: &[f64]) -> (Vec<Break>, Vec<OffPath>, Vec<(f64, f64)>) {
     let m = w.len() - 1;
     let n = v.len();
     let segs = segments(w, v, a);
     let mut breaks = vec![Break { t: 0.0, q: w[0].clone(), v: vec![0.0; n] }];
     let mut off = Vec::new();
+    let mut spans = Vec::with_capacity(m);
     let mut t = 0.0;
     let at = |k: usize, u: f64, rate: f64| -> (Vec<f64>, Vec<f64>) {
         let s = &segs[k];
@@ -550,6 +606,7 @@ fn motion(w: &[Vec<f64>], x: &[f64], v: &[f64], a: &[f64]) -> (Vec<Break>, Vec<O
         let tc = lc / peak.max(f64::MIN_POSITIVE);
         let tiny = 1e-12 * s.pace.max(1e-6);
         let mut u = u0;
+        let t_seg = t;
         for (dt, du, rate) in [(ta, la, peak), (tc, lc, peak), (td, ld, w1)] {
             if dt > tiny {
                 t += dt;
@@ -558,6 +615,7 @@ fn motion(w: &[Vec<f64>], x: &[f64], v: &[f64], a: &[f64]) -> (Vec<Break>, Vec<O
                 breaks.push(Break { t, q, v: vel });
             }
         }
+        spans.push((t_seg, t));
         // The blend at corner k + 1 (an interior corner passed with φ > 0).
         if k + 1 < m && blend[k + 1] > 0.0 {
             let b = blend[k + 1];
@@ -572,8 +630,7 @@ fn motion(w: &[Vec<f64>], x: &[f64], v: &[f64], a: &[f64]) -> (Vec<Break>, Vec<O
             t += b;
             let q_end: Vec<f64> = (0..n).map(|j| w[k + 1][j] + w_out[j] * b / 2.0).collect();
             let dev = (0..n).map(|j| (w_out[j] - w_in[j]).abs()).fold(0.0, f64::max) * b / 8.0;
-            let max_speed = w_in.iter().chain(&w_out).fold(0.0f64, |m, x| m.max(x.abs()));
-            off.push(OffPath { t0_s: t0, t1_s: t, corner: k + 1, deviation_rad: dev, max_speed });
+            off.push(OffPath { t0_s: t0, t1_s: t, kind: OffPathKind::Blend { corner: k + 1 }, deviation_rad: dev, max_speed: 0.0 });
             breaks.push(Break { t, q: q_end, v: w_out });
         }
     }
@@ -581,7 +638,53 @@ fn motion(w: &[Vec<f64>], x: &[f64], v: &[f64], a: &[f64]) -> (Vec<Break>, Vec<O
     let last = breaks.last_mut().expect("a break");
     last.q = w[m].clone();
     last.v = vec![0.0; n];
-    (breaks, off)
+    (breaks, off, spans)
+}
+
+/// Greedy shortcuts (module docs): from each kept waypoint the farthest later one such that
+/// every waypoint between projects (ℓ2, clamped) onto the chord in order and lies within
+/// `tol` (∞-norm) of its projection; then every chord point is within `tol` of the given
+/// polyline too (between consecutive projections, the convex combination of the two offsets).
+/// Returns the kept waypoints and, per chord that replaces more than one segment, its index
+/// and its largest offset.
+fn simplify(w: &[Vec<f64>], tol: f64) -> (Vec<Vec<f64>>, Vec<(usize, f64)>) {
+    let chord_err = |a: usize, b: usize| -> Option<f64> {
+        let (p, q) = (&w[a], &w[b]);
+        let d: Vec<f64> = p.iter().zip(q).map(|(x, y)| y - x).collect();
+        let dd: f64 = d.iter().map(|x| x * x).sum();
+        let (mut last, mut err) = (0.0f64, 0.0f64);
+        for r in &w[a + 1..b] {
+            let lam = (r.iter().zip(p).zip(&d).map(|((r, p), d)| (r - p) * d).sum::<f64>() / dd).clamp(0.0, 1.0);
+            let e = r.iter().zip(p).zip(&d).map(|((r, p), d)| (r - p - lam * d).abs()).fold(0.0, f64::max);
+            if lam < last || e > tol {
+                return None;
+            }
+            last = lam;
+            err = err.max(e);
+        }
+        Some(err)
+    };
+    let mut out = vec![w[0].clone()];
+    let mut cuts = Vec::new();
+    let mut a = 0;
+    while a + 1 < w.len() {
+        let (mut b, mut err) = (a + 1, 0.0);
+        while b + 1 < w.len() {
+            match chord_err(a, b + 1) {
+                Some(e) => {
+                    b += 1;
+                    err = e;
+                }
+                None => break,
+            }
+        }
+        if b > a + 1 {
+            cuts.push((out.len() - 1, err));
+        }
+        out.push(w[b].clone());
+        a = b;
+    }
+    (out, cuts)
 }
 
 /// The degree-2 B-spline over s = t/T through the break states (module docs) and T.
@@ -615,11 +718,23 @@ fn build(
     let (sp, timing) = timed_spline(&breaks, limits)?;
     let duration = timing.duration_s;
     let scale = duration / breaks.last().expect("breaks").t;
+    let breaks: Vec<Break> =
+        breaks.into_iter().map(|b| Break { t: b.t * scale, v: b.v.iter().map(|x| x / scale).collect(), q: b.q }).collect();
+    // Joint speeds are linear in t between breaks: the largest inside an interval is at a
+    // break within or at its ends.
     let off_path: Vec<OffPath> = off_path
         .into_iter()
-        .map(|o| OffPath { t0_s: o.t0_s * scale, t1_s: o.t1_s * scale, max_speed: o.max_speed / scale, ..o })
+        .map(|o| {
+            let (t0, t1) = (o.t0_s * scale, o.t1_s * scale);
+            let tol = 1e-12 * duration;
+            let max_speed = breaks
+                .iter()
+                .filter(|b| b.t >= t0 - tol && b.t <= t1 + tol)
+                .flat_map(|b| b.v.iter().map(|x| x.abs()))
+                .fold(0.0, f64::max);
+            OffPath { t0_s: t0, t1_s: t1, max_speed, ..o }
+        })
         .collect();
-    let breaks = breaks.into_iter().map(|b| Break { t: b.t * scale, v: b.v.iter().map(|x| x / scale).collect(), q: b.q }).collect();
     let max_deviation_rad = off_path.iter().map(|o| o.deviation_rad).fold(0.0, f64::max);
     Ok(Timed {
         trajectory: JointTrajectory::new(names, sp, timing, StartPolicy::Queued),
