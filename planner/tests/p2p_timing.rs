@@ -67,11 +67,14 @@ fn executor_check(t: &JointTrajectory, limits: &[JointLimits]) -> Result<(), Str
     let a: Vec<f64> = limits.iter().map(|l| l.acceleration * (1.0 + 1e-9)).collect();
     let timing = msg.timing();
     table.check_within(timing.profile, timing.duration_s, &lo, &hi, &v, &a).map_err(|(j, q, value, limit)| {
-        format!("joint {j}: {} {value} beyond {limit}", match q {
-            Quantity::Position => "position",
-            Quantity::Speed => "speed",
-            Quantity::Acceleration => "acceleration",
-        })
+        format!(
+            "joint {j}: {} {value} beyond {limit}",
+            match q {
+                Quantity::Position => "position",
+                Quantity::Speed => "speed",
+                Quantity::Acceleration => "acceleration",
+            }
+        )
     })
 }
 
@@ -102,7 +105,8 @@ fn fd_ratios(t: &JointTrajectory, limits: &[JointLimits], h: f64) -> (f64, f64, 
 fn dist2_to_segment(q: &[f64], a: &[f64], b: &[f64]) -> f64 {
     let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
     let dd: f64 = d.iter().map(|x| x * x).sum();
-    let lam = if dd > 0.0 { (q.iter().zip(a).zip(&d).map(|((q, a), d)| (q - a) * d).sum::<f64>() / dd).clamp(0.0, 1.0) } else { 0.0 };
+    let lam =
+        if dd > 0.0 { (q.iter().zip(a).zip(&d).map(|((q, a), d)| (q - a) * d).sum::<f64>() / dd).clamp(0.0, 1.0) } else { 0.0 };
     q.iter().zip(a).zip(&d).map(|((q, a), d)| (q - a - lam * d).powi(2)).sum::<f64>().sqrt()
 }
 
@@ -184,10 +188,8 @@ fn verify(label: &str, path: &[Vec<f64>], r: &Robot, timed: &Timed, deviation: f
     }
     let sample_gap = 0.1 * DEG;
     for (k, w) in path.iter().enumerate() {
-        let near = samples
-            .iter()
-            .map(|q| q.iter().zip(w).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max))
-            .fold(f64::INFINITY, f64::min);
+        let near =
+            samples.iter().map(|q| q.iter().zip(w).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)).fold(f64::INFINITY, f64::min);
         assert!(near <= tol + sample_gap, "{label}: waypoint {k} missed by {near}");
     }
     assert!(timed.max_deviation_rad <= deviation * (1.0 + 1e-12), "{label}: stated deviation {}", timed.max_deviation_rad);
@@ -204,7 +206,7 @@ fn staircase(start: &[f64], i: usize, j: usize, n: usize) -> Vec<Vec<f64>> {
     let mut out = vec![start.to_vec()];
     let mut q = start.to_vec();
     for k in 0..2 * n {
-        q[if k % 2 == 0 { i } else { j }] += DEG;
+        q[if k.is_multiple_of(2) { i } else { j }] += DEG;
         out.push(q.clone());
     }
     out
@@ -324,16 +326,15 @@ fn stopping_at_corners_is_the_sum_of_the_segment_trapezoids() {
 fn blends_stay_within_the_deviation_are_faster_and_the_executor_accepts_them() {
     for r in [ur5(), iiwa7()] {
         let n = r.limits.len();
-        let paths = [
-            ("staircase", staircase(&vec![0.2; n], 1, 2, 60)),
-            ("search", search_path(n, 40, 7)),
-            ("long", long_path(n, 6, 11)),
-        ];
+        let paths =
+            [("staircase", staircase(&vec![0.2; n], 1, 2, 60)), ("search", search_path(n, 40, 7)), ("long", long_path(n, 6, 11))];
         for (what, path) in paths {
             for dev in [0.1 * DEG, 0.5 * DEG, 2.0 * DEG] {
                 let label = format!("{} {what} δ = {:.1}°", r.name, dev / DEG);
                 let stop = time_path(&path, &r.limits, &r.names, TimingMethod::StopAtCorners).unwrap();
-                for method in [TimingMethod::Blended { max_deviation_rad: dev }, TimingMethod::Shortcut { max_deviation_rad: dev }] {
+                for method in
+                    [TimingMethod::Blended { max_deviation_rad: dev }, TimingMethod::Shortcut { max_deviation_rad: dev }]
+                {
                     let blend = time_path(&path, &r.limits, &r.names, method).unwrap();
                     let label = format!("{label} {method:?}");
                     assert!(blend.execution_time_s <= stop.execution_time_s, "{label}");
@@ -354,13 +355,13 @@ fn blends_are_much_faster_than_stops_on_a_staircase() {
     let stop = time_path(&path, &r.limits, &r.names, TimingMethod::StopAtCorners).unwrap();
     let blend = time_path(&path, &r.limits, &r.names, BLEND).unwrap();
     assert!(blend.execution_time_s < 0.6 * stop.execution_time_s, "{} vs {}", blend.execution_time_s, stop.execution_time_s);
-    // Shortcuts within 0.6° of a 1° staircase (its corners are 0.5° from the diagonal) are
-    // its diagonal: the straight line's time.
-    let cut = time_path(&path, &r.limits, &r.names, TimingMethod::Shortcut { max_deviation_rad: 1.2 * DEG }).unwrap();
+    // Shortcuts within 0.5° of a 1° staircase (its corners are exactly 0.5° from the
+    // diagonal) are its diagonal: the straight line's time.
+    let cut = time_path(&path, &r.limits, &r.names, TimingMethod::Shortcut { max_deviation_rad: 1.0 * DEG }).unwrap();
     let line = trapezoid_time(&path[0], path.last().unwrap(), &r.limits);
     assert_eq!(cut.corners.len(), 2, "{:?}", cut.corners.len());
     assert!((cut.execution_time_s - line).abs() <= 1e-9 * line, "{} vs {line}", cut.execution_time_s);
-    verify("staircase shortcut", &path, &r, &cut, 1.2 * DEG);
+    verify("staircase shortcut", &path, &r, &cut, 1.0 * DEG);
 }
 
 #[test]
@@ -400,7 +401,8 @@ fn the_off_path_samples_are_dense_enough_and_cover_each_blend() {
         // Dense reference: nothing in the blend is farther than step/2 from a sample.
         for i in 0..=200 {
             let q = timed.q_at_time(o.t0_s + (o.t1_s - o.t0_s) * i as f64 / 200.0);
-            let near = s.iter().map(|p| p.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)).fold(f64::INFINITY, f64::min);
+            let near =
+                s.iter().map(|p| p.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)).fold(f64::INFINITY, f64::min);
             assert!(near <= 0.5 * step * (1.0 + 1e-6), "blend point {near} from the samples");
         }
     }
@@ -461,10 +463,14 @@ fn a_collision_inside_a_blend_falls_back_to_stopping_at_the_corners() {
 }
 
 #[test]
-fn a_path_beyond_one_message_splits_at_its_stops() {
+fn a_path_beyond_one_message_splits_into_queued_pieces_that_join() {
     let r = ur5();
-    let path = staircase(&[0.0; 6], 2, 3, 150);
-    let timed = time_path(&path, &r.limits, &r.names, TimingMethod::StopAtCorners).unwrap();
+    split_check(&staircase(&[0.0; 6], 2, 3, 150), &r, TimingMethod::StopAtCorners);
+    split_check(&staircase(&[-3.0; 6], 2, 3, 300), &r, BLEND);
+}
+
+fn split_check(path: &[Vec<f64>], r: &Robot, method: TimingMethod) {
+    let timed = time_path(path, &r.limits, &r.names, method).unwrap();
     assert!(timed.trajectory.spline.n_ctrl() > MAX_CTRL, "{}", timed.trajectory.spline.n_ctrl());
     assert!(executor_check(&timed.trajectory, &r.limits).is_err(), "too large for a message");
     let pieces = timed.wire_pieces().unwrap();
@@ -474,14 +480,24 @@ fn a_path_beyond_one_message_splits_at_its_stops() {
     for (i, p) in pieces.iter().enumerate() {
         assert!(p.spline.n_ctrl() <= MAX_CTRL);
         executor_check(p, &r.limits).unwrap_or_else(|e| panic!("piece {i}: {e}"));
-        let mut d = vec![0.0; 12];
-        for s in [0.0, 1.0] {
-            p.spline.evaluate(s, 1, &mut d);
-            assert!(d[6..].iter().all(|v| v.abs() < 1e-9), "piece {i} not at rest");
-        }
+        // Joins: same position and velocity (q' / T) as the piece before ends with.
         if i > 0 {
             let (a, b) = (pieces[i - 1].end_q(), p.start_q());
             assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-12), "pieces {i} and {} do not join", i - 1);
+            let (mut da, mut db) = (vec![0.0; 12], vec![0.0; 12]);
+            pieces[i - 1].spline.evaluate(1.0, 1, &mut da);
+            p.spline.evaluate(0.0, 1, &mut db);
+            for j in 6..12 {
+                let (va, vb) = (da[j] / pieces[i - 1].duration_s(), db[j] / p.duration_s());
+                assert!((va - vb).abs() < 1e-9, "{method:?}: velocity jumps at join {i}: {va} vs {vb}");
+            }
+        }
+        // Each piece runs the whole trajectory's motion over its time window.
+        let t0: f64 = pieces[..i].iter().map(|p| p.duration_s()).sum();
+        for k in 0..=10 {
+            let tl = p.duration_s() * k as f64 / 10.0;
+            let (a, b) = (p.q_at(k as f64 / 10.0), timed.q_at_time(t0 + tl));
+            assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-9), "{method:?}: piece {i} at {tl}: {a:?} vs {b:?}");
         }
     }
     assert_eq!(pieces[0].start_q(), path[0]);
@@ -502,7 +518,9 @@ fn bad_input_is_named() {
     assert_eq!(e(&nan, &r.limits, &r.names, BLEND), TimingError::NonFinite { waypoint: 1, joint: r.names[3].clone() });
     let mut far = ok.clone();
     far[1][0] = 7.0;
-    assert!(matches!(e(&far, &r.limits, &r.names, BLEND), TimingError::OutOfLimits { waypoint: 1, ref joint, .. } if *joint == r.names[0]));
+    assert!(
+        matches!(e(&far, &r.limits, &r.names, BLEND), TimingError::OutOfLimits { waypoint: 1, ref joint, .. } if *joint == r.names[0])
+    );
     let short = vec![vec![0.0; 5], vec![0.5; 6]];
     assert!(matches!(e(&short, &r.limits, &r.names, BLEND), TimingError::Dimension { len: 5, joints: 6, .. }));
     assert!(matches!(e(&ok, &r.limits, &r.names[..5], BLEND), TimingError::Dimension { len: 5, joints: 6, .. }));
@@ -513,7 +531,10 @@ fn bad_input_is_named() {
     assert!(err.to_string().contains(&r.names[4]), "{err}");
     let mut zero_v = r.limits.clone();
     zero_v[2].velocity = 0.0;
-    assert_eq!(e(&ok, &zero_v, &r.names, BLEND), TimingError::BadLimit { joint: r.names[2].clone(), quantity: "velocity", value: 0.0 });
+    assert_eq!(
+        e(&ok, &zero_v, &r.names, BLEND),
+        TimingError::BadLimit { joint: r.names[2].clone(), quantity: "velocity", value: 0.0 }
+    );
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
         let m = TimingMethod::Blended { max_deviation_rad: bad };
         assert!(matches!(e(&ok, &r.limits, &r.names, m), TimingError::BadDeviation { .. }), "{bad}");
@@ -536,7 +557,9 @@ fn median_time(n: usize, mut f: impl FnMut()) -> f64 {
 #[test]
 #[ignore = "the comparison table: run with --ignored --nocapture"]
 fn comparison_table() {
-    println!("| robot | path | segments | method | exec time (s) | ×seed | pure rule (s) | max dev (°) | plan time (µs) | plan ×seed |");
+    println!(
+        "| robot | path | segments | method | exec time (s) | ×seed | pure rule (s) | max dev (°) | plan time (µs) | plan ×seed |"
+    );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in [ur5(), iiwa7()] {
         let n = r.limits.len();

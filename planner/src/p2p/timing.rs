@@ -44,6 +44,18 @@
 //!   only inside the blends ([`Timed::off_path`]); re-check those with the exact collision
 //!   checker ([`Timed::first_collision`], [`time_path_checked`], which falls back to
 //!   `StopAtCorners` on a hit).
+//! - `Shortcut { max_deviation_rad }`: first replaces runs of waypoints by chords (greedy,
+//!   from each kept waypoint the farthest one whose chord has every waypoint between within
+//!   δ/2 of it, ∞-norm, projecting onto it in order — then every chord point is within δ/2 of
+//!   the given polyline as well), then `Blended` with the rest of δ. A search path at 1°
+//!   steps is mostly such runs (a staircase within 0.5° of its diagonal). The chords leave
+//!   the checked segments for their whole traverse and are listed in [`Timed::off_path`]
+//!   like the blends. [`TimingMethod::fallback`]: shortcut → blend → stop.
+//!
+//! **Wire capacity.** A message holds `MAX_CTRL` control points (≈ one per break);
+//! [`Timed::wire_pieces`] splits a longer trajectory at breaks into queued pieces that join
+//! in position and velocity. The trajectory's start policy is `Queued`; set it with
+//! `JointTrajectory::with_start`.
 //!
 //! Owns: the timing of a checked joint path. Must not touch: planning, collision checking
 //! itself (it only calls a [`CollisionCheck`]), the executor (it uses the same `shared`
@@ -211,13 +223,6 @@ pub enum TimingError {
     },
     /// The spline could not be built (not expected: the reason).
     Spline(String),
-    /// A piece between two stops needs more control points than a wire message holds.
-    TooLong {
-        /// Control points needed.
-        control_points: usize,
-        /// The wire's capacity.
-        max: usize,
-    },
 }
 
 impl core::fmt::Display for TimingError {
@@ -236,9 +241,6 @@ impl core::fmt::Display for TimingError {
             ),
             Self::BadDeviation { value } => write!(f, "max_deviation_rad = {value} must be positive and finite"),
             Self::Spline(e) => write!(f, "building the timed spline: {e}"),
-            Self::TooLong { control_points, max } => {
-                write!(f, "a piece between two stops needs {control_points} control points, a message holds {max}")
-            }
         }
     }
 }
@@ -306,7 +308,8 @@ pub fn time_path(
         // blends eat segment length.
         let m = merge_collinear(path, &v);
         let (sb, so, _) = motion(&m, &vec![0.0; m.len()], &v, &a);
-        if sb.last().expect("breaks").t < timed.execution_time_s {
+        // (Strictly faster: a path without corners gives the same motion either way.)
+        if sb.last().expect("breaks").t < timed.execution_time_s * (1.0 - 1e-12) {
             timed = build(sb, so, m, limits, names, rule_time_s, TimingMethod::StopAtCorners)?;
         }
     }
@@ -378,30 +381,27 @@ impl Timed {
         self.samples_off_path(max_step_rad).into_iter().find(|q| checker.collides(q))
     }
 
-    /// The trajectory split at the instants where it is at rest, into as few pieces as keep
-    /// each within a wire message's `MAX_CTRL` control points (each starts and ends at rest;
-    /// send them queued). One piece when it fits.
+    /// The trajectory split at breaks into pieces of at most a wire message's `MAX_CTRL`
+    /// control points, to be sent queued: each piece starts where the one before ends, at its
+    /// velocity (the executor checks both for a queued move). A split goes at the farthest
+    /// instant at rest that leaves a piece of at least half the capacity, else at the farthest
+    /// break. One piece when it fits.
     pub fn wire_pieces(&self) -> Result<Vec<JointTrajectory>, TimingError> {
         if self.trajectory.spline.n_ctrl() <= MAX_CTRL {
             return Ok(vec![self.trajectory.clone()]);
         }
-        let rest: Vec<usize> =
-            (0..self.breaks.len()).filter(|&i| self.breaks[i].v.iter().all(|&x| x == 0.0)).collect();
+        let rest: Vec<usize> = (0..self.breaks.len()).filter(|&i| self.breaks[i].v.iter().all(|&x| x == 0.0)).collect();
         let mut pieces = Vec::new();
         let mut from = 0usize;
         let last = self.breaks.len() - 1;
         while from < last {
-            // The farthest rest break within capacity (a piece of k breaks has k + 1 points).
-            let to = rest.iter().copied().filter(|&r| r > from && r - from + 2 <= MAX_CTRL).max();
-            let Some(to) = to else {
-                let next = rest.iter().copied().find(|&r| r > from).unwrap_or(last);
-                return Err(TimingError::TooLong { control_points: next - from + 2, max: MAX_CTRL });
-            };
+            // A piece over breaks from..=to has to − from + 2 control points.
+            let far = (from + MAX_CTRL - 2).min(last);
+            let to =
+                rest.iter().copied().filter(|&r| r > from && r <= far && 2 * (r - from + 2) >= MAX_CTRL).max().unwrap_or(far);
             let t0 = self.breaks[from].t;
-            let part: Vec<Break> = self.breaks[from..=to]
-                .iter()
-                .map(|b| Break { t: b.t - t0, q: b.q.clone(), v: b.v.clone() })
-                .collect();
+            let part: Vec<Break> =
+                self.breaks[from..=to].iter().map(|b| Break { t: b.t - t0, q: b.q.clone(), v: b.v.clone() }).collect();
             let (sp, timing) = timed_spline(&part, &self.limits)?;
             let start = if from == 0 { self.trajectory.start } else { StartPolicy::Queued };
             pieces.push(JointTrajectory::new(&self.trajectory.joints, sp, timing, start));
@@ -630,7 +630,13 @@ fn motion(w: &[Vec<f64>], x: &[f64], v: &[f64], a: &[f64]) -> (Vec<Break>, Vec<O
             t += b;
             let q_end: Vec<f64> = (0..n).map(|j| w[k + 1][j] + w_out[j] * b / 2.0).collect();
             let dev = (0..n).map(|j| (w_out[j] - w_in[j]).abs()).fold(0.0, f64::max) * b / 8.0;
-            off.push(OffPath { t0_s: t0, t1_s: t, kind: OffPathKind::Blend { corner: k + 1 }, deviation_rad: dev, max_speed: 0.0 });
+            off.push(OffPath {
+                t0_s: t0,
+                t1_s: t,
+                kind: OffPathKind::Blend { corner: k + 1 },
+                deviation_rad: dev,
+                max_speed: 0.0,
+            });
             breaks.push(Break { t, q: q_end, v: w_out });
         }
     }
@@ -656,7 +662,8 @@ fn simplify(w: &[Vec<f64>], tol: f64) -> (Vec<Vec<f64>>, Vec<(usize, f64)>) {
         for r in &w[a + 1..b] {
             let lam = (r.iter().zip(p).zip(&d).map(|((r, p), d)| (r - p) * d).sum::<f64>() / dd).clamp(0.0, 1.0);
             let e = r.iter().zip(p).zip(&d).map(|((r, p), d)| (r - p - lam * d).abs()).fold(0.0, f64::max);
-            if lam < last || e > tol {
+            // (Rounding slack: a grid path's corners lie exactly half a step off its diagonals.)
+            if lam < last || e > tol * (1.0 + 1e-9) {
                 return None;
             }
             last = lam;
