@@ -613,3 +613,23 @@ fn comparison_table() {
         }
     }
 }
+
+#[test]
+fn the_deviation_bound_is_attained_and_the_on_path_check_catches_a_blend() {
+    let r = ur5();
+    let path = long_path(6, 5, 21);
+    let dev = 1.0 * DEG;
+    let timed = time_path(&path, &r.limits, &r.names, TimingMethod::Blended { max_deviation_rad: dev }).unwrap();
+    let worst =
+        dense(&timed.trajectory, &r.limits, 0.05 * DEG).iter().map(|q| distinf_to_path(q, &path, 2.0 * dev)).fold(0.0, f64::max);
+    // Within the stated bound, and not far below it (the bound is what a blend reaches at
+    // its middle, up to the distance to the nearest segment point).
+    assert!(worst <= timed.max_deviation_rad * (1.0 + 1e-9), "{worst} vs {}", timed.max_deviation_rad);
+    assert!(worst >= 0.3 * timed.max_deviation_rad, "{worst} vs {}", timed.max_deviation_rad);
+    // The on-path check of `verify` would refuse it.
+    let on = dense(&timed.trajectory, &r.limits, 0.05 * DEG)
+        .iter()
+        .map(|q| path.windows(2).map(|w| dist2_to_segment(q, &w[0], &w[1])).fold(f64::INFINITY, f64::min))
+        .fold(0.0, f64::max);
+    assert!(on > 1e-3, "{on}");
+}
