@@ -20,6 +20,7 @@ mod plan;
 pub mod request;
 pub mod scene;
 pub mod search;
+pub mod timing;
 
 pub use check::{CollisionCheck, ExactChecker, Touch, path_free, segment_free};
 pub use plan::P2pPlanner;
