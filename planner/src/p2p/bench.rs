@@ -140,7 +140,12 @@ pub fn run(opts: &BenchOptions, progress: &mut dyn FnMut(&str)) -> Result<String
     let _ = writeln!(
         out,
         "\nSolved: {}\n",
-        planners.iter().zip(&solved).map(|(p, s)| format!("{} {s}/{}", p.as_str(), confined.len())).collect::<Vec<_>>().join(", ")
+        planners
+            .iter()
+            .zip(&solved)
+            .map(|(p, s)| format!("{} {s}/{}", p.as_str(), confined.len()))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     // Table 3.2.
     if !opts.quick {
@@ -184,7 +189,10 @@ pub fn run(opts: &BenchOptions, progress: &mut dyn FnMut(&str)) -> Result<String
         let sub_planners: Vec<PlannerName> =
             if opts.quick { vec![PlannerName::Codes3] } else { vec![PlannerName::Bfs, PlannerName::Codes3] };
         let names: Vec<&str> = sub_planners.iter().map(|p| p.as_str()).collect();
-        let _ = writeln!(out, "\n## With a human subgoal (Table 3.3; the witness path's midpoint): planning time (s) | execution time (s)\n");
+        let _ = writeln!(
+            out,
+            "\n## With a human subgoal (Table 3.3; the witness path's midpoint): planning time (s) | execution time (s)\n"
+        );
         let _ = writeln!(out, "| scenario | {} | {} |", names.join(" | "), names.join(" | "));
         let _ = writeln!(out, "|---|{}", "---|".repeat(2 * sub_planners.len()));
         for (name, req, dir) in &with_sub {
@@ -197,13 +205,15 @@ pub fn run(opts: &BenchOptions, progress: &mut dyn FnMut(&str)) -> Result<String
                 })
                 .collect();
             let col = |f: fn(&Cell) -> String| cells.iter().map(|c| fmt_cell(c, f)).collect::<Vec<_>>().join(" | ");
-            let _ = writeln!(out, "| {name} | {} | {} |", col(|c| format!("{:.4}", c.time_s)), col(|c| format!("{:.2}", c.exec_s)));
+            let _ =
+                writeln!(out, "| {name} | {} | {} |", col(|c| format!("{:.4}", c.time_s)), col(|c| format!("{:.2}", c.exec_s)));
         }
     }
     // Open scenes.
     let open_dir = opts.suite.join("open");
     if let Ok(rd) = std::fs::read_dir(&open_dir) {
-        let mut files: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "jsonl")).collect();
+        let mut files: Vec<PathBuf> =
+            rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "jsonl")).collect();
         files.sort();
         let _ = writeln!(out, "\n## Open reaching scenes: planning time (ms)\n");
         let _ = writeln!(out, "| robot | planner | problems | solved | median | p95 | p99 | max |");

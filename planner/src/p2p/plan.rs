@@ -6,7 +6,9 @@
 //! joint. A segment that fails there (a search checks at its own resolution) is repaired by
 //! RRT-Connect between its ends at 0.5°, within the remaining time; a path that cannot be
 //! repaired is never returned. `auto` answers with the straight line when it is free and
-//! with CODES3 otherwise.
+//! with CODES3 otherwise. The path is then timed ([`super::timing`]: shortcut chords and
+//! corner blends within 1° of it, every configuration off the checked segments re-checked
+//! exactly, stopping at the corners where any touches).
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -15,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Point3;
 
-use super::check::{CollisionCheck, ExactChecker, VALIDATION_STEP, segment_free};
+use super::check::{CollisionCheck, ExactChecker, ONE_DEGREE, VALIDATION_STEP, segment_free};
 use super::request::{P2pResult, PlannerName, Request, Status};
 use super::scene::{Scene, SceneCache};
 use super::search::codes3::{self, Codes3Settings, Workspace};
@@ -23,6 +25,7 @@ use super::search::fmm::{DistanceField, Occupancy};
 use super::search::grid::{self, GridCost};
 use super::search::rrt::{self, RrtSettings};
 use super::search::{Found, Problem, SearchOutcome};
+use super::timing::{TimingError, TimingMethod, time_path_checked};
 
 /// Answers requests, keeping what later requests can reuse: scenes, and distance fields per
 /// start and goal.
@@ -131,6 +134,24 @@ impl P2pPlanner {
             result.reason = format!("segment {k} of the found path failed the exact check and could not be repaired");
             return result;
         }
+        // Timing: shortcut chords and blends within 1°, re-checked exactly, falling back to
+        // stopping at the corners (on the checked segments) where a blend touches anything.
+        let limits = timing_limits(&scene);
+        let method = TimingMethod::Shortcut { max_deviation_rad: ONE_DEGREE };
+        let before = exact.checks();
+        match time_path_checked(&path, &limits, &scene.joint_names, method, &mut exact, VALIDATION_STEP) {
+            Ok((timed, _)) => {
+                result.execution_time_s = timed.execution_time_s;
+                result.trajectory = Some(timed.trajectory.to_file());
+            }
+            Err(TimingError::ZeroLength) => {} // start = goal: nothing to move
+            Err(e) => {
+                result.status = Status::NoPath;
+                result.reason = format!("the path could not be timed: {e}");
+                return result;
+            }
+        }
+        result.collision_checks += exact.checks() - before;
         result.status = Status::Solved;
         result.reason = notes;
         result.path = path;
@@ -201,6 +222,27 @@ impl P2pPlanner {
             .or_insert_with(|| Arc::new(DistanceField::new(Arc::new(workspace_grid(scene, &[xs, xg])), &xg, Some(&xs))))
             .clone()
     }
+}
+
+/// Acceleration a URDF does not give, per unit of its joint's speed limit (1/s): full speed in
+/// 0.25 s. URDFs rarely carry acceleration limits (URDF 1.2 `acceleration` is read when
+/// present); a stop-to-stop move needs one.
+pub const DEFAULT_ACCELERATION_PER_SPEED: f64 = 4.0;
+
+/// The limits the timing uses: the URDF's, with [`DEFAULT_ACCELERATION_PER_SPEED`] where it
+/// gives no acceleration.
+pub fn timing_limits(scene: &Scene) -> Vec<shared::kinematics::JointLimits> {
+    scene
+        .limits
+        .iter()
+        .map(|l| {
+            let mut l = *l;
+            if !l.acceleration.is_finite() && l.velocity.is_finite() {
+                l.acceleration = DEFAULT_ACCELERATION_PER_SPEED * l.velocity;
+            }
+            l
+        })
+        .collect()
 }
 
 /// The occupancy grid of a scene around the given tool points (start and goal): their box,
