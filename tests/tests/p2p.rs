@@ -225,6 +225,35 @@ fn every_planner_returns_a_path_the_independent_check_accepts() {
         assert!(path.len() >= 3, "{p}: a detour has an intermediate waypoint");
         assert_path_free(&world, &path, p);
         assert!(r["expanded"].as_u64().unwrap() > 0 && r["collision_checks"].as_u64().unwrap() > 0);
+        // The trajectory through it: evaluated here (Cox–de Boor), free at ≤ 0.5° steps, from
+        // the start to the goal, within the speed limits by finite differences.
+        let traj = &r["trajectory"];
+        let t_total = traj["duration_s"].as_f64().unwrap();
+        assert!((t_total - r["execution_time_s"].as_f64().unwrap()).abs() < 1e-9);
+        assert_eq!(traj["timing"]["profile"], "linear", "{p}: the helper's splines run at s = t/T");
+        let joints = traj["joints"].as_array().unwrap();
+        let at = |s: f64| -> Vec<f64> { joints.iter().map(|j| cell_tests::eval_joint(j, s)).collect() };
+        let (n, mut prev) = (20_000, at(0.0));
+        for (a, b) in prev.iter().zip(&START) {
+            assert!((a - b).abs() < 1e-9, "{p}: the trajectory starts at the start");
+        }
+        let speed_limit = 3.14159 + 1e-6;
+        for k in 1..=n {
+            let q = at(k as f64 / n as f64);
+            let step = q.iter().zip(&prev).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(step <= 0.5f64.to_radians(), "{p}: samples {step} rad apart");
+            assert!(
+                step / (t_total / n as f64) <= speed_limit,
+                "{p}: speed {} at s = {}",
+                step / (t_total / n as f64),
+                k as f64 / n as f64
+            );
+            assert!(!world.collides(&q), "{p}: the trajectory collides at s = {}", k as f64 / n as f64);
+            prev = q;
+        }
+        for (a, b) in prev.iter().zip(&GOAL) {
+            assert!((a - b).abs() < 1e-9, "{p}: the trajectory ends at the goal");
+        }
     }
 }
 
