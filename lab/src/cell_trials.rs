@@ -51,7 +51,7 @@ impl CellTrials {
             await_measurement_s: 10.0,
             on_lost: planner::link::OnLost::WaitForAnother,
         };
-        let approach = Approach::To(plan.q_start.clone(), 0.5);
+        let approach = Approach::Checked(plan.q_start.clone(), 0.5, plan.free.clone());
         let report = run_moves(
             &mut target,
             e.joint_names(),

@@ -331,6 +331,18 @@ impl CollisionModel {
         (min_d, worst)
     }
 
+    /// The first checked pair whose bodies intersect at a placement (exact parry3d tests,
+    /// bounding spheres first), or none: the boolean question a free-motion planner asks.
+    pub fn touching(&self, pl: &Placement) -> Option<(usize, usize)> {
+        self.pairs.iter().copied().find(|&(a, b)| {
+            self.bound_gap(&pl.frames, a, b) <= 0.0
+                && self.placed(pl, a).any(|(pa, sa)| {
+                    self.placed(pl, b)
+                        .any(|(pb, sb)| parry3d::query::intersection_test(pa, sa, pb, sb).map_or(true, |r| r.intersecting))
+                })
+        })
+    }
+
     /// Exact clearance of every checked pair at `dense + 1` points (parry3d distances), and
     /// the s values (local minima) where bodies touch or overlap, for adaptive sampling.
     pub fn check(&self, e: &Ensemble, spline: &BSpline, dense: usize) -> (Clearance, Vec<f64>) {

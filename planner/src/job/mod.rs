@@ -29,7 +29,7 @@ pub use config::{
     ContactConfig, FitConfig, JobConfig, LearnConfig, OutputConfig, RasterConfig, SandingLearn, SandingTrial, ScrubbingLearn,
     ScrubbingTrial, TimingConfig,
 };
-pub use moves::{Connecting, LIFT_M, MoveError, connecting_moves, joint_move, joint_move_at, spline_move};
+pub use moves::{Connecting, FreeMoves, LIFT_M, MoveError, connecting_moves, joint_move, joint_move_at, spline_move};
 pub use problem::{ProcessPoint, ProcessProblem, SandingPoint, ScrubbingPoint};
 pub use raster::{JobSolver, Planned, plan_raster, scenario};
 pub use report::{execution_summary, outcome_text, point_text, raster_summary, run_markdown, trial_line};

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 use shared::msg::ProcessParams;
 
-use super::moves::connecting_moves;
+use super::moves::{FreeMoves, connecting_moves};
 use super::{Job, JobError, Planned, plan_raster};
 use crate::link::{
     Approach, ConnectError, ConnectOptions, ExecError, ExecOptions, ExecReport, OnLost, Step, Until, connect, run_moves,
@@ -102,7 +102,8 @@ pub fn run_job(
     if opts.plan_only {
         return Ok(RunOutcome { planned, files, executed: None });
     }
-    let conn = connecting_moves(job, &planned.trajectory).map_err(|e| RunError::Plan(e.into()))?;
+    let free = std::sync::Arc::new(FreeMoves::of_job(job).map_err(RunError::Plan)?);
+    let conn = connecting_moves(job, &planned.trajectory, &free).map_err(|e| RunError::Plan(e.into()))?;
     let steps = [
         Step::new("descent", conn.descend),
         Step::new("raster", planned.trajectory.clone().with_params(Some(job.config.process.params()))),
@@ -119,7 +120,7 @@ pub fn run_job(
         on_lost: if child.is_some() { OnLost::End } else { OnLost::WaitForAnother },
     };
     let e = &job.cell.ensemble;
-    let approach = Approach::To(conn.q_above_start.clone(), 0.5);
+    let approach = Approach::Checked(conn.q_above_start.clone(), 0.5, free.clone());
     let mut say = |m: &str| progress(m);
     let result = loop {
         let r = run_moves(

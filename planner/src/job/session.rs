@@ -306,7 +306,7 @@ impl CellOracle<'_> {
             Err(e) => return Err(self.fail(SessionError::Plan(trial_id, e))),
         };
         let feed_mps = plan.job.config.timing.tool_speed_mps;
-        let approach = Approach::To(plan.q_start.clone(), 0.5);
+        let approach = Approach::Checked(plan.q_start.clone(), 0.5, plan.free.clone());
         let (names, limits) = (plan.job.cell.ensemble.joint_names(), plan.job.cell.ensemble.limits());
         let ran = run_moves(
             self.link,

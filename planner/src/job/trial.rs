@@ -23,7 +23,7 @@
 use serde::{Deserialize, Serialize};
 use shared::msg::{Feedback, ProcessParams};
 
-use super::moves::{connecting_moves, spline_move};
+use super::moves::{FreeMoves, connecting_moves, spline_move};
 use super::problem::{ProcessPoint, ProcessProblem};
 use super::{Job, JobError, plan_raster};
 use crate::link::Step;
@@ -145,6 +145,9 @@ pub struct TrialPlan {
     pub q_start: Vec<f64>,
     /// The moves after the approach, with their parameters.
     pub steps: Vec<Step>,
+    /// The trial's free moves (the approach is planned with them when the robot's
+    /// configuration is known).
+    pub free: std::sync::Arc<FreeMoves>,
 }
 
 /// Plans one trial of `problem` at `x` (module docs): for sanding, a descent onto the line,
@@ -155,7 +158,8 @@ pub struct TrialPlan {
 pub fn plan_trial(base: &Job, problem: &ProcessProblem, x: &[f64], trial_id: u64) -> Result<TrialPlan, JobError> {
     let job = trial_job(base, problem, x, trial_id)?;
     let raster = plan_raster(&job, |_| {})?.trajectory;
-    let conn = connecting_moves(&job, &raster)?;
+    let free = std::sync::Arc::new(FreeMoves::of_job(&job)?);
+    let conn = connecting_moves(&job, &raster, &free)?;
     let contact = job.config.process.params();
     let end = ProcessParams::free();
     let mut lifted = ProcessParams::free();
@@ -183,6 +187,11 @@ pub fn plan_trial(base: &Job, problem: &ProcessProblem, x: &[f64], trial_id: u64
             // spans, two rising, four held, two falling.
             let over_end = plan(&[q1, q1, a1, a1, a1, a1, a1, a1, a1, q1, q1], 2.0 * t.above_s)?;
             let over_start = plan(&[q0, q0, a0, a0, a0, a0, a0, a0, a0, q0, q0], 2.0 * t.above_s)?;
+            for (name, mv) in
+                [("the descent", &descent), ("the lift at the line's end", &over_end), ("the lift at its start", &over_start)]
+            {
+                free.check(mv, name)?;
+            }
             let mut steps = vec![step("descent".into(), &descent, None)];
             for k in 0..t.passes {
                 let (n, forward) = (k + 1, k % 2 == 0);
@@ -197,5 +206,5 @@ pub fn plan_trial(base: &Job, problem: &ProcessProblem, x: &[f64], trial_id: u64
             steps
         }
     };
-    Ok(TrialPlan { job, q_start: conn.q_above_start, steps })
+    Ok(TrialPlan { job, q_start: conn.q_above_start, steps, free })
 }

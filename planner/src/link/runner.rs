@@ -24,7 +24,7 @@ use shared::msg::{ExecutorEvent, Feedback, Mode, ProcessParams, RobotState, Star
 use super::{Received, describe};
 use shared::kinematics::JointLimits;
 
-use crate::job::{MoveError, TrialMeasurement, joint_move_at};
+use crate::job::{FreeMoves, MoveError, TrialMeasurement, joint_move_at};
 use crate::trajectory::JointTrajectory;
 
 /// What moves run on: an executor, reached somehow.
@@ -205,11 +205,13 @@ impl Step {
 }
 
 /// How the sequence begins.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub enum Approach {
     /// A joint-space move from wherever the robot is to this configuration, at this fraction
     /// of the speed limits (free parameters), then the steps queued behind it.
     To(Vec<f64>, f64),
+    /// The same move, collision-checked and planned around what blocks it by `FreeMoves`.
+    Checked(Vec<f64>, f64, std::sync::Arc<FreeMoves>),
     /// No approach: the first step goes with its own start policy, the others queued.
     None,
 }
@@ -333,12 +335,13 @@ pub fn run_moves(
         }
         // The sequence: the approach (if any) from where the robot is, then the steps queued.
         let mut moves: Vec<(&str, JointTrajectory)> = Vec::with_capacity(steps.len() + 1);
-        if let Approach::To(q_start, fraction) = approach {
-            let q_now: Vec<f64> = st.q[..n].to_vec();
-            let mv = joint_move_at(&q_now, q_start, limits, *fraction, joints)
-                .map_err(ExecError::Plan)?
-                .with_start(StartPolicy::Now)
-                .with_params(Some(ProcessParams::free()));
+        let planned = match approach {
+            Approach::To(q_start, fraction) => Some(joint_move_at(&st.q[..n], q_start, limits, *fraction, joints)),
+            Approach::Checked(q_start, fraction, free) => Some(free.joint_move(&st.q[..n], q_start, *fraction, "the approach")),
+            Approach::None => None,
+        };
+        if let Some(mv) = planned {
+            let mv = mv.map_err(ExecError::Plan)?.with_start(StartPolicy::Now).with_params(Some(ProcessParams::free()));
             report.approach_s = mv.duration_s() + steps.first().map_or(0.0, |s| s.trajectory.duration_s());
             moves.push(("approach", mv));
         }

@@ -22,7 +22,7 @@ pub mod scene;
 pub mod search;
 pub mod timing;
 
-pub use check::{CollisionCheck, ExactChecker, Touch, path_free, segment_free};
-pub use plan::P2pPlanner;
+pub use check::{CollisionCheck, ExactChecker, Touch, WorldChecker, path_free, segment_free};
+pub use plan::{DEFAULT_ACCELERATION_PER_SPEED, P2pPlanner, with_default_acceleration};
 pub use request::{P2pResult, PlannerName, Request, RequestError, Status};
 pub use scene::{Scene, SceneCache};

@@ -232,8 +232,12 @@ pub const DEFAULT_ACCELERATION_PER_SPEED: f64 = 4.0;
 /// The limits the timing uses: the URDF's, with [`DEFAULT_ACCELERATION_PER_SPEED`] where it
 /// gives no acceleration.
 pub fn timing_limits(scene: &Scene) -> Vec<shared::kinematics::JointLimits> {
-    scene
-        .limits
+    with_default_acceleration(&scene.limits)
+}
+
+/// `limits` with [`DEFAULT_ACCELERATION_PER_SPEED`] × speed where no acceleration is given.
+pub fn with_default_acceleration(limits: &[shared::kinematics::JointLimits]) -> Vec<shared::kinematics::JointLimits> {
+    limits
         .iter()
         .map(|l| {
             let mut l = *l;

@@ -2,7 +2,8 @@
 //!
 //! Two checkers answer the same question — does the robot at Θ touch itself or the scene? —
 //! behind one trait: [`ExactChecker`] on the real geometry (parry3d), the reference and the
-//! final word on every returned path, and the sphere checker for planning speed. A motion
+//! final word on every returned path, the sphere checker for planning speed, and
+//! [`WorldChecker`] on a whole cell's collision world (its free moves). A motion
 //! Θ_a → Θ_b is free when every configuration on the straight joint-space segment at steps of
 //! at most `max_step` per joint is ([`segment_free`]): the checked points are visited coarse
 //! to fine (midpoint first), so a blocked segment is usually refused after a few checks.
@@ -10,8 +11,10 @@
 //! Owns: checking. Must not touch: search, timing.
 
 mod exact;
+mod world;
 
 pub use exact::{ExactChecker, Touch};
+pub use world::WorldChecker;
 
 /// A configuration checker.
 pub trait CollisionCheck {
