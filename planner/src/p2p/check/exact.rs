@@ -48,6 +48,29 @@ fn centre(b: &Body) -> Point3<f64> {
     Point3::new(b.bound[0], b.bound[1], b.bound[2])
 }
 
+/// A body placed for the exact test: the body, the world centre of its bound, the world poses
+/// of its shapes.
+pub(crate) type Placed<'a> = (&'a Body, Point3<f64>, &'a [PPose]);
+
+/// The exact test of one pair of placed bodies: bounds apart ⇒ clear, else parry3d's
+/// intersection test shape by shape (an unsupported pair counts as touching). The one
+/// definition of "touching" both checkers use.
+pub(crate) fn bodies_touch((ba, ca, pa): Placed<'_>, (bb, cb, pb): Placed<'_>) -> bool {
+    if (ca - cb).norm() > ba.bound[3] + bb.bound[3] {
+        return false;
+    }
+    ba.shapes.iter().zip(pa).any(|((_, sa), pa)| {
+        bb.shapes.iter().zip(pb).any(|((_, sb), pb)| {
+            parry3d::query::intersection_test(pa, sa.0.as_ref(), pb, sb.0.as_ref()).map_or(true, |r| r.intersecting)
+        })
+    })
+}
+
+/// The world centre of a body's bound, its frame at `t`.
+pub(crate) fn bound_centre(t: &Pose, b: &Body) -> Point3<f64> {
+    t * centre(b)
+}
+
 impl<'s> ExactChecker<'s> {
     /// A checker for `scene`.
     pub fn new(scene: &'s Scene) -> ExactChecker<'s> {
@@ -72,32 +95,24 @@ impl<'s> ExactChecker<'s> {
             for (slot, (p, _)) in self.robot[k].iter_mut().zip(&b.shapes) {
                 *slot = to_parry(&(t * p));
             }
-            self.centres[k] = t * centre(b);
+            self.centres[k] = bound_centre(t, b);
         }
     }
 
     fn robot_pair(&self, a: usize, b: usize) -> bool {
-        let (ba, bb) = (&self.scene.robot[a], &self.scene.robot[b]);
-        if (self.centres[a] - self.centres[b]).norm() > ba.bound[3] + bb.bound[3] {
-            return false;
-        }
-        ba.shapes.iter().zip(&self.robot[a]).any(|((_, sa), pa)| {
-            bb.shapes.iter().zip(&self.robot[b]).any(|((_, sb), pb)| {
-                parry3d::query::intersection_test(pa, sa.0.as_ref(), pb, sb.0.as_ref()).map_or(true, |r| r.intersecting)
-            })
-        })
+        let s = self.scene;
+        bodies_touch(
+            (&s.robot[a], self.centres[a], self.robot[a].as_slice()),
+            (&s.robot[b], self.centres[b], self.robot[b].as_slice()),
+        )
     }
 
     fn obstacle_pair(&self, a: usize, o: usize) -> bool {
-        let (ba, bo) = (&self.scene.robot[a], &self.scene.obstacles[o]);
-        if (self.centres[a] - self.obstacle_centres[o]).norm() > ba.bound[3] + bo.bound[3] {
-            return false;
-        }
-        ba.shapes.iter().zip(&self.robot[a]).any(|((_, sa), pa)| {
-            bo.shapes.iter().zip(&self.obstacles[o]).any(|((_, so), po)| {
-                parry3d::query::intersection_test(pa, sa.0.as_ref(), po, so.0.as_ref()).map_or(true, |r| r.intersecting)
-            })
-        })
+        let s = self.scene;
+        bodies_touch(
+            (&s.robot[a], self.centres[a], self.robot[a].as_slice()),
+            (&s.obstacles[o], self.obstacle_centres[o], self.obstacles[o].as_slice()),
+        )
     }
 
     /// The first pair that touches at `q` (obstacles first), or none.

@@ -10,8 +10,10 @@
 //! Owns: checking. Must not touch: search, timing.
 
 mod exact;
+mod spheres;
 
 pub use exact::{ExactChecker, Touch};
+pub use spheres::{LANES, MARGIN_M, SphereChecker, SphereStats};
 
 /// A configuration checker.
 pub trait CollisionCheck {

@@ -1,0 +1,474 @@
+//! The sphere checker: the exact checker's answer at a fraction of its cost, for planning.
+//!
+//! **Problem.** Does the robot at Θ touch the scene or itself (§3.2)? Every robot body B has
+//! spheres S_B = {(c_i, r_i)} in its link frame that *contain* its geometry G_B
+//! (`collision::spheres::cover`). For a checked pair (A, O):
+//! - every sphere of A clear of O ⇒ T_A(Θ)·G_A ∩ O = ∅ (containment), and
+//! - some sphere of A meets O ⇒ nothing yet: the exact parry3d test of that one pair decides
+//!   (the same [`bodies_touch`] the [`ExactChecker`](super::ExactChecker) runs, on poses
+//!   computed bit for bit as it computes them).
+//!
+//! So `SphereChecker::collides(Θ) == ExactChecker::collides(Θ)` for every Θ; only near
+//! contacts pay for parry3d. The sphere tests run in f32 with every robot radius grown by
+//! [`MARGIN_M`], far above f32 rounding of forward kinematics and shapes (~1 µm at 1 m), so
+//! "clear in f32" is clear in exact arithmetic.
+//!
+//! **Tests (obstacle frame, c a sphere centre, r its radius).** Box of half extents h:
+//! ‖max(|p| − h, 0)‖ < r, p the centre in the box frame. Sphere (o, ρ): ‖c − o‖ < r + ρ.
+//! Cylinder along z (radius ρ, half length h): (max(√(p_x² + p_y²) − ρ, 0))² +
+//! (max(|p_z| − h, 0))² < r². Capsule: ‖(p_x, p_y, max(|p_z| − h, 0))‖ < r + ρ. Convex mesh
+//! piece with face planes n·x ≤ d: clear when some plane has n·c − d > r (conservative near
+//! edges and vertices, where the exact test decides). Robot–robot: ‖c_a − c_b‖ < r_a + r_b.
+//!
+//! **Layout.** The robot's spheres are one structure of arrays (x, y, z, r in f32), each
+//! body's run padded to a multiple of [`LANES`] with spheres of negative radius that never
+//! hit; posing is one forward-kinematics pass ([`Chain::link_poses`](shared::kinematics::Chain::link_poses))
+//! and a 3×4 matrix per body over its run. Every test is a loop over chunks of [`LANES`] that
+//! the compiler vectorises. Buffers are sized at construction: checking allocates nothing.
+//!
+//! Owns: the broad phase. Must not touch: what "touching" means (exact.rs decides).
+
+use parry3d::math::Pose as PPose;
+use shared::kinematics::Shape;
+use shared::math::Pose;
+
+use super::CollisionCheck;
+use super::exact::{bodies_touch, bound_centre};
+use crate::collision::to_parry;
+use crate::p2p::scene::{Body, Scene};
+
+/// Sphere lanes per chunk: two SSE or one AVX register of f32.
+pub const LANES: usize = 8;
+
+/// How much every robot sphere is grown (m) so that f32 rounding never calls a touching pair
+/// clear.
+pub const MARGIN_M: f32 = 1e-4;
+
+/// Radius of the padding spheres: negative, so r > 0 and r_a + r_b > 0 fail for them.
+const PAD_R: f32 = -1e3;
+
+/// A 3×4 row-major rigid transform in f32.
+type Mat34 = [f32; 12];
+
+fn mat34(p: &Pose) -> Mat34 {
+    let m = p.rotation.matrix();
+    let t = p.translation.vector;
+    let f = |v: f64| v as f32;
+    [
+        f(m[(0, 0)]),
+        f(m[(0, 1)]),
+        f(m[(0, 2)]),
+        f(t.x),
+        f(m[(1, 0)]),
+        f(m[(1, 1)]),
+        f(m[(1, 2)]),
+        f(t.y),
+        f(m[(2, 0)]),
+        f(m[(2, 1)]),
+        f(m[(2, 2)]),
+        f(t.z),
+    ]
+}
+
+/// A primitive obstacle part in f32, with the base → part transform where it needs one.
+#[derive(Debug, Clone)]
+enum Part {
+    Box {
+        inv: Mat34,
+        half: [f32; 3],
+    },
+    Ball {
+        c: [f32; 3],
+        r: f32,
+    },
+    Cylinder {
+        inv: Mat34,
+        r: f32,
+        half: f32,
+    },
+    Capsule {
+        inv: Mat34,
+        r: f32,
+        half: f32,
+    },
+    /// Face planes [n_x, n_y, n_z, d] in the base frame.
+    Convex {
+        planes: Vec<[f32; 4]>,
+    },
+}
+
+/// An obstacle's parts, each with a bounding sphere [x, y, z, r] (base frame).
+#[derive(Debug, Clone)]
+struct ObstacleParts {
+    parts: Vec<(Part, [f32; 4])>,
+    bound: [f32; 4],
+}
+
+/// A robot body's run in the sphere arrays.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    start: usize,
+    /// Real spheres end here…
+    real_end: usize,
+    /// …padding ends here (a multiple of [`LANES`] after `start`).
+    end: usize,
+    link: usize,
+    /// Bound in the link frame, radius grown by the margin.
+    bound: [f32; 4],
+}
+
+/// Counts of the broad and narrow phases, for tuning and tests.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SphereStats {
+    /// Configurations checked.
+    pub checks: u64,
+    /// Pairs whose spheres met, handed to the exact test.
+    pub exact_pairs: u64,
+    /// Of those, pairs the exact test found touching.
+    pub exact_hits: u64,
+}
+
+/// Sphere broad phase with an exact narrow phase on one scene (module docs).
+#[derive(Debug, Clone)]
+pub struct SphereChecker<'s> {
+    scene: &'s Scene,
+    links: Vec<Pose>,
+    mats: Vec<Mat34>,
+    runs: Vec<Run>,
+    /// Local sphere centres and grown radii, SoA, padded per run.
+    lx: Vec<f32>,
+    ly: Vec<f32>,
+    lz: Vec<f32>,
+    r: Vec<f32>,
+    /// Posed centres of the current configuration.
+    wx: Vec<f32>,
+    wy: Vec<f32>,
+    wz: Vec<f32>,
+    /// World bound of each robot body at the current configuration.
+    bounds: Vec<[f32; 4]>,
+    obstacles: Vec<ObstacleParts>,
+    /// Exact narrow phase: shapes of each robot body placed at the current configuration
+    /// (lazily; `placed_at` holds the check number they were placed at).
+    placed: Vec<Vec<PPose>>,
+    centres: Vec<nalgebra::Point3<f64>>,
+    placed_at: Vec<u64>,
+    obstacle_poses: Vec<Vec<PPose>>,
+    obstacle_centres: Vec<nalgebra::Point3<f64>>,
+    stats: SphereStats,
+}
+
+fn apply(m: &Mat34, p: [f64; 3]) -> [f32; 3] {
+    let p = p.map(|v| v as f32);
+    [
+        m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3],
+        m[4] * p[0] + m[5] * p[1] + m[6] * p[2] + m[7],
+        m[8] * p[0] + m[9] * p[1] + m[10] * p[2] + m[11],
+    ]
+}
+
+fn parts_of(o: &Body) -> ObstacleParts {
+    let mut parts = Vec::new();
+    for el in &o.elements {
+        let inv = mat34(&el.origin.inverse());
+        let at = mat34(&el.origin);
+        let t = el.origin.translation.vector;
+        let centre = [t.x as f32, t.y as f32, t.z as f32];
+        let g = &el.geometry;
+        if let Some(shape) = g.as_primitive() {
+            let (part, r) = match *shape {
+                Shape::Box { size } => {
+                    let half = size.map(|v| (v / 2.0) as f32);
+                    (Part::Box { inv, half }, (half[0] * half[0] + half[1] * half[1] + half[2] * half[2]).sqrt())
+                }
+                Shape::Sphere { radius } => (Part::Ball { c: centre, r: radius as f32 }, radius as f32),
+                Shape::Cylinder { radius, length } => {
+                    let (r, half) = (radius as f32, (length / 2.0) as f32);
+                    (Part::Cylinder { inv, r, half }, (r * r + half * half).sqrt())
+                }
+                Shape::Capsule { radius, length } => {
+                    let (r, half) = (radius as f32, (length / 2.0) as f32);
+                    (Part::Capsule { inv, r, half }, r + half)
+                }
+                Shape::Mesh { .. } => unreachable!("Geometry::primitive rejects meshes"),
+            };
+            // Grown by the margin: an f32 bound must not cut off the part.
+            parts.push((part, [centre[0], centre[1], centre[2], r * (1.0 + 1e-5) + MARGIN_M]));
+        } else if let Some(mesh) = g.as_mesh() {
+            for piece in &mesh.pieces {
+                // n·x ≤ d in the element frame; x = R·y + t in the base frame: (R n)·y ≤ d + (R n)·t.
+                let planes = piece
+                    .planes
+                    .iter()
+                    .map(|(n, d)| {
+                        let nb = el.origin.rotation * n;
+                        let db = d + nb.dot(&el.origin.translation.vector);
+                        [nb.x as f32, nb.y as f32, nb.z as f32, db as f32]
+                    })
+                    .collect();
+                let pts: Vec<[f32; 3]> = mesh.piece_points(piece).map(|p| apply(&at, [p.x, p.y, p.z])).collect::<Vec<_>>();
+                let n = pts.len().max(1) as f32;
+                let c = pts.iter().fold([0.0f32; 3], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n, a[2] + p[2] / n]);
+                let r = pts
+                    .iter()
+                    .map(|p| ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt())
+                    .fold(0.0f32, f32::max);
+                parts.push((Part::Convex { planes }, [c[0], c[1], c[2], r * (1.0 + 1e-5) + MARGIN_M]));
+            }
+        }
+    }
+    let b = o.bound;
+    let bound = [b[0] as f32, b[1] as f32, b[2] as f32, (b[3] as f32) * (1.0 + 1e-5) + MARGIN_M];
+    ObstacleParts { parts, bound }
+}
+
+/// Whether two spheres [x, y, z, r] meet.
+#[inline]
+fn spheres_meet(a: &[f32; 4], b: &[f32; 4]) -> bool {
+    let (dx, dy, dz, s) = (a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] + b[3]);
+    dx * dx + dy * dy + dz * dz < s * s
+}
+
+/// p = m·c for a chunk of centres.
+#[inline(always)]
+fn to_frame(m: &Mat34, x: &[f32; LANES], y: &[f32; LANES], z: &[f32; LANES]) -> [[f32; LANES]; 3] {
+    let mut out = [[0.0; LANES]; 3];
+    for k in 0..LANES {
+        out[0][k] = m[0] * x[k] + m[1] * y[k] + m[2] * z[k] + m[3];
+        out[1][k] = m[4] * x[k] + m[5] * y[k] + m[6] * z[k] + m[7];
+        out[2][k] = m[8] * x[k] + m[9] * y[k] + m[10] * z[k] + m[11];
+    }
+    out
+}
+
+/// Whether some sphere of a chunk meets the part (module docs: the tests).
+#[inline]
+fn chunk_meets(part: &Part, x: &[f32; LANES], y: &[f32; LANES], z: &[f32; LANES], r: &[f32; LANES]) -> bool {
+    let mut hit = 0u32;
+    match part {
+        Part::Box { inv, half } => {
+            let [px, py, pz] = to_frame(inv, x, y, z);
+            for k in 0..LANES {
+                let qx = (px[k].abs() - half[0]).max(0.0);
+                let qy = (py[k].abs() - half[1]).max(0.0);
+                let qz = (pz[k].abs() - half[2]).max(0.0);
+                hit |= ((qx * qx + qy * qy + qz * qz < r[k] * r[k]) & (r[k] > 0.0)) as u32;
+            }
+        }
+        Part::Ball { c, r: rb } => {
+            for k in 0..LANES {
+                let (dx, dy, dz, s) = (x[k] - c[0], y[k] - c[1], z[k] - c[2], r[k] + rb);
+                hit |= ((dx * dx + dy * dy + dz * dz < s * s) & (r[k] > 0.0)) as u32;
+            }
+        }
+        Part::Cylinder { inv, r: rc, half } => {
+            let [px, py, pz] = to_frame(inv, x, y, z);
+            for k in 0..LANES {
+                let dr = ((px[k] * px[k] + py[k] * py[k]).sqrt() - rc).max(0.0);
+                let dz = (pz[k].abs() - half).max(0.0);
+                hit |= ((dr * dr + dz * dz < r[k] * r[k]) & (r[k] > 0.0)) as u32;
+            }
+        }
+        Part::Capsule { inv, r: rc, half } => {
+            let [px, py, pz] = to_frame(inv, x, y, z);
+            for k in 0..LANES {
+                let dz = (pz[k].abs() - half).max(0.0);
+                let s = r[k] + rc;
+                hit |= ((px[k] * px[k] + py[k] * py[k] + dz * dz < s * s) & (r[k] > 0.0)) as u32;
+            }
+        }
+        Part::Convex { planes } => {
+            let mut sep = [f32::NEG_INFINITY; LANES];
+            for p in planes {
+                for k in 0..LANES {
+                    sep[k] = sep[k].max(p[0] * x[k] + p[1] * y[k] + p[2] * z[k] - p[3]);
+                }
+            }
+            for k in 0..LANES {
+                hit |= ((sep[k] <= r[k]) & (r[k] > 0.0)) as u32;
+            }
+        }
+    }
+    hit != 0
+}
+
+#[inline(always)]
+fn lanes(v: &[f32]) -> &[f32; LANES] {
+    v.try_into().expect("runs are padded to whole chunks")
+}
+
+impl<'s> SphereChecker<'s> {
+    /// A checker for `scene`.
+    pub fn new(scene: &'s Scene) -> SphereChecker<'s> {
+        let (mut lx, mut ly, mut lz, mut r) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut runs = Vec::with_capacity(scene.robot.len());
+        for b in &scene.robot {
+            let start = lx.len();
+            for s in &b.spheres {
+                lx.push(s[0] as f32);
+                ly.push(s[1] as f32);
+                lz.push(s[2] as f32);
+                r.push(s[3] as f32 * (1.0 + 1e-5) + MARGIN_M);
+            }
+            let real_end = lx.len();
+            while (lx.len() - start) % LANES != 0 || lx.len() == start {
+                lx.push(0.0);
+                ly.push(0.0);
+                lz.push(0.0);
+                r.push(PAD_R);
+            }
+            let bd = b.bound;
+            let bound = [bd[0] as f32, bd[1] as f32, bd[2] as f32, bd[3] as f32 * (1.0 + 1e-5) + MARGIN_M];
+            runs.push(Run { start, real_end, end: lx.len(), link: b.link, bound });
+        }
+        let n = lx.len();
+        let nl = scene.chain.links().len();
+        SphereChecker {
+            scene,
+            links: vec![Pose::identity(); nl],
+            mats: vec![[0.0; 12]; nl],
+            runs,
+            lx,
+            ly,
+            lz,
+            r,
+            wx: vec![0.0; n],
+            wy: vec![0.0; n],
+            wz: vec![0.0; n],
+            bounds: vec![[0.0; 4]; scene.robot.len()],
+            obstacles: scene.obstacles.iter().map(parts_of).collect(),
+            placed: scene.robot.iter().map(|b| vec![PPose::IDENTITY; b.shapes.len()]).collect(),
+            centres: vec![nalgebra::Point3::origin(); scene.robot.len()],
+            placed_at: vec![u64::MAX; scene.robot.len()],
+            obstacle_poses: scene.obstacles.iter().map(|b| b.shapes.iter().map(|(p, _)| to_parry(p)).collect()).collect(),
+            obstacle_centres: scene.obstacles.iter().map(|b| bound_centre(&Pose::identity(), b)).collect(),
+            stats: SphereStats::default(),
+        }
+    }
+
+    /// The broad and narrow phase counts so far.
+    pub fn stats(&self) -> SphereStats {
+        self.stats
+    }
+
+    /// Poses every robot sphere at `q`: one FK pass, one 3×4 transform per body.
+    fn pose(&mut self, q: &[f64]) {
+        // A configuration of the wrong length is a caller's bug: the scene checked the request.
+        self.scene.chain.link_poses(q, &mut self.links).expect("configuration of the chain's length");
+        for (m, l) in self.mats.iter_mut().zip(&self.links) {
+            *m = mat34(l);
+        }
+        for (run, bound) in self.runs.iter().zip(self.bounds.iter_mut()) {
+            let m = &self.mats[run.link];
+            let (s, e) = (run.start, run.end);
+            let (lx, ly, lz) = (&self.lx[s..e], &self.ly[s..e], &self.lz[s..e]);
+            let (wx, wy, wz) = (&mut self.wx[s..e], &mut self.wy[s..e], &mut self.wz[s..e]);
+            for i in 0..lx.len() {
+                wx[i] = m[0] * lx[i] + m[1] * ly[i] + m[2] * lz[i] + m[3];
+                wy[i] = m[4] * lx[i] + m[5] * ly[i] + m[6] * lz[i] + m[7];
+                wz[i] = m[8] * lx[i] + m[9] * ly[i] + m[10] * lz[i] + m[11];
+            }
+            let c = apply(m, [run.bound[0] as f64, run.bound[1] as f64, run.bound[2] as f64]);
+            *bound = [c[0], c[1], c[2], run.bound[3]];
+        }
+    }
+
+    /// Whether some sphere of robot body `a` meets obstacle `o`.
+    fn spheres_meet_obstacle(&self, a: usize, o: usize) -> bool {
+        let (run, obs) = (&self.runs[a], &self.obstacles[o]);
+        if !spheres_meet(&self.bounds[a], &obs.bound) {
+            return false;
+        }
+        obs.parts.iter().any(|(part, pb)| {
+            spheres_meet(&self.bounds[a], pb)
+                && (run.start..run.end).step_by(LANES).any(|i| {
+                    let j = i + LANES;
+                    chunk_meets(part, lanes(&self.wx[i..j]), lanes(&self.wy[i..j]), lanes(&self.wz[i..j]), lanes(&self.r[i..j]))
+                })
+        })
+    }
+
+    /// Whether some sphere of robot body `a` meets one of robot body `b`.
+    fn spheres_meet_robot(&self, a: usize, b: usize) -> bool {
+        if !spheres_meet(&self.bounds[a], &self.bounds[b]) {
+            return false;
+        }
+        let (ra, rb) = (&self.runs[a], &self.runs[b]);
+        let (bx, by, bz, br) =
+            (&self.wx[rb.start..rb.end], &self.wy[rb.start..rb.end], &self.wz[rb.start..rb.end], &self.r[rb.start..rb.end]);
+        (ra.start..ra.real_end).any(|i| {
+            let (x, y, z, r) = (self.wx[i], self.wy[i], self.wz[i], self.r[i]);
+            (0..bx.len()).step_by(LANES).any(|c| {
+                let (bx, by, bz, br) =
+                    (lanes(&bx[c..c + LANES]), lanes(&by[c..c + LANES]), lanes(&bz[c..c + LANES]), lanes(&br[c..c + LANES]));
+                let mut hit = 0u32;
+                for k in 0..LANES {
+                    let (dx, dy, dz, s) = (x - bx[k], y - by[k], z - bz[k], r + br[k]);
+                    hit |= ((dx * dx + dy * dy + dz * dz < s * s) & (s > 0.0)) as u32;
+                }
+                hit != 0
+            })
+        })
+    }
+
+    /// Places robot body `k`'s shapes for the exact test (once per check).
+    fn place(&mut self, k: usize) {
+        if self.placed_at[k] == self.stats.checks {
+            return;
+        }
+        let b = &self.scene.robot[k];
+        let t = &self.links[b.link];
+        for (slot, (p, _)) in self.placed[k].iter_mut().zip(&b.shapes) {
+            *slot = to_parry(&(t * p));
+        }
+        self.centres[k] = bound_centre(t, b);
+        self.placed_at[k] = self.stats.checks;
+    }
+
+    fn exact_obstacle(&mut self, a: usize, o: usize) -> bool {
+        self.place(a);
+        let s = self.scene;
+        let hit = bodies_touch(
+            (&s.robot[a], self.centres[a], self.placed[a].as_slice()),
+            (&s.obstacles[o], self.obstacle_centres[o], self.obstacle_poses[o].as_slice()),
+        );
+        self.stats.exact_pairs += 1;
+        self.stats.exact_hits += hit as u64;
+        hit
+    }
+
+    fn exact_robot(&mut self, a: usize, b: usize) -> bool {
+        self.place(a);
+        self.place(b);
+        let s = self.scene;
+        let hit = bodies_touch(
+            (&s.robot[a], self.centres[a], self.placed[a].as_slice()),
+            (&s.robot[b], self.centres[b], self.placed[b].as_slice()),
+        );
+        self.stats.exact_pairs += 1;
+        self.stats.exact_hits += hit as u64;
+        hit
+    }
+}
+
+impl CollisionCheck for SphereChecker<'_> {
+    fn collides(&mut self, q: &[f64]) -> bool {
+        self.stats.checks += 1;
+        self.pose(q);
+        let s = self.scene;
+        for &(a, o) in &s.env_pairs {
+            if self.spheres_meet_obstacle(a, o) && self.exact_obstacle(a, o) {
+                return true;
+            }
+        }
+        for &(a, b) in &s.self_pairs {
+            if self.spheres_meet_robot(a, b) && self.exact_robot(a, b) {
+                return true;
+            }
+        }
+        false
+    }
+
+    fn checks(&self) -> u64 {
+        self.stats.checks
+    }
+}
