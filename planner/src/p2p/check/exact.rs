@@ -5,6 +5,7 @@
 
 use nalgebra::Point3;
 use parry3d::math::Pose as PPose;
+use parry3d::shape::SharedShape;
 use shared::math::Pose;
 
 use super::CollisionCheck;
@@ -53,17 +54,24 @@ fn centre(b: &Body) -> Point3<f64> {
 pub(crate) type Placed<'a> = (&'a Body, Point3<f64>, &'a [PPose]);
 
 /// The exact test of one pair of placed bodies: bounds apart ⇒ clear, else parry3d's
-/// intersection test shape by shape (an unsupported pair counts as touching). The one
-/// definition of "touching" both checkers use.
+/// intersection test shape by shape. The one definition of "touching" both checkers use.
 pub(crate) fn bodies_touch((ba, ca, pa): Placed<'_>, (bb, cb, pb): Placed<'_>) -> bool {
-    if (ca - cb).norm() > ba.bound[3] + bb.bound[3] {
-        return false;
-    }
-    ba.shapes.iter().zip(pa).any(|((_, sa), pa)| {
-        bb.shapes.iter().zip(pb).any(|((_, sb), pb)| {
-            parry3d::query::intersection_test(pa, sa.0.as_ref(), pb, sb.0.as_ref()).map_or(true, |r| r.intersecting)
-        })
-    })
+    !bounds_apart((ba, ca), (bb, cb))
+        && ba
+            .shapes
+            .iter()
+            .zip(pa)
+            .any(|((_, sa), pa)| bb.shapes.iter().zip(pb).any(|((_, sb), pb)| shapes_touch(pa, sa, pb, sb)))
+}
+
+/// Whether two bodies' bounds (world centres given) are apart.
+pub(crate) fn bounds_apart((ba, ca): (&Body, Point3<f64>), (bb, cb): (&Body, Point3<f64>)) -> bool {
+    (ca - cb).norm() > ba.bound[3] + bb.bound[3]
+}
+
+/// parry3d's intersection test of two placed shapes (an unsupported pair counts as touching).
+pub(crate) fn shapes_touch(pa: &PPose, sa: &SharedShape, pb: &PPose, sb: &SharedShape) -> bool {
+    parry3d::query::intersection_test(pa, sa.0.as_ref(), pb, sb.0.as_ref()).map_or(true, |r| r.intersecting)
 }
 
 /// The world centre of a body's bound, its frame at `t`.

@@ -29,11 +29,12 @@
 //! Owns: the broad phase. Must not touch: what "touching" means (exact.rs decides).
 
 use parry3d::math::Pose as PPose;
+use parry3d::shape::SharedShape;
 use shared::kinematics::Shape;
 use shared::math::Pose;
 
 use super::CollisionCheck;
-use super::exact::{bodies_touch, bound_centre};
+use super::exact::{bound_centre, bounds_apart, shapes_touch};
 use crate::collision::to_parry;
 use crate::p2p::scene::{Body, Scene};
 
@@ -126,6 +127,8 @@ pub struct SphereStats {
     pub exact_pairs: u64,
     /// Of those, pairs the exact test found touching.
     pub exact_hits: u64,
+    /// Shape pairs (in those pairs) whose boxes met, tested by parry3d.
+    pub parry_tests: u64,
 }
 
 /// Sphere broad phase with an exact narrow phase on one scene (module docs).
@@ -154,7 +157,219 @@ pub struct SphereChecker<'s> {
     placed_at: Vec<u64>,
     obstacle_poses: Vec<Vec<PPose>>,
     obstacle_centres: Vec<nalgebra::Point3<f64>>,
+    /// Middle phase: each robot shape's box in the link frame (pose, half extents), and the
+    /// boxes placed with the shapes; the obstacles' boxes (base frame).
+    local_boxes: Vec<Vec<(Pose, [f64; 3], Kind)>>,
+    boxes: Vec<Vec<Obb>>,
+    obstacle_boxes: Vec<Vec<Obb>>,
     stats: SphereStats,
+    /// Whether separating-axis certificates skip parry3d (module docs: Certificates).
+    certify: bool,
+}
+
+/// An oriented box around a shape: centre, axes (rows, unit), half extents (m, grown by the
+/// margin), and what the shape is inside it (its exact support).
+#[derive(Debug, Clone, Copy)]
+struct Obb {
+    c: [f64; 3],
+    u: [[f64; 3]; 3],
+    h: [f64; 3],
+    kind: Kind,
+}
+
+/// A shape inside its box, for its support function.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    /// The box itself (cuboids; anything else is bounded by its box).
+    Box,
+    /// A cylinder along box axis `k`: half length, radius (m).
+    Cylinder { k: usize, half: f64, r: f64 },
+    /// A capsule along box axis `k` (a ball: half length 0): half length, radius (m).
+    Round { k: usize, half: f64, r: f64 },
+}
+
+impl Obb {
+    const ZERO: Obb = Obb { c: [0.0; 3], u: [[0.0; 3]; 3], h: [0.0; 3], kind: Kind::Box };
+
+    fn at(p: &Pose, h: [f64; 3], kind: Kind) -> Obb {
+        let m = p.rotation.matrix();
+        let t = p.translation.vector;
+        Obb { c: [t.x, t.y, t.z], u: core::array::from_fn(|i| [m[(0, i)], m[(1, i)], m[(2, i)]]), h, kind }
+    }
+
+    /// max over the shape of n·(x − c) for a unit n, grown by the margin: the shape's exact
+    /// support where it has one, else its box's.
+    fn half_width(&self, n: &[f64; 3]) -> f64 {
+        let m = MARGIN_M as f64;
+        match self.kind {
+            Kind::Box => {
+                self.h[0] * dot(&self.u[0], n).abs() + self.h[1] * dot(&self.u[1], n).abs() + self.h[2] * dot(&self.u[2], n).abs()
+            }
+            Kind::Cylinder { k, half, r } => {
+                let a = dot(&self.u[k], n);
+                half * a.abs() + r * (1.0 - a * a).max(0.0).sqrt() + m
+            }
+            Kind::Round { k, half, r } => half * dot(&self.u[k], n).abs() + r + m,
+        }
+    }
+
+    /// The axis segment's end points (the centre twice for a box).
+    fn segment(&self) -> ([f64; 3], [f64; 3]) {
+        match self.kind {
+            Kind::Box => (self.c, self.c),
+            Kind::Cylinder { k, half, .. } | Kind::Round { k, half, .. } => {
+                let e = self.u[k].map(|v| v * half);
+                ([self.c[0] - e[0], self.c[1] - e[1], self.c[2] - e[2]], [self.c[0] + e[0], self.c[1] + e[1], self.c[2] + e[2]])
+            }
+        }
+    }
+}
+
+/// The box of a parry shape placed at `p` in its body's frame: its local AABB (which contains
+/// it) grown by the margin, as a pose and half extents, and the shape's kind.
+fn shape_box(p: &Pose, s: &SharedShape) -> (Pose, [f64; 3], Kind) {
+    let bb = s.compute_local_aabb();
+    let (lo, hi) = (bb.mins, bb.maxs);
+    let c = nalgebra::Translation3::new(
+        0.5 * (lo.x as f64 + hi.x as f64),
+        0.5 * (lo.y as f64 + hi.y as f64),
+        0.5 * (lo.z as f64 + hi.z as f64),
+    );
+    let grow = |l: f32, h: f32| 0.5 * (h as f64 - l as f64) * (1.0 + 1e-6) + MARGIN_M as f64;
+    // The f32 sizes grown as the box is: the support then contains the f32 shape.
+    let up = |v: f32| v as f64 * (1.0 + 1e-6);
+    let kind = if let Some(cy) = s.as_cylinder() {
+        Kind::Cylinder { k: 1, half: up(cy.half_height), r: up(cy.radius) }
+    } else if let Some(b) = s.as_ball() {
+        Kind::Round { k: 0, half: 0.0, r: up(b.radius) }
+    } else if let Some(cap) = s.as_capsule().filter(|c| {
+        let (a, b) = (c.segment.a, c.segment.b);
+        a.x == 0.0 && a.y == 0.0 && b.x == 0.0 && b.y == 0.0 && a.z == -b.z
+    }) {
+        Kind::Round { k: 2, half: up(cap.segment.b.z.abs()), r: up(cap.radius) }
+    } else {
+        Kind::Box
+    };
+    (p * Pose::from_parts(c, nalgebra::Rotation3::identity()), [grow(lo.x, hi.x), grow(lo.y, hi.y), grow(lo.z, hi.z)], kind)
+}
+
+fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// The closest points of segments p0p1 and q0q1 (Ericson, Real-Time Collision Detection §5.1.9).
+fn closest_on_segments(p0: &[f64; 3], p1: &[f64; 3], q0: &[f64; 3], q1: &[f64; 3]) -> ([f64; 3], [f64; 3]) {
+    let (d1, d2, r) = (sub(p1, p0), sub(q1, q0), sub(p0, q0));
+    let (a, e, f) = (dot(&d1, &d1), dot(&d2, &d2), dot(&d2, &r));
+    let (s, t) = if a <= 1e-12 && e <= 1e-12 {
+        (0.0, 0.0)
+    } else if a <= 1e-12 {
+        (0.0, (f / e).clamp(0.0, 1.0))
+    } else {
+        let c = dot(&d1, &r);
+        if e <= 1e-12 {
+            ((-c / a).clamp(0.0, 1.0), 0.0)
+        } else {
+            let b = dot(&d1, &d2);
+            let den = a * e - b * b;
+            let mut s = if den > 1e-12 { ((b * f - c * e) / den).clamp(0.0, 1.0) } else { 0.0 };
+            let mut t = (b * s + f) / e;
+            if t < 0.0 {
+                t = 0.0;
+                s = (-c / a).clamp(0.0, 1.0);
+            } else if t > 1.0 {
+                t = 1.0;
+                s = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            (s, t)
+        }
+    };
+    let at = |o: &[f64; 3], d: &[f64; 3], k: f64| [o[0] + k * d[0], o[1] + k * d[1], o[2] + k * d[2]];
+    (at(p0, &d1, s), at(q0, &d2, t))
+}
+
+/// Whether two shapes are apart, by their boxes (the separating axis test) or, for round
+/// shapes, by their exact supports along a few candidate axes: each axis that separates is a
+/// proof, so "apart" is always true; "not apart" only sends the pair to parry3d.
+fn apart(a: &Obb, b: &Obb) -> bool {
+    if obb_apart(a, b) {
+        return true;
+    }
+    if a.kind == Kind::Box && b.kind == Kind::Box {
+        return false;
+    }
+    let d = sub(&b.c, &a.c);
+    let separates = |l: [f64; 3]| {
+        let n2 = dot(&l, &l);
+        if n2 < 1e-12 {
+            return false;
+        }
+        let n = l.map(|v| v / n2.sqrt());
+        dot(&d, &n).abs() > a.half_width(&n) + b.half_width(&n)
+    };
+    let ((a0, a1), (b0, b1)) = (a.segment(), b.segment());
+    let (pa, pb) = closest_on_segments(&a0, &a1, &b0, &b1);
+    if separates(sub(&pb, &pa)) || separates(d) {
+        return true;
+    }
+    let axis = |o: &Obb| match o.kind {
+        Kind::Cylinder { k, .. } | Kind::Round { k, .. } => Some(o.u[k]),
+        Kind::Box => None,
+    };
+    match (axis(a), axis(b)) {
+        (Some(x), Some(y)) => separates(x) || separates(y) || separates(cross(&x, &y)),
+        (Some(x), None) => separates(x) || b.u.iter().any(|y| separates(cross(&x, y))),
+        (None, Some(y)) => separates(y) || a.u.iter().any(|x| separates(cross(x, &y))),
+        (None, None) => false,
+    }
+}
+
+/// Whether two oriented boxes are apart: the separating axis test over the 15 axes (face
+/// normals of each, cross products of edge pairs; Gottschalk et al., OBBTree, 1996). The
+/// small constant on |R| keeps near-parallel edge pairs from a false separation.
+fn obb_apart(a: &Obb, b: &Obb) -> bool {
+    let mut r = [[0.0; 3]; 3];
+    let mut ar = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            r[i][j] = dot(&a.u[i], &b.u[j]);
+            ar[i][j] = r[i][j].abs() + 1e-9;
+        }
+    }
+    let d = [b.c[0] - a.c[0], b.c[1] - a.c[1], b.c[2] - a.c[2]];
+    let t = [dot(&d, &a.u[0]), dot(&d, &a.u[1]), dot(&d, &a.u[2])];
+    let (ha, hb) = (&a.h, &b.h);
+    for i in 0..3 {
+        if t[i].abs() > ha[i] + hb[0] * ar[i][0] + hb[1] * ar[i][1] + hb[2] * ar[i][2] {
+            return true;
+        }
+    }
+    for j in 0..3 {
+        let tj = t[0] * r[0][j] + t[1] * r[1][j] + t[2] * r[2][j];
+        if tj.abs() > ha[0] * ar[0][j] + ha[1] * ar[1][j] + ha[2] * ar[2][j] + hb[j] {
+            return true;
+        }
+    }
+    for i in 0..3 {
+        let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
+        for j in 0..3 {
+            let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
+            let ra = ha[i1] * ar[i2][j] + ha[i2] * ar[i1][j];
+            let rb = hb[j1] * ar[i][j2] + hb[j2] * ar[i][j1];
+            if (t[i2] * r[i1][j] - t[i1] * r[i2][j]).abs() > ra + rb {
+                return true;
+            }
+        }
+    }
+    false
 }
 
 fn apply(m: &Mat34, p: [f64; 3]) -> [f32; 3] {
@@ -297,8 +512,20 @@ fn lanes(v: &[f32]) -> &[f32; LANES] {
 }
 
 impl<'s> SphereChecker<'s> {
-    /// A checker for `scene`.
+    /// A checker for `scene` that answers as [`ExactChecker`](super::ExactChecker) does, at
+    /// every configuration (module docs).
     pub fn new(scene: &'s Scene) -> SphereChecker<'s> {
+        SphereChecker::build(scene, false)
+    }
+
+    /// A checker for `scene` whose narrow phase skips parry3d for shape pairs a separating
+    /// axis proves apart (module docs: Certificates). It differs from the exact checker only
+    /// where parry3d reports touching shapes that are apart.
+    pub fn with_certificates(scene: &'s Scene) -> SphereChecker<'s> {
+        SphereChecker::build(scene, true)
+    }
+
+    fn build(scene: &'s Scene, certify: bool) -> SphereChecker<'s> {
         let (mut lx, mut ly, mut lz, mut r) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut runs = Vec::with_capacity(scene.robot.len());
         for b in &scene.robot {
@@ -341,7 +568,23 @@ impl<'s> SphereChecker<'s> {
             placed_at: vec![u64::MAX; scene.robot.len()],
             obstacle_poses: scene.obstacles.iter().map(|b| b.shapes.iter().map(|(p, _)| to_parry(p)).collect()).collect(),
             obstacle_centres: scene.obstacles.iter().map(|b| bound_centre(&Pose::identity(), b)).collect(),
+            local_boxes: scene.robot.iter().map(|b| b.shapes.iter().map(|(p, s)| shape_box(p, s)).collect()).collect(),
+            boxes: scene.robot.iter().map(|b| vec![Obb::ZERO; b.shapes.len()]).collect(),
+            obstacle_boxes: scene
+                .obstacles
+                .iter()
+                .map(|b| {
+                    b.shapes
+                        .iter()
+                        .map(|(p, s)| {
+                            let (p, h, k) = shape_box(p, s);
+                            Obb::at(&p, h, k)
+                        })
+                        .collect()
+                })
+                .collect(),
             stats: SphereStats::default(),
+            certify,
         }
     }
 
@@ -420,6 +663,11 @@ impl<'s> SphereChecker<'s> {
         for (slot, (p, _)) in self.placed[k].iter_mut().zip(&b.shapes) {
             *slot = to_parry(&(t * p));
         }
+        if self.certify {
+            for (slot, (p, h, kind)) in self.boxes[k].iter_mut().zip(&self.local_boxes[k]) {
+                *slot = Obb::at(&(t * p), *h, *kind);
+            }
+        }
         self.centres[k] = bound_centre(t, b);
         self.placed_at[k] = self.stats.checks;
     }
@@ -427,27 +675,52 @@ impl<'s> SphereChecker<'s> {
     fn exact_obstacle(&mut self, a: usize, o: usize) -> bool {
         self.place(a);
         let s = self.scene;
-        let hit = bodies_touch(
-            (&s.robot[a], self.centres[a], self.placed[a].as_slice()),
-            (&s.obstacles[o], self.obstacle_centres[o], self.obstacle_poses[o].as_slice()),
-        );
-        self.stats.exact_pairs += 1;
-        self.stats.exact_hits += hit as u64;
-        hit
+        narrow(
+            &mut self.stats,
+            self.certify,
+            (&s.robot[a], self.centres[a], &self.placed[a], &self.boxes[a]),
+            (&s.obstacles[o], self.obstacle_centres[o], &self.obstacle_poses[o], &self.obstacle_boxes[o]),
+        )
     }
 
     fn exact_robot(&mut self, a: usize, b: usize) -> bool {
         self.place(a);
         self.place(b);
         let s = self.scene;
-        let hit = bodies_touch(
-            (&s.robot[a], self.centres[a], self.placed[a].as_slice()),
-            (&s.robot[b], self.centres[b], self.placed[b].as_slice()),
-        );
-        self.stats.exact_pairs += 1;
-        self.stats.exact_hits += hit as u64;
-        hit
+        narrow(
+            &mut self.stats,
+            self.certify,
+            (&s.robot[a], self.centres[a], &self.placed[a], &self.boxes[a]),
+            (&s.robot[b], self.centres[b], &self.placed[b], &self.boxes[b]),
+        )
     }
+}
+
+/// A body for the narrow phase: the body, its bound's world centre, its shapes' poses and
+/// boxes.
+type Narrow<'a> = (&'a Body, nalgebra::Point3<f64>, &'a [PPose], &'a [Obb]);
+
+/// The narrow phase of a pair whose spheres meet: the exact test of exact.rs (bounds, then
+/// parry3d shape pair by shape pair), skipping parry3d for shape pairs whose boxes are apart
+/// (the boxes contain the shapes, so the answer is the same).
+fn narrow(stats: &mut SphereStats, certify: bool, (ba, ca, pa, oa): Narrow<'_>, (bb, cb, pb, ob): Narrow<'_>) -> bool {
+    stats.exact_pairs += 1;
+    if bounds_apart((ba, ca), (bb, cb)) {
+        return false;
+    }
+    for (((_, sa), pa), oa) in ba.shapes.iter().zip(pa).zip(oa) {
+        for (((_, sb), pb), ob) in bb.shapes.iter().zip(pb).zip(ob) {
+            if certify && apart(oa, ob) {
+                continue;
+            }
+            stats.parry_tests += 1;
+            if shapes_touch(pa, sa, pb, sb) {
+                stats.exact_hits += 1;
+                return true;
+            }
+        }
+    }
+    false
 }
 
 impl CollisionCheck for SphereChecker<'_> {
