@@ -7,12 +7,15 @@
 //! - `cluttered`: a hollow box part (five 1 cm walls) around the tool at a working posture;
 //!   512 configurations within ±0.06 rad of it: near contacts everywhere.
 //!
-//! `fk` is the forward-kinematics pass alone (`Chain::link_poses`), the floor of any checker
+//! `spheres` is `SphereChecker::new` (answers as the exact checker), `spheres_certified`
+//! `SphereChecker::with_certificates` (separating axes skip parry3d). `fk` is the
+//! forward-kinematics pass alone (`Chain::link_poses`), the floor of any checker
 //! that poses the robot once per configuration. Each iteration checks all 512 configurations
 //! (criterion's throughput is configurations per second).
 //! Run: `cargo bench -p planner --bench p2p_check -- --warm-up-time 1 --measurement-time 4`.
 #![allow(missing_docs)]
 
+use std::f64::consts::FRAC_PI_2;
 use std::hint::black_box;
 use std::path::Path;
 
@@ -25,8 +28,8 @@ use serde_json::{Value, json};
 use shared::math::{Pose, pose_from_xyz_rpy};
 
 const N: usize = 512;
-const UPRIGHT: [f64; 6] = [0.0, -1.5708, 0.0, -1.5708, 0.0, 0.0];
-const WORKING: [f64; 6] = [0.3, -1.2, 1.5, -1.9, -1.5708, 0.2];
+const UPRIGHT: [f64; 6] = [0.0, -FRAC_PI_2, 0.0, -FRAC_PI_2, 0.0, 0.0];
+const WORKING: [f64; 6] = [0.3, -1.2, 1.5, -1.9, -FRAC_PI_2, 0.2];
 
 fn repo() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
@@ -102,21 +105,25 @@ fn around(centre: &[f64], spread: f64, seed: u64) -> Vec<Vec<f64>> {
 fn run(c: &mut Criterion, name: &str, s: &Scene, qs: &[Vec<f64>]) {
     let mut exact = ExactChecker::new(s);
     let mut fast = SphereChecker::new(s);
+    let mut cert = SphereChecker::with_certificates(s);
     let colliding = qs.iter().filter(|q| exact.collides(q)).count();
     for q in qs {
         assert_eq!(exact.collides(q), fast.collides(q), "checkers disagree at {q:?}");
+        cert.collides(q);
     }
-    let st = fast.stats();
+    let (st, sc) = (fast.stats(), cert.stats());
     eprintln!(
-        "{name}: {colliding} of {} configurations collide; per configuration the sphere checker sends {:.2} pairs to the narrow phase, {:.2} shape pairs to parry3d",
+        "{name}: {colliding} of {} configurations collide; per configuration {:.2} pairs reach the narrow phase, {:.2} shape pairs reach parry3d ({:.2} with certificates)",
         qs.len(),
         st.exact_pairs as f64 / st.checks as f64,
-        st.parry_tests as f64 / st.checks as f64
+        st.parry_tests as f64 / st.checks as f64,
+        sc.parry_tests as f64 / sc.checks as f64
     );
     let mut g = c.benchmark_group(format!("p2p_check/{name}"));
     g.throughput(Throughput::Elements(qs.len() as u64));
     g.bench_function("exact", |b| b.iter(|| qs.iter().filter(|q| exact.collides(black_box(q))).count()));
     g.bench_function("spheres", |b| b.iter(|| qs.iter().filter(|q| fast.collides(black_box(q))).count()));
+    g.bench_function("spheres_certified", |b| b.iter(|| qs.iter().filter(|q| cert.collides(black_box(q))).count()));
     let mut links = vec![Pose::identity(); s.chain.links().len()];
     g.bench_function("fk", |b| {
         b.iter(|| {

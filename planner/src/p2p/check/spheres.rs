@@ -13,6 +13,21 @@
 //! [`MARGIN_M`], far above f32 rounding of forward kinematics and shapes (~1 µm at 1 m), so
 //! "clear in f32" is clear in exact arithmetic.
 //!
+//! **Certificates** ([`SphereChecker::with_certificates`]). Most pairs whose spheres meet are
+//! apart (the sphere caps of a link's cylinders reach over the joint to the next-but-one
+//! link), and parry3d's GJK costs about a microsecond a shape pair. A shape pair is *proved*
+//! apart when some unit axis n has |n·(c_b − c_a)| > h_a(n) + h_b(n), h the exact support
+//! half-width (box: Σ h_i |u_i·n|; cylinder along a: ½L|a·n| + r√(1 − (a·n)²); capsule or
+//! ball: ½L|a·n| + r; other shapes: their box's), each grown by the margin. Axes tried: the
+//! 15 of the oriented-box separating axis test (Gottschalk et al. 1996), then the direction
+//! between the closest points of the two axis segments, between the centres, the shapes'
+//! axes and their cross products. Proved pairs skip parry3d. This is not the default because
+//! parry3d 0.31.1's `intersection_test` reports some cylinder pairs touching that are apart
+//! (1–7 mm by its own `distance`; about 1 in 40 000 random UR5 configurations): there the
+//! certified checker answers "free" and the exact checker "collides". The certified answer
+//! is the true one (tests/p2p_check.rs confirms each such pair apart by a brute-force search
+//! over directions), but only [`SphereChecker::new`] is the exact checker bit for bit.
+//!
 //! **Tests (obstacle frame, c a sphere centre, r its radius).** Box of half extents h:
 //! ‖max(|p| − h, 0)‖ < r, p the centre in the box frame. Sphere (o, ρ): ‖c − o‖ < r + ρ.
 //! Cylinder along z (radius ρ, half length h): (max(√(p_x² + p_y²) − ρ, 0))² +
@@ -26,7 +41,13 @@
 //! and a 3×4 matrix per body over its run. Every test is a loop over chunks of [`LANES`] that
 //! the compiler vectorises. Buffers are sized at construction: checking allocates nothing.
 //!
-//! Owns: the broad phase. Must not touch: what "touching" means (exact.rs decides).
+//! **Not batched.** A VAMP-style layout (one SIMD lane per configuration) would vectorise the
+//! FK pass and the sphere tests across configurations, but the sphere tests already fill the
+//! lanes with spheres, FK is ~15 % of a certified check (benches/p2p_check.rs: `fk`), and the
+//! narrow phase and the early exit at the first collision are per configuration.
+//!
+//! Owns: the broad phase and the certificates. Must not touch: what "touching" means
+//! (exact.rs decides).
 
 use parry3d::math::Pose as PPose;
 use parry3d::shape::SharedShape;
@@ -150,9 +171,9 @@ pub struct SphereChecker<'s> {
     /// World bound of each robot body at the current configuration.
     bounds: Vec<[f32; 4]>,
     obstacles: Vec<ObstacleParts>,
-    /// Exact narrow phase: shapes of each robot body placed at the current configuration
-    /// (lazily; `placed_at` holds the check number they were placed at).
-    placed: Vec<Vec<PPose>>,
+    /// Narrow phase: each robot body's bound centre (and boxes) at the current configuration,
+    /// placed lazily (`placed_at`: the check number they were placed at); the obstacles'
+    /// parry poses and bound centres.
     centres: Vec<nalgebra::Point3<f64>>,
     placed_at: Vec<u64>,
     obstacle_poses: Vec<Vec<PPose>>,
@@ -563,7 +584,6 @@ impl<'s> SphereChecker<'s> {
             wz: vec![0.0; n],
             bounds: vec![[0.0; 4]; scene.robot.len()],
             obstacles: scene.obstacles.iter().map(parts_of).collect(),
-            placed: scene.robot.iter().map(|b| vec![PPose::IDENTITY; b.shapes.len()]).collect(),
             centres: vec![nalgebra::Point3::origin(); scene.robot.len()],
             placed_at: vec![u64::MAX; scene.robot.len()],
             obstacle_poses: scene.obstacles.iter().map(|b| b.shapes.iter().map(|(p, _)| to_parry(p)).collect()).collect(),
@@ -605,10 +625,13 @@ impl<'s> SphereChecker<'s> {
             let (s, e) = (run.start, run.end);
             let (lx, ly, lz) = (&self.lx[s..e], &self.ly[s..e], &self.lz[s..e]);
             let (wx, wy, wz) = (&mut self.wx[s..e], &mut self.wy[s..e], &mut self.wz[s..e]);
-            for i in 0..lx.len() {
-                wx[i] = m[0] * lx[i] + m[1] * ly[i] + m[2] * lz[i] + m[3];
-                wy[i] = m[4] * lx[i] + m[5] * ly[i] + m[6] * lz[i] + m[7];
-                wz[i] = m[8] * lx[i] + m[9] * ly[i] + m[10] * lz[i] + m[11];
+            // Whole chunks of fixed length: no bounds checks, so the loop vectorises.
+            for c in 0..lx.len() / LANES {
+                let k = c * LANES..(c + 1) * LANES;
+                let [x, y, z] = to_frame(m, lanes(&lx[k.clone()]), lanes(&ly[k.clone()]), lanes(&lz[k.clone()]));
+                wx[k.clone()].copy_from_slice(&x);
+                wy[k.clone()].copy_from_slice(&y);
+                wz[k].copy_from_slice(&z);
             }
             let c = apply(m, [run.bound[0] as f64, run.bound[1] as f64, run.bound[2] as f64]);
             *bound = [c[0], c[1], c[2], run.bound[3]];
@@ -660,9 +683,6 @@ impl<'s> SphereChecker<'s> {
         }
         let b = &self.scene.robot[k];
         let t = &self.links[b.link];
-        for (slot, (p, _)) in self.placed[k].iter_mut().zip(&b.shapes) {
-            *slot = to_parry(&(t * p));
-        }
         if self.certify {
             for (slot, (p, h, kind)) in self.boxes[k].iter_mut().zip(&self.local_boxes[k]) {
                 *slot = Obb::at(&(t * p), *h, *kind);
@@ -675,46 +695,73 @@ impl<'s> SphereChecker<'s> {
     fn exact_obstacle(&mut self, a: usize, o: usize) -> bool {
         self.place(a);
         let s = self.scene;
-        narrow(
-            &mut self.stats,
-            self.certify,
-            (&s.robot[a], self.centres[a], &self.placed[a], &self.boxes[a]),
-            (&s.obstacles[o], self.obstacle_centres[o], &self.obstacle_poses[o], &self.obstacle_boxes[o]),
-        )
+        let ra = Side {
+            body: &s.robot[a],
+            centre: self.centres[a],
+            frame: &self.links[s.robot[a].link],
+            fixed: None,
+            boxes: &self.boxes[a],
+        };
+        let ob = Side {
+            body: &s.obstacles[o],
+            centre: self.obstacle_centres[o],
+            frame: &self.links[0],
+            fixed: Some(&self.obstacle_poses[o]),
+            boxes: &self.obstacle_boxes[o],
+        };
+        narrow(&mut self.stats, self.certify, &ra, &ob)
     }
 
     fn exact_robot(&mut self, a: usize, b: usize) -> bool {
         self.place(a);
         self.place(b);
         let s = self.scene;
-        narrow(
-            &mut self.stats,
-            self.certify,
-            (&s.robot[a], self.centres[a], &self.placed[a], &self.boxes[a]),
-            (&s.robot[b], self.centres[b], &self.placed[b], &self.boxes[b]),
-        )
+        let side = |k: usize| Side {
+            body: &s.robot[k],
+            centre: self.centres[k],
+            frame: &self.links[s.robot[k].link],
+            fixed: None,
+            boxes: &self.boxes[k],
+        };
+        narrow(&mut self.stats, self.certify, &side(a), &side(b))
     }
 }
 
-/// A body for the narrow phase: the body, its bound's world centre, its shapes' poses and
-/// boxes.
-type Narrow<'a> = (&'a Body, nalgebra::Point3<f64>, &'a [PPose], &'a [Obb]);
+/// One body of a pair for the narrow phase.
+struct Side<'a> {
+    body: &'a Body,
+    /// Its bound's world centre.
+    centre: nalgebra::Point3<f64>,
+    /// Its frame at this configuration (robot bodies).
+    frame: &'a Pose,
+    /// Its shapes' parry poses if fixed (obstacles); robot shapes are placed when parry3d
+    /// needs them, as the exact checker places them (`to_parry(frame · shape pose)`).
+    fixed: Option<&'a [PPose]>,
+    /// Its shapes' boxes (placed when certifying).
+    boxes: &'a [Obb],
+}
+
+impl Side<'_> {
+    fn parry_pose(&self, i: usize) -> PPose {
+        self.fixed.map_or_else(|| to_parry(&(self.frame * self.body.shapes[i].0)), |f| f[i])
+    }
+}
 
 /// The narrow phase of a pair whose spheres meet: the exact test of exact.rs (bounds, then
-/// parry3d shape pair by shape pair), skipping parry3d for shape pairs whose boxes are apart
-/// (the boxes contain the shapes, so the answer is the same).
-fn narrow(stats: &mut SphereStats, certify: bool, (ba, ca, pa, oa): Narrow<'_>, (bb, cb, pb, ob): Narrow<'_>) -> bool {
+/// parry3d shape pair by shape pair); when certifying, shape pairs a separating axis proves
+/// apart skip parry3d.
+fn narrow(stats: &mut SphereStats, certify: bool, a: &Side<'_>, b: &Side<'_>) -> bool {
     stats.exact_pairs += 1;
-    if bounds_apart((ba, ca), (bb, cb)) {
+    if bounds_apart((a.body, a.centre), (b.body, b.centre)) {
         return false;
     }
-    for (((_, sa), pa), oa) in ba.shapes.iter().zip(pa).zip(oa) {
-        for (((_, sb), pb), ob) in bb.shapes.iter().zip(pb).zip(ob) {
-            if certify && apart(oa, ob) {
+    for (i, (_, sa)) in a.body.shapes.iter().enumerate() {
+        for (j, (_, sb)) in b.body.shapes.iter().enumerate() {
+            if certify && apart(&a.boxes[i], &b.boxes[j]) {
                 continue;
             }
             stats.parry_tests += 1;
-            if shapes_touch(pa, sa, pb, sb) {
+            if shapes_touch(&a.parry_pose(i), sa, &b.parry_pose(j), sb) {
                 stats.exact_hits += 1;
                 return true;
             }
