@@ -5,8 +5,8 @@
 //! (`collision::spheres::cover`). For a checked pair (A, O):
 //! - every sphere of A clear of O ⇒ T_A(Θ)·G_A ∩ O = ∅ (containment), and
 //! - some sphere of A meets O ⇒ nothing yet: the exact parry3d test of that one pair decides
-//!   (the same [`bodies_touch`] the [`ExactChecker`](super::ExactChecker) runs, on poses
-//!   computed bit for bit as it computes them).
+//!   (the test `exact::bodies_touch` of the [`ExactChecker`](super::ExactChecker): bounds,
+//!   then parry3d shape pair by shape pair, on poses computed bit for bit as it computes them).
 //!
 //! So `SphereChecker::collides(Θ) == ExactChecker::collides(Θ)` for every Θ; only near
 //! contacts pay for parry3d. The sphere tests run in f32 with every robot radius grown by
@@ -41,10 +41,11 @@
 //! and a 3×4 matrix per body over its run. Every test is a loop over chunks of [`LANES`] that
 //! the compiler vectorises. Buffers are sized at construction: checking allocates nothing.
 //!
-//! **Not batched.** A VAMP-style layout (one SIMD lane per configuration) would vectorise the
-//! FK pass and the sphere tests across configurations, but the sphere tests already fill the
-//! lanes with spheres, FK is ~15 % of a certified check (benches/p2p_check.rs: `fk`), and the
-//! narrow phase and the early exit at the first collision are per configuration.
+//! **Not batched** (not built, so not measured). A VAMP-style layout (one SIMD lane per
+//! configuration) would vectorise the FK pass and the sphere tests across configurations, but
+//! the sphere tests already fill the lanes with spheres, FK is 15–20 % of a certified check
+//! (benches/p2p_check.rs: `fk`), and the narrow phase and the early exit at the first
+//! collision stay per configuration.
 //!
 //! Owns: the broad phase and the certificates. Must not touch: what "touching" means
 //! (exact.rs decides).
