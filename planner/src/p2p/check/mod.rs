@@ -11,9 +11,11 @@
 //! Owns: checking. Must not touch: search, timing.
 
 mod exact;
+mod spheres;
 mod world;
 
 pub use exact::{ExactChecker, Touch};
+pub use spheres::{LANES, MARGIN_M, SphereChecker, SphereStats};
 pub use world::WorldChecker;
 
 /// A configuration checker.
