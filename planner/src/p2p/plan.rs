@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Point3;
 
-use super::check::{CollisionCheck, ExactChecker, ONE_DEGREE, VALIDATION_STEP, segment_free};
+use super::check::{CollisionCheck, ExactChecker, ONE_DEGREE, SphereChecker, VALIDATION_STEP, segment_free};
 use super::request::{P2pResult, PlannerName, Request, Status};
 use super::scene::{Scene, SceneCache};
 use super::search::codes3::{self, Codes3Settings, Workspace};
@@ -103,9 +103,9 @@ impl P2pPlanner {
             deadline,
             seed: req.seed,
         };
-        // The planning checker: exact (the sphere checker replaces it where it is faster and
-        // answers the same).
-        let mut checker = ExactChecker::new(&scene);
+        // The planning checker: spheres as the broad phase, parry3d where they overlap (the
+        // exact checker's answer, faster).
+        let mut checker = SphereChecker::new(&scene);
         let searched = self.search(&scene, &mut checker, &problem, req);
         let mut checks = checker.checks();
         let mut result = P2pResult::failed(Status::NoPath, String::new(), searched.planner);
