@@ -15,6 +15,7 @@
 pub mod check;
 pub mod request;
 pub mod scene;
+pub mod suite;
 
 pub use check::{CollisionCheck, ExactChecker, Touch, path_free, segment_free};
 pub use request::{P2pResult, PlannerName, Request, RequestError, Status};
