@@ -205,6 +205,11 @@ fn scenario_4e_channel_is_too_narrow_and_its_subgoal_is_on_the_witness() {
     }
 }
 
+/// Open problems (of [`OPEN_COUNT`]) whose straight joint line start → goal is free: start
+/// and goal sit in different cells, gaps or sides, but a line in joint space often clears a
+/// shelf board or a cage rail anyway.
+const OPEN_STRAIGHT_FREE: [(&str, usize); 3] = [("ur5", 31), ("iiwa7", 33), ("iiwa7-gripper", 40)];
+
 #[test]
 fn open_problems_are_valid() {
     let dir = suite_dir().join("open");
@@ -213,16 +218,30 @@ fn open_problems_are_valid() {
         let text = std::fs::read_to_string(dir.join(format!("{}.jsonl", robot.as_str()))).unwrap();
         let reqs: Vec<Request> = text.lines().map(|l| Request::from_json(l).unwrap_or_else(|e| panic!("{e}"))).collect();
         assert_eq!(reqs.len(), OPEN_COUNT, "{}", robot.as_str());
-        let mut kinds = std::collections::BTreeSet::new();
+        let mut kinds = std::collections::BTreeMap::new();
+        let mut straight_free = 0;
         for (i, r) in reqs.iter().enumerate() {
             let scene = cache.scene(r, &dir).unwrap_or_else(|e| panic!("{} #{i}: {e}", robot.as_str()));
             let mut c = ExactChecker::new(&scene);
             assert_eq!(c.first_touch(&r.start), None, "{} #{i} start", robot.as_str());
             assert_eq!(c.first_touch(&r.goal), None, "{} #{i} goal", robot.as_str());
             assert!(scene.outside_limits(&r.start).is_none() && scene.outside_limits(&r.goal).is_none());
-            kinds.insert(r.scene.get(1).map(|o| o.name.trim_end_matches(char::is_numeric).to_string()).unwrap_or_default());
+            let kind = r.scene[1].name.split('_').next().unwrap().to_string();
+            assert!(
+                r.scene[1..].iter().all(|o| o.name.starts_with(&format!("{kind}_"))),
+                "{} #{i}: one kind per scene",
+                robot.as_str()
+            );
+            *kinds.entry(kind).or_insert(0) += 1;
+            let mut scratch = Vec::new();
+            straight_free += usize::from(segment_free(&mut c, &r.start, &r.goal, VALIDATION_STEP, &mut scratch));
         }
-        assert_eq!(kinds.len(), 4, "{}: shelves, tables, bins and cages: {kinds:?}", robot.as_str());
+        eprintln!("{}: {kinds:?}, straight line free in {straight_free}", robot.as_str());
+        let expected: BTreeMap<String, usize> =
+            ["bin", "cage", "shelf", "table"].iter().map(|k| (k.to_string(), OPEN_COUNT / 4)).collect();
+        assert_eq!(kinds, expected, "{}: shelves, tables, bins and cages", robot.as_str());
+        let want = OPEN_STRAIGHT_FREE.iter().find(|(n, _)| *n == robot.as_str()).unwrap().1;
+        assert_eq!(straight_free, want, "{}: problems whose straight joint line is free", robot.as_str());
     }
     // The generator is deterministic and answers a different seed with different problems.
     let a = suite::open_problems(suite::OpenRobot::Ur5, 3, 0, &suite_dir()).unwrap();

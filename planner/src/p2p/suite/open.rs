@@ -11,7 +11,7 @@
 //!
 //! Owns: the open scenes. Must not touch: the confined suite, planning.
 
-use std::f64::consts::FRAC_PI_2;
+use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::Path;
 
 use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -116,6 +116,8 @@ struct Drawn {
     half_width: f64,
     /// Distance of the scene's front line from the robot along the scene's x (m).
     front: f64,
+    /// The scene's direction from the robot: yaw of its x axis about z (rad).
+    yaw: f64,
 }
 
 fn rot_cols(x: Vector3<f64>, z: Vector3<f64>) -> Rotation3<f64> {
@@ -171,22 +173,22 @@ fn draw_scene(kind: Kind, rng: &mut Xoshiro256PlusPlus) -> Drawn {
             for k in 0..n {
                 let z = z0 + k as f64 * cell;
                 levels.push(z + 0.5 * t);
-                objects.push(object(format!("board{k}"), b([dpt, w, t]), &frame, local(0.5 * dpt) * at(0.0, 0.0, z)));
+                objects.push(object(format!("shelf_board{k}"), b([dpt, w, t]), &frame, local(0.5 * dpt) * at(0.0, 0.0, z)));
             }
             let h = z0 + (n - 1) as f64 * cell + t;
             for (k, y) in [-0.5 * w, 0.5 * w].into_iter().enumerate() {
-                objects.push(object(format!("side{k}"), b([dpt, t, h]), &frame, local(0.5 * dpt) * at(0.0, y, 0.5 * h)));
+                objects.push(object(format!("shelf_side{k}"), b([dpt, t, h]), &frame, local(0.5 * dpt) * at(0.0, y, 0.5 * h)));
             }
-            objects.push(object("back".into(), b([t, w, h]), &frame, local(dpt) * at(0.0, 0.0, 0.5 * h)));
+            objects.push(object("shelf_back".into(), b([t, w, h]), &frame, local(dpt) * at(0.0, 0.0, 0.5 * h)));
             0.5 * w - 0.1
         }
         Kind::Table => {
             let top = round_mm(rng.random_range(0.05..0.3));
             let (lx, ly) = (0.5, 0.8);
-            objects.push(object("top".into(), b([lx, ly, 0.03]), &frame, local(0.5 * lx) * at(0.0, 0.0, top - 0.015)));
+            objects.push(object("table_top".into(), b([lx, ly, 0.03]), &frame, local(0.5 * lx) * at(0.0, 0.0, top - 0.015)));
             for (k, (x, y)) in [(0.03, -0.37), (0.03, 0.37), (0.47, -0.37), (0.47, 0.37)].into_iter().enumerate() {
                 let leg = ShapeSpec::Cylinder { radius: 0.02, length: top - 0.03 };
-                objects.push(object(format!("leg{k}"), leg, &frame, local(x) * at(0.0, y, 0.5 * (top - 0.03))));
+                objects.push(object(format!("table_leg{k}"), leg, &frame, local(x) * at(0.0, y, 0.5 * (top - 0.03))));
             }
             for k in 0..3 {
                 let s = [
@@ -195,7 +197,7 @@ fn draw_scene(kind: Kind, rng: &mut Xoshiro256PlusPlus) -> Drawn {
                     round_mm(rng.random_range(0.08..0.25)),
                 ];
                 let (x, y) = (round_mm(rng.random_range(0.12..0.38)), round_mm(rng.random_range(-0.3..0.3)));
-                objects.push(object(format!("clutter{k}"), b(s), &frame, local(x) * at(0.0, y, top + 0.5 * s[2])));
+                objects.push(object(format!("table_clutter{k}"), b(s), &frame, local(x) * at(0.0, y, top + 0.5 * s[2])));
             }
             levels.push(top);
             0.3
@@ -205,7 +207,7 @@ fn draw_scene(kind: Kind, rng: &mut Xoshiro256PlusPlus) -> Drawn {
             let (l, h, t) = (round_mm(rng.random_range(0.3..0.4)), round_mm(rng.random_range(0.15..0.25)), 0.01);
             let c = local(0.5 * l);
             if stand > 0.0 {
-                objects.push(object("stand".into(), b([l, l, stand]), &frame, c * at(0.0, 0.0, 0.5 * stand)));
+                objects.push(object("bin_stand".into(), b([l, l, stand]), &frame, c * at(0.0, 0.0, 0.5 * stand)));
             }
             objects.push(object("bin_floor".into(), b([l, l, t]), &frame, c * at(0.0, 0.0, stand + 0.5 * t)));
             let wall = |name: &str, s: [f64; 3], x: f64, y: f64| object(name.into(), b(s), &frame, c * at(x, y, stand + 0.5 * h));
@@ -226,25 +228,35 @@ fn draw_scene(kind: Kind, rng: &mut Xoshiro256PlusPlus) -> Drawn {
             for k in 0..n {
                 let y = (k as f64 - 0.5 * (n - 1) as f64) * gap;
                 let bar = ShapeSpec::Cylinder { radius: 0.012, length: height };
-                objects.push(object(format!("bar{k}"), bar, &frame, local(0.0) * at(0.0, y, 0.5 * height)));
+                objects.push(object(format!("cage_bar{k}"), bar, &frame, local(0.0) * at(0.0, y, 0.5 * height)));
             }
             let span = (n - 1) as f64 * gap;
             for (k, z) in [rail_low, rail_high].into_iter().enumerate() {
-                objects.push(object(format!("rail{k}"), b([0.024, span, 0.024]), &frame, local(0.0) * at(0.0, 0.0, z)));
+                objects.push(object(format!("cage_rail{k}"), b([0.024, span, 0.024]), &frame, local(0.0) * at(0.0, 0.0, z)));
             }
-            objects.push(object("roof".into(), b([0.6, span, 0.024]), &frame, local(0.3) * at(0.0, 0.0, height)));
+            objects.push(object("cage_roof".into(), b([0.6, span, 0.024]), &frame, local(0.3) * at(0.0, 0.0, height)));
             levels.extend([rail_low, rail_high, gap]);
             0.5 * span
         }
     };
-    Drawn { objects, frame, kind, levels, half_width, front }
+    Drawn { objects, frame, kind, levels, half_width, front, yaw }
 }
 
-/// A drawn tool-centre pose (base frame) reaching into the scene.
-fn draw_target(d: &Drawn, rng: &mut Xoshiro256PlusPlus) -> Pose {
+/// A drawn tool-centre pose (base frame) reaching into the scene, and its slot: the shelf
+/// cell, the cage gap, or the side (y < 0 or ≥ 0) of the table or bin. A slot in `avoid` is
+/// not drawn, so a start and a goal sit in different slots.
+fn draw_target(d: &Drawn, rng: &mut Xoshiro256PlusPlus, avoid: Option<usize>) -> (Pose, usize) {
     let inward = d.frame.rotation * Vector3::x();
     let down = -Vector3::z();
-    let y = round_mm(rng.random_range(-d.half_width..d.half_width));
+    let side = match avoid {
+        Some(s) => 1 - s.min(1),
+        None => rng.random_range(0..2),
+    };
+    let y = round_mm(rng.random_range(0.0..d.half_width)) * if side == 1 { 1.0 } else { -1.0 };
+    let other = |n: usize, rng: &mut Xoshiro256PlusPlus| match avoid {
+        Some(a) => (a + 1 + rng.random_range(0..n - 1)) % n,
+        None => rng.random_range(0..n),
+    };
     let roll = if rng.random_bool(0.5) { 0.0 } else { FRAC_PI_2 };
     // Horizontal approach: tool z inward, tool x down or sideways.
     let horizontal = |roll: f64| {
@@ -257,34 +269,34 @@ fn draw_target(d: &Drawn, rng: &mut Xoshiro256PlusPlus) -> Pose {
     };
     let base = |x: f64, z: f64| d.frame * nalgebra::Point3::new(x, y, z);
     let front = d.front;
-    let (p, r) = match d.kind {
+    let (p, r, slot) = match d.kind {
         Kind::Shelf => {
-            let k = rng.random_range(0..d.levels.len() - 1);
+            let k = other(d.levels.len() - 1, rng);
             let z = d.levels[k] + round_mm(rng.random_range(0.08..0.12));
-            (base(front + round_mm(rng.random_range(0.08..0.18)), z), horizontal(roll))
+            (base(front + round_mm(rng.random_range(0.08..0.18)), z), horizontal(roll), k)
         }
         Kind::Table => {
             let z = d.levels[0] + round_mm(rng.random_range(0.06..0.2));
-            (base(front + round_mm(rng.random_range(0.1..0.4)), z), vertical(round_mm(rng.random_range(-1.5..1.5))))
+            (base(front + round_mm(rng.random_range(0.1..0.4)), z), vertical(round_mm(rng.random_range(-1.5..1.5))), side)
         }
         Kind::Bin => {
             let (floor, rim, l) = (d.levels[0], d.levels[1], d.levels[2]);
             let z = round_mm(rng.random_range(floor + 0.04..rim - 0.03));
             let x = front + 0.5 * l + round_mm(rng.random_range(-0.5 * l + 0.07..0.5 * l - 0.07));
-            (base(x, z), vertical(round_mm(rng.random_range(-1.5..1.5))))
+            (base(x, z), vertical(round_mm(rng.random_range(-1.5..1.5))), side)
         }
         Kind::Cage => {
             let (low, high, gap) = (d.levels[0], d.levels[1], d.levels[2]);
             // Through a gap between two bars, between the rails.
-            let nb = rng.random_range(0..4) as f64;
-            let yy = (nb - 1.5) * gap;
+            let nb = other(4, rng);
+            let yy = (nb as f64 - 1.5) * gap;
             let z = round_mm(rng.random_range(low + 0.08..high - 0.08));
             let x = front + round_mm(rng.random_range(0.05..0.15));
-            (d.frame * nalgebra::Point3::new(x, yy, z), horizontal(roll))
+            (d.frame * nalgebra::Point3::new(x, yy, z), horizontal(roll), nb)
         }
     };
     let q = UnitQuaternion::from_rotation_matrix(&r);
-    Pose::from_parts(Translation3::from(p.coords), q.to_rotation_matrix())
+    (Pose::from_parts(Translation3::from(p.coords), q.to_rotation_matrix()), slot)
 }
 
 /// `count` valid open problems for `robot` from `seed` (module docs). Requests name their
@@ -321,22 +333,38 @@ pub fn open_problems(robot: OpenRobot, count: usize, seed: u64, suite_dir: &Path
         };
         let scene = cache.scene(&resolved(&request), &dir).map_err(|e| SuiteError::build(robot.as_str(), e.to_string()))?;
         let mut checker = ExactChecker::new(&scene);
-        let mut ik = ChainIk::new(&scene.chain, IkSettings { max_iterations: 30, max_restarts: 30, ..IkSettings::default() })
+        let mut ik = ChainIk::new(&scene.chain, IkSettings { max_iterations: 30, max_restarts: 10, ..IkSettings::default() })
             .map_err(|e| SuiteError::build(robot.as_str(), e.to_string()))?;
+        // The nominal configuration faces +x; turn its first (vertical) joint to face the scene.
         let mut seed_q = arm.nominal();
-        seed_q[0] = drawn.frame.rotation.angle() * drawn.frame.rotation.axis().map_or(1.0, |a| a.z.signum());
+        seed_q[0] += drawn.yaw;
         let mut found: Vec<Vec<f64>> = Vec::new();
+        let mut start_slot = None;
         for _ in 0..12 {
             if found.len() == 2 {
                 break;
             }
-            let tcp = draw_target(&drawn, &mut rng);
+            let (tcp, slot) = draw_target(&drawn, &mut rng, start_slot);
             let flange = tcp * at(0.0, 0.0, -robot.tcp_m());
+            // The facing seed first, then drawn seeds: a converged solution can still touch
+            // the scene, and another branch may not.
             let mut q = vec![0.0; scene.dof()];
-            if ik.solve(&PoseTarget::full(flange), &seed_q, &mut q).is_err() {
-                continue;
+            let mut ok = false;
+            for attempt in 0..4 {
+                let seed: Vec<f64> = if attempt == 0 {
+                    seed_q.clone()
+                } else {
+                    scene.limits.iter().map(|l| rng.random_range(l.lower.max(-PI)..l.upper.min(PI))).collect()
+                };
+                if ik.solve(&PoseTarget::full(flange), &seed, &mut q).is_ok()
+                    && scene.outside_limits(&q).is_none()
+                    && checker.first_touch(&q).is_none()
+                {
+                    ok = true;
+                    break;
+                }
             }
-            if scene.outside_limits(&q).is_some() || checker.first_touch(&q).is_some() {
+            if !ok {
                 continue;
             }
             // A start and goal far enough apart to be a problem.
@@ -347,6 +375,7 @@ pub fn open_problems(robot: OpenRobot, count: usize, seed: u64, suite_dir: &Path
                 }
             }
             found.push(q.iter().map(|v| (v * 1e9).round() / 1e9).collect());
+            start_slot = Some(slot);
         }
         if found.len() < 2 || found.iter().any(|q| checker.first_touch(q).is_some()) {
             continue;
