@@ -3,19 +3,21 @@
 //! proves it solvable, and open reaching problems (shelves, tables, boxes, cages).
 //!
 //! **Problem.** Each scenario is a [`Request`]: Θ_start, Θ_goal ∈ C_free (checked with
-//! [`ExactChecker::first_touch`](crate::p2p::ExactChecker::first_touch)) and a witness W = (Θ_start = w₀, …, w_m = Θ_goal) whose
-//! straight joint segments are free at [`VALIDATION_STEP`](crate::p2p::check::VALIDATION_STEP) ([`path_free`](crate::p2p::path_free)). The witness is
-//! built from tool-pose routes designed through the openings: Cartesian legs are followed by
-//! IK seeded with the previous configuration (5 mm / 2° steps), joint legs are straight in
-//! joint space; the dense path is then shortcut greedily (a waypoint is dropped when the
-//! segment over it is free), so W is short and still checked.
+//! [`first_touch`](crate::p2p::ExactChecker::first_touch)) and a witness
+//! W = (Θ_start = w₀, …, w_m = Θ_goal) whose straight joint segments are free at 0.5°
+//! ([`path_free`](crate::p2p::path_free) at `VALIDATION_STEP`). The witness is built from
+//! tool-pose routes designed through the openings: Cartesian legs are followed by IK seeded
+//! with the previous configuration (5 mm / 2° steps), joint legs are straight in joint
+//! space; the dense path is then shortcut greedily (a waypoint is dropped when the segment
+//! over it is free), so W is short and still checked.
 //!
-//! **Files** ([`write_suite`], under `configs/p2p/`): `parts/partN.obj` (one convex object
-//! per slab), `confined/<name>.json` (requests) and `confined/<name>.witness.json` (W, an
-//! array of configurations), `confined/4e.subgoal.json` and
-//! `confined/iiwa7-4e.subgoal.json` (the human subgoal of §3.3.7: the witness waypoint above
-//! the part, between the regions), `open/<robot>.jsonl`.
-//! Paths inside the requests are relative to the request's directory.
+//! **Files** ([`write_suite`], under `configs/p2p/`): `ur5.srdf` ([`Arm::srdf`]),
+//! `parts/partN.obj` (one convex object per slab), `confined/<name>.json` (requests),
+//! `confined/<name>.witness.json` (W, an array of configurations), `confined/4e.subgoal.json`
+//! and `confined/iiwa7-4e.subgoal.json` (the human subgoal of §3.3.7: the witness waypoint
+//! with the tool lifted out of region A, above the part), `open/<robot>.jsonl` (one request
+//! a line, [`open_problems`]). Paths inside the requests are relative to the request's
+//! directory.
 //!
 //! Owns: the suite's geometry, scenarios and files. Must not touch: planning, checking.
 

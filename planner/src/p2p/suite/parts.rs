@@ -9,10 +9,13 @@
 //! **Frame.** Part frame: origin at the centre of the part's underside, z up, metres. The
 //! scenarios place a part on the table in front of the robot.
 //!
-//! **Sizes.** Chosen for the L tool of [`super::Tool`] (cross-section `TOOL_THICKNESS_M`
-//! square, a 0.08 m foot): every opening the tool must pass is wider than the tool's
-//! footprint in its passing orientation by 1.25–2 cm each side; part 4's channel is narrower
-//! than the tool's smallest cross-section, so no tool pose fits through it.
+//! **Sizes.** Chosen for the L tool of [`super::l_tool`] (0.025 m square bars, a 0.15 m
+//! shank, a 0.08 m foot): the narrow openings (lid slots, part 6's side window) are wider
+//! than the tool's footprint in its passing orientation by 1.5–1.75 cm each side, the large
+//! holes of parts 3 and 4 by 3 cm; the partition windows leave the foot 1.5–2 cm above and
+//! below. Part 4's channel is narrower than the tool's smallest cross-section, so no tool
+//! pose fits through it. Interiors are 0.10–0.14 m high: the shank is 0.15 m and the wrist
+//! (radius 0.045 m) must stay above the lid.
 //!
 //! Owns: the part geometry and its OBJ text. Must not touch: scenarios, robots.
 
