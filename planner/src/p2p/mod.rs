@@ -20,6 +20,7 @@ mod plan;
 pub mod request;
 pub mod scene;
 pub mod search;
+pub mod suite;
 pub mod timing;
 
 pub use check::{CollisionCheck, ExactChecker, SphereChecker, Touch, WorldChecker, path_free, segment_free};
