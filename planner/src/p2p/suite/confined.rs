@@ -420,6 +420,7 @@ fn build(arm: Arm, def: &Def, name: &str, dir: &Path, cache: &mut SceneCache) ->
         planner: PlannerName::Auto,
         time_limit_s: 5.0,
         seed: 0,
+        subgoals: Vec::new(),
     };
     let scene = cache.scene(&resolved(&request), dir).map_err(|e| fail(e.to_string()))?;
     let mut checker = ExactChecker::new(&scene);

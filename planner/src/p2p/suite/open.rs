@@ -330,6 +330,7 @@ pub fn open_problems(robot: OpenRobot, count: usize, seed: u64, suite_dir: &Path
             planner: PlannerName::Auto,
             time_limit_s: 5.0,
             seed: 0,
+            subgoals: Vec::new(),
         };
         let scene = cache.scene(&resolved(&request), &dir).map_err(|e| SuiteError::build(robot.as_str(), e.to_string()))?;
         let mut checker = ExactChecker::new(&scene);
