@@ -237,7 +237,8 @@ fn every_planner_returns_a_path_the_independent_check_accepts() {
         for (a, b) in prev.iter().zip(&START) {
             assert!((a - b).abs() < 1e-9, "{p}: the trajectory starts at the start");
         }
-        let speed_limit = 3.14159 + 1e-6;
+        // Read from the URDF (every UR5 joint has the same velocity limit), not assumed.
+        let speed_limit = ur5_velocity_limit() + 1e-6;
         for k in 1..=n {
             let q = at(k as f64 / n as f64);
             let step = q.iter().zip(&prev).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
@@ -321,4 +322,13 @@ fn a_request_file_and_its_result_file() {
     let o = run("planner", &["p2p", "--request", dir.join("nope.json").to_str().unwrap()], "");
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("nope.json"));
+}
+
+/// The UR5's joint velocity limit as its URDF states it (the same for all six joints), rad/s.
+fn ur5_velocity_limit() -> f64 {
+    let urdf = urdf_rs::read_file(repo_file("robots/ur5.urdf")).unwrap();
+    let limits: Vec<f64> =
+        urdf.joints.iter().filter(|j| !matches!(j.joint_type, urdf_rs::JointType::Fixed)).map(|j| j.limit.velocity).collect();
+    assert!(limits.windows(2).all(|w| w[0] == w[1]), "one limit for all joints: {limits:?}");
+    limits[0]
 }

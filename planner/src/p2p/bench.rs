@@ -4,8 +4,8 @@
 //!   (`<suite>/confined/*.json`, sorted by name): planning time, states expanded, execution
 //!   time; the medians over `runs` repetitions (time), the first run's counts.
 //! - **Table 3.2**: CODES3's ablation M1–M4 on the same scenarios.
-//! - **Table 3.3**: CODES3 with the scenario's witness midpoint as a human subgoal
-//!   (`<name>.witness.json`, when it exists) next to BFS with the same subgoal.
+//! - **Table 3.3**: CODES3 with a human subgoal (`<name>.subgoal.json`, else the middle
+//!   waypoint of `<name>.witness.json`) next to BFS with the same subgoal.
 //! - **Open scenes**: every `<suite>/open/*.jsonl` problem with `auto` and RRT-Connect:
 //!   median, p95, p99 and max planning time, success rate.
 //!
@@ -80,7 +80,10 @@ fn load_confined(suite: &Path) -> Result<Vec<(String, Request, PathBuf)>, String
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .map_err(|e| format!("{}: {e}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json") && !p.to_string_lossy().ends_with(".witness.json"))
+        .filter(|p| {
+            let name = p.to_string_lossy();
+            p.extension().is_some_and(|x| x == "json") && !name.ends_with(".witness.json") && !name.ends_with(".subgoal.json")
+        })
         .collect();
     files.sort();
     files
@@ -175,14 +178,21 @@ pub fn run(opts: &BenchOptions, progress: &mut dyn FnMut(&str)) -> Result<String
     // Table 3.3: with a subgoal.
     let mut with_sub = Vec::new();
     for (name, req, dir) in &confined {
-        let w = dir.join(format!("{name}.witness.json"));
-        let Ok(text) = std::fs::read_to_string(&w) else { continue };
-        let witness: Vec<Vec<f64>> = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", w.display()))?;
-        if witness.len() < 3 {
-            continue;
-        }
+        // The scenario's own subgoal file, else its witness path's middle waypoint.
+        let sub = dir.join(format!("{name}.subgoal.json"));
+        let subgoal: Vec<f64> = if let Ok(text) = std::fs::read_to_string(&sub) {
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", sub.display()))?
+        } else {
+            let w = dir.join(format!("{name}.witness.json"));
+            let Ok(text) = std::fs::read_to_string(&w) else { continue };
+            let witness: Vec<Vec<f64>> = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", w.display()))?;
+            if witness.len() < 3 {
+                continue;
+            }
+            witness[witness.len() / 2].clone()
+        };
         let mut r = req.clone();
-        r.subgoals = vec![witness[witness.len() / 2].clone()];
+        r.subgoals = vec![subgoal];
         with_sub.push((name.clone(), r, dir.clone()));
     }
     if !with_sub.is_empty() {

@@ -33,7 +33,7 @@ use super::timing::{TimingError, TimingMethod, time_path_checked};
 pub struct P2pPlanner {
     scenes: SceneCache,
     fields: HashMap<(usize, [u64; 3], [u64; 3]), Arc<DistanceField>>,
-    /// CODES3's settings (M4 unless a bench sets an ablation).
+    /// CODES3's settings ([`Codes3Settings::ours`] unless a bench sets an ablation).
     pub codes3: Codes3Settings,
     /// RRT-Connect's settings.
     pub rrt: RrtSettings,
@@ -41,7 +41,7 @@ pub struct P2pPlanner {
 
 impl Default for Codes3Settings {
     fn default() -> Self {
-        Codes3Settings::m4()
+        Codes3Settings::ours()
     }
 }
 

@@ -109,6 +109,10 @@ pub struct Codes3Settings {
     pub step: f64,
     /// Random shortcut attempts on the found path (0: the path as searched).
     pub shortcut_rounds: usize,
+    /// Add a goal-directed primitive to each set: a joint move along Θ_goal − Θ (P^c) and a
+    /// tool move toward the goal's tool pose (P^w), scaled like the others. Not in the
+    /// chapter (off in M1–M4); on in [`Codes3Settings::ours`].
+    pub goal_primitives: bool,
 }
 
 impl Codes3Settings {
@@ -134,7 +138,14 @@ impl Codes3Settings {
             q_weight: 0.5,
             step: ONE_DEGREE,
             shortcut_rounds: 64,
+            goal_primitives: false,
         }
+    }
+
+    /// The default: M4 with the goal-directed primitives (measured in BENCHMARKS.md against
+    /// M4 as the chapter describes it).
+    pub fn ours() -> Codes3Settings {
+        Codes3Settings { goal_primitives: true, ..Codes3Settings::m4() }
     }
 
     /// M1: workspace primitives, h = k^w only.
@@ -343,6 +354,17 @@ impl<C: CollisionCheck> Search<'_, '_, C> {
                 }
             }
         }
+        if self.s.goal_primitives {
+            let d = max_norm(self.p.goal, &from);
+            if d > 1e-9 {
+                for ((v, g), a) in dir.iter_mut().zip(self.p.goal).zip(&from) {
+                    *v = (g - a) / d;
+                }
+                if self.scaled(&from, &dir, lo.min(d), hi.min(d), &mut child) {
+                    out.push(child.clone());
+                }
+            }
+        }
     }
 
     /// Children by P^w: the tool point ±δ along x, y, z, and turns ±δ about x, y, z.
@@ -353,7 +375,35 @@ impl<C: CollisionCheck> Search<'_, '_, C> {
         let mut target_q = vec![0.0; n];
         let mut dir = vec![0.0; n];
         let mut child = Vec::with_capacity(n);
-        for axis in 0..6 {
+        let axes = if self.s.goal_primitives { 7 } else { 6 };
+        for axis in 0..axes {
+            if axis == 6 {
+                // Toward the goal's tool pose: up to 0.15 m and 20° along the straight blend.
+                let (xg, rg) = self.tool(self.p.goal);
+                let dx = xg - x;
+                let rel = r.transpose() * rg;
+                let ang = rel.angle();
+                let f = (0.15 / dx.norm().max(1e-9)).min((20.0 * ONE_DEGREE) / ang.max(1e-9)).min(1.0);
+                let pose = Pose::from_parts(
+                    Translation3::from(x.coords + f * dx),
+                    r * Rotation3::from_scaled_axis(rel.scaled_axis() * f),
+                );
+                if let Ok(rep) = self.ik.solve(&PoseTarget::full(pose), &from, &mut target_q)
+                    && rep.position_error_m <= 1e-4
+                    && rep.orientation_error_rad <= 1e-3
+                {
+                    let span = max_norm(&from, &target_q);
+                    if (1e-9..=0.6).contains(&span) {
+                        for ((d, a), b) in dir.iter_mut().zip(&from).zip(&target_q) {
+                            *d = (b - a) / span;
+                        }
+                        if self.scaled(&from, &dir, span * 0.1, span, &mut child) {
+                            out.push(child.clone());
+                        }
+                    }
+                }
+                continue;
+            }
             let (lo, hi) = if axis < 3 {
                 (0.01, 0.01 + (0.15 - 0.01) * col.work_room[axis].max(0.2))
             } else {
@@ -426,9 +476,14 @@ impl<C: CollisionCheck> Search<'_, '_, C> {
     }
 }
 
-/// Joint-space key of a configuration on the 1° lattice (CLOSED of Algorithm 1).
+/// Resolution of CLOSED (Algorithm 1) per joint: the chapter's 1°. (A quarter degree, so
+/// that 1 cm workspace steps spread over several joints are not merged with their parent,
+/// solved nothing more on the confined suite and cost a validation failure on 3e.)
+const KEY_RESOLUTION: f64 = ONE_DEGREE;
+
+/// Joint-space key of a configuration (CLOSED of Algorithm 1).
 fn key(q: &[f64]) -> Vec<i32> {
-    q.iter().map(|v| (v / ONE_DEGREE).round() as i32).collect()
+    q.iter().map(|v| (v / KEY_RESOLUTION).round() as i32).collect()
 }
 
 /// Plans with CODES3 (module docs).
@@ -473,7 +528,9 @@ pub fn plan(c: &mut impl CollisionCheck, p: &Problem<'_>, s: &Codes3Settings, ws
     let mut expanded = 0u64;
     let mut notes = Vec::new();
     let mut stalled_noted = false;
-    let goal_reach = 20.0 * ONE_DEGREE;
+    // The final primitive onto the goal: as long as the longest joint primitive (the chapter),
+    // or any free straight segment within 1.2 rad with the goal-directed primitives.
+    let goal_reach = if s.goal_primitives { 1.2 } else { 20.0 * ONE_DEGREE };
     let mut children: Vec<Vec<f64>> = Vec::new();
     let mut scratch = Vec::new();
     loop {
