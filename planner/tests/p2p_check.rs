@@ -10,13 +10,10 @@
 
 use std::path::Path;
 
-use nalgebra::{Point3, Vector3};
 use parry3d::math::{Pose as PPose, Rot3, Vec3};
-use parry3d::shape::{SharedShape, SupportMap};
 use shared::math::Pose;
 
 use planner::p2p::check::SphereChecker;
-use planner::p2p::scene::Body;
 use planner::p2p::{CollisionCheck, ExactChecker, Request, Scene, SceneCache};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -44,14 +41,9 @@ fn repo() -> &'static Path {
 fn request(urdf: &str, base: &str, tip: &str, dof: usize) -> Request {
     let zeros = vec![0.0; dof];
     // This UR5's base and upper-arm cylinders overlap in every configuration (as in MoveIt's
-    // SRDF for the UR5, the pair is not checked).
-    let srdf = std::env::temp_dir().join(format!("p2p_check_{}.srdf", std::process::id()));
-    std::fs::write(
-        &srdf,
-        r#"<robot name="ur5"><disable_collisions link1="base_link" link2="upper_arm_link" reason="Never"/></robot>"#,
-    )
-    .unwrap();
-    let srdf = srdf.display();
+    // SRDF for the UR5, the pair is not checked: robots/ur5.srdf, which disables only it).
+    // The iiwa7 has no such pair; its SRDF disables nothing.
+    let srdf = if urdf.contains("ur5") { "robots/ur5.srdf" } else { "robots/iiwa7.srdf" };
     let json = format!(
         r#"{{
         "robot": {{"urdf": "{urdf}", "base": "{base}", "tip": "{tip}", "srdf": "{srdf}"}},
@@ -160,100 +152,78 @@ fn checking_allocates_nothing() {
     assert!(colliding > 0 && colliding < qs.len() && fast.stats().exact_pairs > 0, "both phases ran");
 }
 
-/// Direction n (unit) in which the support of `a` stays below the support of `b`:
-/// max_{x∈A} n·x − min_{y∈B} n·y (negative: n separates them by that much).
-fn overlap_along(a: &(Pose, &dyn SupportMap), b: &(Pose, &dyn SupportMap), n: &Vector3<f64>) -> f64 {
-    let support = |(p, s): &(Pose, &dyn SupportMap), n: Vector3<f64>| {
-        let l = p.rotation.inverse() * n;
-        let v = s.local_support_point(Vec3::new(l.x as f32, l.y as f32, l.z as f32));
-        n.dot(&(p * Point3::new(v.x as f64, v.y as f64, v.z as f64)).coords)
-    };
-    support(a, *n) + support(b, -*n)
-}
-
-/// The best separation of two placed convex shapes a brute-force search finds: 20 000 directions
-/// on a Fibonacci sphere, then a shrinking random walk from the best (m; positive: apart).
-fn separation(a: &(Pose, &dyn SupportMap), b: &(Pose, &dyn SupportMap), rng: &mut Xoshiro256PlusPlus) -> f64 {
-    let golden = core::f64::consts::PI * (3.0 - 5f64.sqrt());
-    let mut best = (f64::INFINITY, Vector3::x());
-    for k in 0..20_000 {
-        let z = 1.0 - 2.0 * (k as f64 + 0.5) / 20_000.0;
-        let (r, t) = ((1.0 - z * z).sqrt(), golden * k as f64);
-        let n = Vector3::new(r * t.cos(), r * t.sin(), z);
-        let o = overlap_along(a, b, &n);
-        if o < best.0 {
-            best = (o, n);
-        }
-    }
-    let mut step = 0.05;
-    while step > 1e-7 {
-        let mut improved = false;
-        for _ in 0..40 {
-            let d: Vector3<f64> =
-                Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
-            let n = (best.1 + step * d).normalize();
-            let o = overlap_along(a, b, &n);
-            if o < best.0 {
-                best = (o, n);
-                improved = true;
-            }
-        }
-        if !improved {
-            step *= 0.5;
-        }
-    }
-    -best.0
-}
-
-/// A body's shapes placed with its frame at `t`: f64 pose and support map (for the search),
-/// parry pose and shape (for parry3d).
-fn placed(b: &Body, t: Pose) -> Vec<(Pose, &dyn SupportMap, PPose, &SharedShape)> {
-    b.shapes.iter().map(|(p, sh)| (t * p, sh.as_support_map().expect("convex"), to_parry(&(t * p)), sh)).collect()
-}
-
 #[test]
-fn certificates_overrule_the_exact_checker_only_where_parry_is_wrong() {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+fn the_certified_checker_answers_as_the_exact_one() {
     for (name, s) in [
         ("ur5", scene("robots/ur5.urdf", "base_link", "tool0", 6)),
         ("iiwa7", scene("robots/iiwa7.urdf", "iiwa_link_0", "iiwa_link_ee", 7)),
     ] {
         let (mut exact, mut strict, mut cert) =
             (ExactChecker::new(&s), SphereChecker::new(&s), SphereChecker::with_certificates(&s));
-        let mut links = vec![Pose::identity(); s.chain.links().len()];
-        let mut overruled = 0;
+        let mut colliding = 0;
         for q in configurations(&s, 50_000, 13) {
             let (e, f) = (exact.collides(&q), cert.collides(&q));
             strict.collides(&q);
-            if e == f {
-                continue;
-            }
-            // Certificates only ever drop parry3d calls: they cannot invent a collision.
-            assert!(e && !f, "{name}: exact {e}, certified {f} at {q:?}");
-            // Every shape pair parry3d calls touching must be apart by the brute-force search.
-            overruled += 1;
-            s.chain.link_poses(&q, &mut links).unwrap();
-            let robot = |a: usize| placed(&s.robot[a], links[s.robot[a].link]);
-            let pairs = s.env_pairs.iter().map(|&(a, o)| (robot(a), placed(&s.obstacles[o], Pose::identity())));
-            let pairs = pairs.chain(s.self_pairs.iter().map(|&(a, b)| (robot(a), robot(b))));
-            for (ba, bb) in pairs {
-                for (pa, sa, fa, ra) in &ba {
-                    for (pb, sb, fb, rb) in &bb {
-                        if parry3d::query::intersection_test(fa, ra.0.as_ref(), fb, rb.0.as_ref()).unwrap().intersecting {
-                            let gap = separation(&(*pa, *sa), &(*pb, *sb), &mut rng);
-                            assert!(gap > 1e-5, "{name}: parry says touching, search finds gap {gap} at {q:?}");
-                            eprintln!("{name}: parry3d touching, apart by {:.2} mm", gap * 1e3);
-                        }
-                    }
-                }
-            }
+            assert_eq!(e, f, "{name}: exact {e}, certified {f} at {q:?}");
+            colliding += usize::from(e);
         }
         let (st, sc) = (strict.stats(), cert.stats());
         eprintln!(
-            "{name}: certificates overruled parry3d in {overruled} of 50 000 configurations; parry3d calls {} → {}",
+            "{name}: {colliding} of 50 000 colliding; parry3d calls {} → {} with certificates",
             st.parry_tests, sc.parry_tests
         );
-        assert!(overruled < 50, "{name}: {overruled} disagreements: more than parry's rare misses");
-        assert!(sc.parry_tests < st.parry_tests, "{name}: certificates saved no parry3d call");
+        assert!(colliding > 5_000 && colliding < 45_000, "{name}: {colliding} colliding: the scene tests both answers");
+        assert!(2 * sc.parry_tests < st.parry_tests, "{name}: certificates saved fewer than half the parry3d calls");
     }
+}
+
+/// The case behind the checkers' definition of touching (exact.rs `shapes_touch`): at this
+/// UR5 configuration parry3d's intersection test calls the wrist_3 cylinder and a box
+/// touching; sampling the cylinder (surface and interior) finds every point outside the box,
+/// ≥ 3 mm from it, and parry3d's contact query agrees. Both checkers: free.
+#[test]
+fn parrys_cylinder_false_positive_is_not_a_touch() {
+    let mut req = request("robots/ur5.urdf", "base_link", "tool0", 6);
+    req.attached.clear();
+    req.scene = vec![
+        serde_json::from_str(r#"{"name": "post", "shape": {"box": [0.4, 0.1, 0.35]}, "pose": {"xyz": [-0.62, -0.08, 0.175]}}"#)
+            .unwrap(),
+    ];
+    let s = SceneCache::default().scene(&req, repo()).unwrap();
+    let q = [
+        -0.2971494926990146,
+        -1.8133003426223584,
+        1.9963726086464055,
+        -1.7640901867551102,
+        -1.5230623399664989,
+        0.15967410501360962,
+    ];
+    let mut links = vec![Pose::identity(); s.chain.links().len()];
+    s.chain.link_poses(&q, &mut links).unwrap();
+    let wrist = s.robot.iter().find(|b| b.name == "wrist_3_link").unwrap();
+    let (p, sh) = &wrist.shapes[0];
+    let (pa, pb) = (to_parry(&(links[wrist.link] * p)), to_parry(&s.obstacles[0].shapes[0].0));
+    let post = &s.obstacles[0].shapes[0].1;
+    assert!(
+        parry3d::query::intersection_test(&pa, sh.0.as_ref(), &pb, post.0.as_ref()).unwrap().intersecting,
+        "parry3d's intersection test no longer errs here: this case and shapes_touch's confirmation can go"
+    );
+    let cyl = sh.as_cylinder().expect("the UR5 wrist is a cylinder");
+    let mut min_gap = f32::INFINITY;
+    for a in 0..360 {
+        for h in 0..=40 {
+            for k in 0..=4 {
+                let (th, r) = ((a as f32).to_radians(), cyl.radius * k as f32 / 4.0);
+                let y = -cyl.half_height + 2.0 * cyl.half_height * h as f32 / 40.0;
+                let x = pa * parry3d::math::Vec3::new(r * th.cos(), y, r * th.sin());
+                let proj = post.0.project_point(&pb, x, true);
+                assert!(!proj.is_inside);
+                min_gap = min_gap.min((proj.point - x).length());
+            }
+        }
+    }
+    assert!(min_gap > 3e-3, "sampled gap {min_gap} m");
+    let c = parry3d::query::contact(&pa, sh.0.as_ref(), &pb, post.0.as_ref(), 0.01).unwrap().unwrap();
+    assert!(c.dist > 3e-3, "parry3d's contact query: {} m", c.dist);
+    assert!(!ExactChecker::new(&s).collides(&q) && !SphereChecker::new(&s).collides(&q));
 }

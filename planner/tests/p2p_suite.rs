@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use planner::p2p::check::{ExactChecker, VALIDATION_STEP, path_free, segment_free};
+use planner::p2p::check::{CollisionCheck, ExactChecker, VALIDATION_STEP, path_free, segment_free};
 use planner::p2p::suite::{self, PART4_CHANNEL_WIDTH_M, parts};
 use planner::p2p::{Request, SceneCache};
 
@@ -208,7 +208,7 @@ fn scenario_4e_channel_is_too_narrow_and_its_subgoal_is_on_the_witness() {
 /// Open problems (of [`OPEN_COUNT`]) whose straight joint line start → goal is free: start
 /// and goal sit in different cells, gaps or sides, but a line in joint space often clears a
 /// shelf board or a cage rail anyway.
-const OPEN_STRAIGHT_FREE: [(&str, usize); 3] = [("ur5", 31), ("iiwa7", 33), ("iiwa7-gripper", 40)];
+const OPEN_STRAIGHT_FREE: [(&str, usize); 3] = [("ur5", 34), ("iiwa7", 33), ("iiwa7-gripper", 40)];
 
 #[test]
 fn open_problems_are_valid() {
@@ -226,6 +226,8 @@ fn open_problems_are_valid() {
             assert_eq!(c.first_touch(&r.start), None, "{} #{i} start", robot.as_str());
             assert_eq!(c.first_touch(&r.goal), None, "{} #{i} goal", robot.as_str());
             assert!(scene.outside_limits(&r.start).is_none() && scene.outside_limits(&r.goal).is_none());
+            let arm = if robot == suite::OpenRobot::Ur5 { suite::Arm::Ur5 } else { suite::Arm::Iiwa7 };
+            assert!(!arm.separated(&r.start, &r.goal), "{} #{i}: the goal is past a blocked joint value", robot.as_str());
             let kind = r.scene[1].name.split('_').next().unwrap().to_string();
             assert!(
                 r.scene[1..].iter().all(|o| o.name.starts_with(&format!("{kind}_"))),
@@ -287,4 +289,35 @@ fn ur5_srdf_disables_only_a_pair_that_touches_in_every_configuration() {
         free += usize::from(c2.first_touch(&q).is_none());
     }
     assert!(free > 250, "{free} of 500 sampled configurations free with the suite's SRDF");
+}
+
+/// Every UR5 configuration with a joint at one of its blocked values touches the floor or
+/// the arm itself (2000 samples each, the other joints uniform within their limits), and
+/// half a radian away from it most do not: the values split the joint space, and the open
+/// problems rightly never ask to cross them.
+#[test]
+fn ur5_blocked_joint_values_touch_in_every_sampled_configuration() {
+    use core::f64::consts::FRAC_PI_2;
+    use rand::{RngExt, SeedableRng};
+    let dir = suite_dir().join("open");
+    let text = std::fs::read_to_string(dir.join("ur5.jsonl")).unwrap();
+    let mut req = Request::from_json(text.lines().next().unwrap()).unwrap();
+    req.scene.retain(|o| o.name == "floor");
+    assert_eq!(req.scene.len(), 1, "the open scenes have a floor");
+    let scene = SceneCache::default().scene(&req, &dir).unwrap();
+    let mut c = ExactChecker::new(&scene);
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(11);
+    let blocked = suite::Arm::Ur5.blocked_joint_values();
+    assert!(!blocked.is_empty());
+    for &(j, v) in blocked {
+        let mut free_nearby = 0;
+        for _ in 0..2000 {
+            let mut q: Vec<f64> = scene.limits.iter().map(|l| rng.random_range(l.lower..l.upper)).collect();
+            q[j] = v;
+            assert!(c.collides(&q), "joint {j} at {v}: free at {q:?}");
+            q[j] = v + if v > 0.0 { -FRAC_PI_2 } else { FRAC_PI_2 };
+            free_nearby += usize::from(!c.collides(&q));
+        }
+        assert!(free_nearby > 200, "joint {j} at {v}: only {free_nearby} of 2000 free a quarter turn away");
+    }
 }

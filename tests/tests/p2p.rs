@@ -138,7 +138,11 @@ impl World {
         self.chain.update_transforms();
         let poses: Vec<Isometry3<f64>> = self.chain.iter().map(|n| n.world_transform().unwrap()).collect();
         let test = |pa: &Isometry3<f64>, sa: &dyn parry3d::shape::Shape, pb: &Isometry3<f64>, sb: &dyn parry3d::shape::Shape| {
-            parry3d::query::intersection_test(&to_parry(pa), sa, &to_parry(pb), sb).unwrap().intersecting
+            // parry3d 0.31's GJK intersection test calls some cylinder pairs touching that are
+            // millimetres apart; its contact query (signed distance, zero prediction) confirms.
+            let (pa, pb) = (to_parry(pa), to_parry(pb));
+            parry3d::query::intersection_test(&pa, sa, &pb, sb).unwrap().intersecting
+                && parry3d::query::contact(&pa, sa, &pb, sb, 0.0).unwrap().is_some_and(|c| c.dist <= 0.0)
         };
         let placed: Vec<Placed<'_>> = self
             .links

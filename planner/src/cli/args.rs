@@ -173,6 +173,9 @@ pub enum Command {
         /// Only CODES3 and RRT-Connect (no ±1° baselines, no ablation).
         #[arg(long)]
         quick: bool,
+        /// Which tables: `all`, `confined` (Tables 3.1–3.3) or `open` (the open scenes).
+        #[arg(long, value_enum, default_value_t = crate::p2p::bench::Tables::All)]
+        tables: crate::p2p::bench::Tables,
         /// Also write the report here (markdown).
         #[arg(long)]
         out: Option<String>,

@@ -271,8 +271,8 @@ pub fn run(args: Args, launcher: &ExecutorLauncher) -> Result<(), CliError> {
             None if batch => p2p::batch()?,
             None => return Err(CliError::bad("p2p: give --request REQ.json or --batch")),
         },
-        Command::P2pBench { suite, runs, time_limit_s, quick, out } => {
-            let opts = crate::p2p::bench::BenchOptions { suite: suite.into(), runs, time_limit_s, quick };
+        Command::P2pBench { suite, runs, time_limit_s, quick, tables, out } => {
+            let opts = crate::p2p::bench::BenchOptions { suite: suite.into(), runs, time_limit_s, quick, tables };
             let report = crate::p2p::bench::run(&opts, &mut |l| eprintln!("{l}")).map_err(CliError::bad)?;
             print!("{report}");
             if let Some(path) = out {

@@ -1,14 +1,27 @@
 //! Answering requests: checks, the chosen search, exact re-validation, repair, timing.
 //!
 //! For each request: the scene (cached across a batch), start and goal within limits and
-//! free (else `invalid_start` / `invalid_goal` naming the joint or the touching pair), the
-//! search, then every segment of its path re-checked with the exact checker at 0.5° per
-//! joint. A segment that fails there (a search checks at its own resolution) is repaired by
-//! RRT-Connect between its ends at 0.5°, within the remaining time; a path that cannot be
-//! repaired is never returned. `auto` answers with the straight line when it is free and
-//! with CODES3 otherwise. The path is then timed ([`super::timing`]: shortcut chords and
-//! corner blends within 1° of it, every configuration off the checked segments re-checked
-//! exactly, stopping at the corners where any touches).
+//! free (else `invalid_start` / `invalid_goal` naming the joint or the touching pair, by the
+//! exact checker), the search, then every segment of its path re-checked at 0.5° per joint
+//! with the exact answer. A segment that fails there (a search checks at its own resolution
+//! and with certificates) is repaired by RRT-Connect between its ends at 0.5°, within the
+//! remaining time; a path that cannot be repaired is never returned. The path is then timed
+//! ([`super::timing`]: shortcut chords and corner blends within 1° of it, every configuration
+//! off the checked segments re-checked, stopping at the corners where any touches).
+//!
+//! **Checkers.** Start and goal are checked with the [`ExactChecker`]'s answer and named by
+//! it when they touch; searches, re-validation and timing use
+//! [`SphereChecker::with_certificates`], whose answer is the exact checker's at every
+//! configuration (tests/p2p_check.rs) at a quarter of its cost: spheres that contain the
+//! geometry clear distant pairs, separating axes of the exact shapes prove most near pairs
+//! apart, and parry3d decides the rest (exact.rs `shapes_touch`).
+//!
+//! **`auto`**: the straight line when it is free; else RRT-Connect for at most
+//! [`AUTO_RRT_NODES`] tree nodes (open space: milliseconds); else CODES3 for at most
+//! [`AUTO_CODES3_EXPANSIONS`] expansions (confined space, where sampling stalls); else
+//! RRT-Connect again, on another seed, for the rest of the time (narrow passages that
+//! CODES3's heuristics lead past). Budgets in nodes, not time slices, so that the answer does
+//! not depend on the machine.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -45,6 +58,12 @@ impl Default for Codes3Settings {
     }
 }
 
+/// Tree nodes `auto` gives RRT-Connect before it hands over to CODES3.
+pub const AUTO_RRT_NODES: usize = 4000;
+
+/// Expansions `auto` gives CODES3 before RRT-Connect takes the rest of the time.
+pub const AUTO_CODES3_EXPANSIONS: usize = 1000;
+
 /// A search's answer before timing.
 struct Searched {
     out: SearchOutcome,
@@ -55,6 +74,17 @@ impl P2pPlanner {
     /// A planner with the default settings.
     pub fn new() -> P2pPlanner {
         P2pPlanner::default()
+    }
+
+    /// Loads `req`'s scene into the cache (robot, meshes, bodies) without planning, so that
+    /// a later [`P2pPlanner::solve`] times only the planning.
+    pub fn preload(&mut self, req: &Request, dir: &Path) {
+        let _ = self.scenes.scene(req, dir);
+    }
+
+    /// Drops the distance fields kept from earlier requests (benchmarks time them anew).
+    pub fn forget_fields(&mut self) {
+        self.fields.clear();
     }
 
     /// Answers one request; paths in it are relative to `dir`. Never panics on bad input:
@@ -77,17 +107,19 @@ impl P2pPlanner {
                 return fail(Status::InvalidRequest, e.to_string());
             }
         }
-        let mut exact = ExactChecker::new(&scene);
+        let mut reference = SphereChecker::with_certificates(&scene);
         for (status, name, q) in [(Status::InvalidStart, "start", &req.start), (Status::InvalidGoal, "goal", &req.goal)] {
             if let Some((joint, v, lo, hi)) = scene.outside_limits(q) {
                 return fail(status, format!("{name}: joint '{joint}' at {v} is outside its limits [{lo}, {hi}]"));
             }
-            if let Some(t) = exact.first_touch(q) {
-                return fail(status, format!("{name}: {t}"));
+            if reference.collides(q) {
+                let touch = ExactChecker::new(&scene).first_touch(q);
+                let what = touch.map_or("touches (the exact checker names no pair)".to_string(), |t| t.to_string());
+                return fail(status, format!("{name}: {what}"));
             }
         }
         for (k, sg) in req.subgoals.iter().enumerate() {
-            if scene.outside_limits(sg).is_some() || exact.collides(sg) {
+            if scene.outside_limits(sg).is_some() || reference.collides(sg) {
                 return fail(Status::InvalidRequest, format!("subgoals[{k}] is outside the limits or in collision"));
             }
         }
@@ -103,11 +135,10 @@ impl P2pPlanner {
             deadline,
             seed: req.seed,
         };
-        // The planning checker: spheres as the broad phase, parry3d where they overlap (the
-        // exact checker's answer, faster).
-        let mut checker = SphereChecker::new(&scene);
+        let mut checker = SphereChecker::with_certificates(&scene);
         let searched = self.search(&scene, &mut checker, &problem, req);
         let mut checks = checker.checks();
+        let mut exact = SphereChecker::with_certificates(&scene);
         let mut result = P2pResult::failed(Status::NoPath, String::new(), searched.planner);
         result.expanded = searched.out.expanded;
         let notes = searched.out.notes.join("; ");
@@ -126,6 +157,7 @@ impl P2pPlanner {
             }
         };
         // Exact re-validation at 0.5°, repairing what fails.
+        let t_search = t0.elapsed().as_secs_f64();
         let validated = validate_and_repair(&mut exact, &mut path, &problem, &self.rrt);
         checks += exact.checks();
         result.collision_checks = checks;
@@ -136,6 +168,7 @@ impl P2pPlanner {
         }
         // Timing: shortcut chords and blends within 1°, re-checked exactly, falling back to
         // stopping at the corners (on the checked segments) where a blend touches anything.
+        let t_valid = t0.elapsed().as_secs_f64();
         let limits = timing_limits(&scene);
         let method = TimingMethod::Shortcut { max_deviation_rad: ONE_DEGREE };
         let before = exact.checks();
@@ -152,6 +185,15 @@ impl P2pPlanner {
             }
         }
         result.collision_checks += exact.checks() - before;
+        if std::env::var("P2P_PHASES").is_ok() {
+            eprintln!(
+                "PHASES search {t_search:.6} valid {t_valid:.6} total {:.6} wp {} checks {} {}",
+                t0.elapsed().as_secs_f64(),
+                path.len(),
+                checker.checks(),
+                result.collision_checks
+            );
+        }
         result.status = Status::Solved;
         result.reason = notes;
         result.path = path;
@@ -168,10 +210,32 @@ impl P2pPlanner {
                         SearchOutcome { found: Found::Path(vec![p.start.to_vec(), p.goal.to_vec()]), expanded: 0, notes: vec![] };
                     return Searched { out, planner: PlannerName::Auto };
                 }
-                let out = self.codes3_via(scene, c, p, &req.subgoals);
-                Searched { out, planner: PlannerName::Codes3 }
+                let budget = RrtSettings { max_nodes: AUTO_RRT_NODES, ..self.rrt };
+                let out = via(c, p, &req.subgoals, |c, leg| rrt::plan(c, leg, &budget));
+                if matches!(out.found, Found::Path(_) | Found::TimedOut) {
+                    return Searched { out, planner: PlannerName::RrtConnect };
+                }
+                let mut expanded = out.expanded;
+                let settings = Codes3Settings { max_expanded: AUTO_CODES3_EXPANSIONS, ..self.codes3.clone() };
+                let mut out = self.codes3_with(&settings, scene, c, p, &req.subgoals);
+                out.expanded += expanded;
+                out.notes.insert(0, format!("RRT-Connect found nothing in {AUTO_RRT_NODES} nodes"));
+                if !matches!(out.found, Found::Exhausted) {
+                    return Searched { out, planner: PlannerName::Codes3 };
+                }
+                expanded = out.expanded;
+                let mut notes = out.notes;
+                let again = Problem { seed: p.seed.wrapping_add(1), ..p.clone() };
+                let mut out = via(c, &again, &req.subgoals, |c, leg| rrt::plan(c, leg, &self.rrt));
+                out.expanded += expanded;
+                notes.append(&mut out.notes);
+                out.notes = notes;
+                Searched { out, planner: PlannerName::RrtConnect }
             }
-            PlannerName::Codes3 => Searched { out: self.codes3_via(scene, c, p, &req.subgoals), planner },
+            PlannerName::Codes3 => {
+                let settings = self.codes3.clone();
+                Searched { out: self.codes3_with(&settings, scene, c, p, &req.subgoals), planner }
+            }
             PlannerName::RrtConnect => Searched { out: via(c, p, &req.subgoals, |c, leg| rrt::plan(c, leg, &self.rrt)), planner },
             PlannerName::AraStar => Searched {
                 out: via(c, p, &req.subgoals, |c, leg| grid::plan(c, leg, GridCost::Inflated { epsilon: 5.0 })),
@@ -183,15 +247,15 @@ impl P2pPlanner {
         }
     }
 
-    fn codes3_via(
+    fn codes3_with(
         &mut self,
+        settings: &Codes3Settings,
         scene: &Arc<Scene>,
         c: &mut impl CollisionCheck,
         p: &Problem<'_>,
         subgoals: &[Vec<f64>],
     ) -> SearchOutcome {
         let point = codes3::tool_point(scene);
-        let settings = self.codes3.clone();
         let mut legs = vec![p.start.to_vec()];
         legs.extend(subgoals.iter().cloned());
         legs.push(p.goal.to_vec());
@@ -205,7 +269,7 @@ impl P2pPlanner {
             k += 1;
             let goal_rotation = scene.chain.tip_pose(leg.goal).expect("checked length").rotation;
             let ws = Workspace { scene, tool_point: point, field, goal_rotation };
-            codes3::plan(c, leg, &settings, &ws)
+            codes3::plan(c, leg, settings, &ws)
         })
     }
 
@@ -301,10 +365,10 @@ fn tail(notes: &str) -> String {
 }
 
 /// Re-checks every segment of `path` exactly at 0.5°; a failing segment is replaced by an
-/// RRT-Connect path between its ends (checked at 0.5° by the exact checker itself). Err: the
+/// RRT-Connect path between its ends (checked at 0.5° by the same checker). Err: the
 /// index of a segment that could not be repaired.
 fn validate_and_repair(
-    exact: &mut ExactChecker<'_>,
+    exact: &mut impl CollisionCheck,
     path: &mut Vec<Vec<f64>>,
     p: &Problem<'_>,
     rrt_settings: &RrtSettings,

@@ -1,7 +1,9 @@
 //! The exact checker: the robot's real collision geometry (URDF primitives, convex mesh
 //! pieces, attached bodies) posed by the chain's forward kinematics and tested pair by pair
-//! with parry3d; bounding spheres skip distant pairs. It is the reference every planner's
-//! path is re-validated with, and the narrow phase of the sphere checker.
+//! with parry3d (its intersection test, overruled only where a separating axis of the exact
+//! shapes proves a pair apart: [`shapes_touch`]); bounding spheres skip distant pairs. It is
+//! the reference the sphere checkers answer as (tests/p2p_check.rs), names the touching pair
+//! of an invalid start or goal, and is the narrow phase of the sphere checkers.
 
 use nalgebra::Point3;
 use parry3d::math::Pose as PPose;
@@ -69,9 +71,19 @@ pub(crate) fn bounds_apart((ba, ca): (&Body, Point3<f64>), (bb, cb): (&Body, Poi
     (ca - cb).norm() > ba.bound[3] + bb.bound[3]
 }
 
-/// parry3d's intersection test of two placed shapes (an unsupported pair counts as touching).
+/// Whether two placed shapes touch: the one definition both checkers use.
+///
+/// parry3d's intersection test (GJK) answers, except that a "touching" it reports is
+/// dropped when a separating axis of the two exact shapes, as placed for parry3d, proves
+/// them apart (`spheres::proved_apart`: a plane with each shape's exact support on its own
+/// side, margins included, is a proof). parry3d 0.31's GJK reports some cylinder pairs
+/// touching that are millimetres apart — e.g. a UR5 wrist cylinder 3.4 mm from a box by
+/// parry3d's own contact query, 3.5 mm by sampling the cylinder
+/// (tests/p2p_check.rs: `parrys_cylinder_false_positive_is_not_a_touch`). An unsupported pair
+/// counts as touching.
 pub(crate) fn shapes_touch(pa: &PPose, sa: &SharedShape, pb: &PPose, sb: &SharedShape) -> bool {
     parry3d::query::intersection_test(pa, sa.0.as_ref(), pb, sb.0.as_ref()).map_or(true, |r| r.intersecting)
+        && !super::spheres::proved_apart(pa, sa, pb, sb)
 }
 
 /// The world centre of a body's bound, its frame at `t`.

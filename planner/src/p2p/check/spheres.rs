@@ -21,12 +21,11 @@
 //! ball: ½L|a·n| + r; other shapes: their box's), each grown by the margin. Axes tried: the
 //! 15 of the oriented-box separating axis test (Gottschalk et al. 1996), then the direction
 //! between the closest points of the two axis segments, between the centres, the shapes'
-//! axes and their cross products. Proved pairs skip parry3d. This is not the default because
-//! parry3d 0.31.1's `intersection_test` reports some cylinder pairs touching that are apart
-//! (1–7 mm by its own `distance`; about 1 in 40 000 random UR5 configurations): there the
-//! certified checker answers "free" and the exact checker "collides". The certified answer
-//! is the true one (tests/p2p_check.rs confirms each such pair apart by a brute-force search
-//! over directions), but only [`SphereChecker::new`] is the exact checker bit for bit.
+//! axes and their cross products. Proved pairs skip parry3d. Touching is defined as parry3d's
+//! intersection test unless such a proof says otherwise (exact.rs `shapes_touch`: parry3d
+//! 0.31 reports some apart cylinder pairs touching), so the certified checker answers as the
+//! exact one does (tests/p2p_check.rs, 50 000 configurations per arm) with fewer than half its
+//! parry3d calls.
 //!
 //! **Tests (obstacle frame, c a sphere centre, r its radius).** Box of half extents h:
 //! ‖max(|p| − h, 0)‖ < r, p the centre in the box frame. Sphere (o, ρ): ‖c − o‖ < r + ρ.
@@ -318,6 +317,22 @@ fn closest_on_segments(p0: &[f64; 3], p1: &[f64; 3], q0: &[f64; 3], q1: &[f64; 3
     (at(p0, &d1, s), at(q0, &d2, t))
 }
 
+/// Whether a separating axis proves two shapes placed for parry3d (f32 poses) apart: the
+/// certificate of [`apart`] on the shapes exactly as parry3d tests them.
+pub(crate) fn proved_apart(pa: &PPose, sa: &SharedShape, pb: &PPose, sb: &SharedShape) -> bool {
+    let obb = |p: &PPose, s: &SharedShape| {
+        let (t, r) = (p.translation, p.rotation);
+        let pose = Pose::from_parts(
+            nalgebra::Translation3::new(t.x as f64, t.y as f64, t.z as f64),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.w as f64, r.x as f64, r.y as f64, r.z as f64))
+                .to_rotation_matrix(),
+        );
+        let (local, h, kind) = shape_box(&pose, s);
+        Obb::at(&local, h, kind)
+    };
+    apart(&obb(pa, sa), &obb(pb, sb))
+}
+
 /// Whether two shapes are apart, by their boxes (the separating axis test) or, for round
 /// shapes, by their exact supports along a few candidate axes: each axis that separates is a
 /// proof, so "apart" is always true; "not apart" only sends the pair to parry3d.
@@ -541,8 +556,7 @@ impl<'s> SphereChecker<'s> {
     }
 
     /// A checker for `scene` whose narrow phase skips parry3d for shape pairs a separating
-    /// axis proves apart (module docs: Certificates). It differs from the exact checker only
-    /// where parry3d reports touching shapes that are apart.
+    /// axis proves apart (module docs: Certificates): the exact checker's answer, faster.
     pub fn with_certificates(scene: &'s Scene) -> SphereChecker<'s> {
         SphereChecker::build(scene, true)
     }

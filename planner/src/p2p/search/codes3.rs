@@ -113,6 +113,8 @@ pub struct Codes3Settings {
     /// tool move toward the goal's tool pose (P^w), scaled like the others. Not in the
     /// chapter (off in M1–M4); on in [`Codes3Settings::ours`].
     pub goal_primitives: bool,
+    /// Expansions at most, then `Exhausted` with a note (`usize::MAX`: the time limit only).
+    pub max_expanded: usize,
 }
 
 impl Codes3Settings {
@@ -139,6 +141,7 @@ impl Codes3Settings {
             step: ONE_DEGREE,
             shortcut_rounds: 64,
             goal_primitives: false,
+            max_expanded: usize::MAX,
         }
     }
 
@@ -536,6 +539,10 @@ pub fn plan(c: &mut impl CollisionCheck, p: &Problem<'_>, s: &Codes3Settings, ws
     loop {
         if expanded.is_multiple_of(8) && p.out_of_time() {
             return SearchOutcome { found: Found::TimedOut, expanded, notes };
+        }
+        if expanded as usize >= s.max_expanded {
+            notes.push(format!("stopped at its budget of {} expansions", s.max_expanded));
+            return SearchOutcome { found: Found::Exhausted, expanded, notes };
         }
         // GetNextBestNode from PQ_gh (the reserve when every queue is dry).
         let popped = queues[gh]

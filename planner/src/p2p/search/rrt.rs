@@ -13,6 +13,13 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use super::{Found, Problem, SearchOutcome, free, max_norm, shortcut};
 use crate::p2p::check::CollisionCheck;
 
+/// RRT-Connect's edge resolution while it searches (per joint): 2°. Its path is then
+/// re-validated at 0.5° and repaired where that fails ([`crate::p2p::plan`]). On the UR5
+/// open problems (`planner p2p-bench --tables open`, December 2026) 0.5°, 1°, 2° and 3° gave
+/// median planning times of 1.43, 1.07, 0.88 and 0.81 ms with the same execution times; 3°
+/// made the slowest problems slower (repairs), so 2°.
+pub const PLANNING_STEP: f64 = 2.0 * crate::p2p::check::ONE_DEGREE;
+
 /// RRT-Connect's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RrtSettings {
@@ -28,7 +35,7 @@ pub struct RrtSettings {
 
 impl Default for RrtSettings {
     fn default() -> Self {
-        RrtSettings { range: 0.5, step: crate::p2p::check::VALIDATION_STEP, shortcut_rounds: 64, max_nodes: 200_000 }
+        RrtSettings { range: 0.5, step: PLANNING_STEP, shortcut_rounds: 64, max_nodes: 200_000 }
     }
 }
 

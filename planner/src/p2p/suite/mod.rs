@@ -107,6 +107,28 @@ impl Arm {
         }
     }
 
+    /// Joint values the arm cannot pass on a floor (the floor every scene has at z = 0):
+    /// `(joint index, value)` such that every configuration with that joint at that value
+    /// touches the floor or the arm itself. A continuous path from a start to a goal on
+    /// opposite sides of one (in that joint) does not exist, so the open problems never ask
+    /// for one. UR5 (joints ±2π): shoulder lift at π/2 and −3π/2 points the upper arm
+    /// (0.425 m) straight down from a shoulder 0.089 m up, into the floor; the elbow at ±π
+    /// folds the forearm back onto the upper arm, its wrist into the shoulder. The iiwa7's
+    /// limits (±120°…±175°) keep it clear of such values. Checked by sampling in
+    /// tests/p2p_suite.rs.
+    pub fn blocked_joint_values(self) -> &'static [(usize, f64)] {
+        use core::f64::consts::{FRAC_PI_2, PI};
+        match self {
+            Arm::Ur5 => &[(1, FRAC_PI_2), (1, -3.0 * FRAC_PI_2), (2, PI), (2, -PI)],
+            Arm::Iiwa7 => &[],
+        }
+    }
+
+    /// Whether every path from `a` to `b` must pass a [`Arm::blocked_joint_values`] value.
+    pub fn separated(self, a: &[f64], b: &[f64]) -> bool {
+        self.blocked_joint_values().iter().any(|&(j, v)| a[j].min(b[j]) < v && v < a[j].max(b[j]))
+    }
+
     /// A configuration near which the arm holds a tool pointing down ~0.5 m in front of it
     /// (IK seed; not itself checked).
     pub fn nominal(self) -> Vec<f64> {

@@ -7,6 +7,8 @@
 //! **Validity.** Each start and goal is an IK solution (full pose) of a drawn tool-centre
 //! pose, inside the joint limits, with [`ExactChecker::first_touch`] = none; a drawn pose
 //! that fails is drawn again (bounded), a scene that yields no valid pair is drawn again.
+//! A goal that no path can reach from its start — one on the other side of a joint value the
+//! arm cannot pass ([`Arm::blocked_joint_values`]) — is drawn again too.
 //! The same (robot, count, seed) always gives the same problems.
 //!
 //! Owns: the open scenes. Must not touch: the confined suite, planning.
@@ -371,7 +373,7 @@ pub fn open_problems(robot: OpenRobot, count: usize, seed: u64, suite_dir: &Path
             // A start and goal far enough apart to be a problem.
             if let Some(s) = found.first() {
                 let d = s.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                if d < 0.3 {
+                if d < 0.3 || arm.separated(s, &q) {
                     continue;
                 }
             }
