@@ -548,9 +548,10 @@ fn bad_unreachable_and_late_scenarios_end_with_a_clear_error() {
     assert!(e.contains("time limit of 0.000001 s"), "{e}");
 }
 
-/// `planner plan` output runs on a live executor: `planner send --approach` moves the robot
-/// from home to the path's start and then runs the door-opening motion to its end (a separate
-/// executor process on the scenario's cell, the simulated drive).
+/// `planner plan` output runs on a live executor: `planner send --approach --scenario` moves
+/// the robot from home to the path's start, collision-checked against the scenario's world,
+/// and then runs the door-opening motion to its end (a separate executor process on the
+/// scenario's cell, the simulated drive).
 #[test]
 fn a_planned_scenario_executes_on_the_executor() {
     let _l = cell_tests::daemon_lock();
@@ -573,7 +574,17 @@ fn a_planned_scenario_executes_on_the_executor() {
     let exec = cell_tests::Daemon::executor(&ns, &["--cell", &cell]);
     let out = run(
         "planner",
-        &["send", traj.to_str().unwrap(), "--approach", "--cell", &cell, "--namespace", &ns, "--executor-timeout", "10"],
+        &[
+            "send",
+            traj.to_str().unwrap(),
+            "--approach",
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--namespace",
+            &ns,
+            "--executor-timeout",
+            "10",
+        ],
         "",
     );
     let text = String::from_utf8_lossy(&out.stdout);

@@ -61,11 +61,17 @@ pub enum Command {
         /// move ends and nothing queued after it starts.
         #[arg(long)]
         no_wait: bool,
-        /// First move from where the robot is to the trajectory's start (a joint-space move
-        /// at a quarter of the speed limits, not collision-checked), then run the trajectory
-        /// queued behind it. For files from `planner plan`, which start wherever the path starts.
+        /// First move from where the robot is to the trajectory's start, at a quarter of the
+        /// speed limits, collision-free: the straight joint line when it is free, else a
+        /// point-to-point plan around what is in the way (the cell's members, and the
+        /// obstacles of `--scenario`); then run the trajectory queued behind it. For files
+        /// from `planner plan`, which start wherever the path starts.
         #[arg(long)]
         approach: bool,
+        /// The scenario the trajectory was planned for (TOML): its obstacles are in the
+        /// approach's collision world, and its cell is the cell (instead of `--cell`).
+        #[arg(long, requires = "approach")]
+        scenario: Option<String>,
         /// The cell the executor runs (TOML): namespace and speed limits; default: the
         /// embedded bi-manual cell.
         #[arg(long)]

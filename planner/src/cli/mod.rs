@@ -299,8 +299,8 @@ pub fn run(args: Args, launcher: &ExecutorLauncher) -> Result<(), CliError> {
         Command::Run { job, job_file, out, quiet, plan_only, no_spawn, link } => {
             run_raster(job_file.or(job), out, quiet, plan_only, no_spawn, &link, launcher)?
         }
-        Command::Send { file, start, no_wait, approach, cell, link } => {
-            send::send(&file, start.as_deref(), no_wait, approach, cell.as_deref(), &link)?
+        Command::Send { file, start, no_wait, approach, scenario, cell, link } => {
+            send::send(&file, start.as_deref(), no_wait, approach, scenario.as_deref(), cell.as_deref(), &link)?
         }
         Command::Plan { scenario, embedded, out, report, progress, time_limit, baselines, collision_model } => {
             let a = plan::PlanArgs {

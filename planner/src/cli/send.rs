@@ -1,6 +1,9 @@
 //! `planner send FILE`: one trajectory file to the executor through the move runner —
 //! optionally after an approach from wherever the robot is — and whether it was accepted and
-//! finished.
+//! finished. The approach is a free move ([`crate::job::FreeMoves`]): collision-checked
+//! against the cell's members (and a scenario's obstacles when one is named), planned around
+//! them when the straight line is blocked, refused with the touching pair when no path is
+//! found.
 
 use std::sync::atomic::Ordering;
 
@@ -8,6 +11,7 @@ use shared::embedded::FileRef;
 use shared::msg::{StartPolicy, TrajectoryFile};
 
 use super::{CliError, LinkArgs, interrupt_flag};
+use crate::job::FreeMoves;
 use crate::link::{Approach, ExecOptions, Link, Step, Until, run_moves};
 use crate::trajectory::JointTrajectory;
 
@@ -30,6 +34,7 @@ pub fn send(
     start: Option<&str>,
     no_wait: bool,
     approach: bool,
+    scenario_file: Option<&str>,
     cell_file: Option<&str>,
     link_args: &LinkArgs,
 ) -> Result<(), CliError> {
@@ -38,8 +43,33 @@ pub fn send(
     let parsed = TrajectoryFile::from_json(&text).map_err(|e| CliError::bad(format!("{file}: {e}")))?;
     let traj = JointTrajectory::from_file(&parsed).map_err(|e| CliError::bad(format!("{file}: {e}")))?;
     let policy = start_policy(start, traj.start)?;
-    let cell_ref = cell_file.map_or_else(FileRef::default_cell, FileRef::disk);
-    let cell = shared::config::Cell::load(&cell_ref).map_err(|e| CliError::bad(e.to_string()))?;
+    // The cell, and the approach's collision world: a scenario's (its cell, its obstacles)
+    // or the cell's members alone.
+    let (cell, world) = match scenario_file {
+        Some(path) => {
+            let sc = crate::pathcon::Scenario::load(FileRef::disk(path)).map_err(|e| CliError::bad(e.to_string()))?;
+            (sc.cell, sc.collision)
+        }
+        None => {
+            let cell_ref = cell_file.map_or_else(FileRef::default_cell, FileRef::disk);
+            let cell = shared::config::Cell::load(&cell_ref).map_err(|e| CliError::bad(e.to_string()))?;
+            let world = if approach {
+                let m = crate::collision::CollisionModel::build(
+                    &cell.ensemble,
+                    &cell.config,
+                    &cell_ref,
+                    &[],
+                    &crate::collision::CollisionConfig::default(),
+                    &[],
+                )
+                .map_err(|e| CliError::bad(e.to_string()))?;
+                (!m.pairs.is_empty()).then_some(m)
+            } else {
+                None
+            };
+            (cell, world)
+        }
+    };
     let approach = if approach {
         if cell.ensemble.joint_names() != traj.joints.as_slice() {
             return Err(CliError::bad(format!(
@@ -47,9 +77,10 @@ pub fn send(
                 cell.config.name
             )));
         }
+        let free = std::sync::Arc::new(FreeMoves::new(&cell.ensemble, world));
         // A quarter of the speed limits: long approaches (a base driving up to a door) are
         // where a drive lags most, and this move is not what the user planned.
-        Approach::To(traj.start_q(), 0.25)
+        Approach::Checked(traj.start_q(), 0.25, free)
     } else {
         Approach::None
     };

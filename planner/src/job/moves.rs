@@ -160,7 +160,10 @@ impl FreeMoves {
             deadline: std::time::Instant::now() + std::time::Duration::from_secs_f64(self.time_limit_s),
             seed: 0,
         };
-        match rrt::plan(&mut c, &p, &RrtSettings::default()).found {
+        // Searched at the validation step itself: every edge of the path is then checked at
+        // 0.5° (or 8.7 mm for a prismatic joint), with no separate re-validation.
+        let settings = RrtSettings { step: VALIDATION_STEP, ..RrtSettings::default() };
+        match rrt::plan(&mut c, &p, &settings).found {
             Found::Path(path) => Ok(path),
             Found::TimedOut => Err(MoveError::Blocked(format!("{what}: no path found within {} s", self.time_limit_s))),
             Found::Exhausted => Err(MoveError::Blocked(format!("{what}: RRT-Connect ran out of nodes"))),
