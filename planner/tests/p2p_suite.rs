@@ -321,3 +321,80 @@ fn ur5_blocked_joint_values_touch_in_every_sampled_configuration() {
         assert!(free_nearby > 200, "joint {j} at {v}: only {free_nearby} of 2000 free a quarter turn away");
     }
 }
+
+/// The FMM occupancy decided by face-plane bounds (parry3d only near surfaces) is the
+/// occupancy parry3d gives at every cell, on every part of the suite, over a grid around the
+/// part (cell size as the grid's volume gives it) and the same grid shifted by 3.7 mm.
+#[test]
+fn occupancy_by_bounds_matches_parry_at_every_cell() {
+    use planner::p2p::search::fmm::Occupancy;
+    let dir = suite_dir().join("confined");
+    for (name, req) in confined().into_iter().filter(|(n, _)| ["1a", "2a", "3a", "4a", "5a", "6a"].contains(&n.as_str())) {
+        let scene = SceneCache::default().scene(&req, &dir).unwrap();
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for o in &scene.obstacles {
+            for (p, _) in &o.shapes {
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p.translation.vector[k] - 0.3);
+                    hi[k] = hi[k].max(p.translation.vector[k] + 0.3);
+                }
+            }
+        }
+        for shift in [0.0, 0.0037] {
+            let lo = lo.map(|v| v + shift);
+            let t0 = std::time::Instant::now();
+            let fast = Occupancy::new(&scene, lo, hi);
+            let t1 = std::time::Instant::now();
+            let exact = Occupancy::new_exact(&scene, lo, hi);
+            eprintln!("{name}: {} cells, by bounds {:?}, by parry3d {:?}", exact.blocked.len(), t1 - t0, t1.elapsed());
+            assert_eq!((fast.h, fast.dims), (exact.h, exact.dims));
+            let differ = fast.blocked.iter().zip(&exact.blocked).filter(|(a, b)| a != b).count();
+            let blocked = exact.blocked.iter().filter(|b| **b).count();
+            assert_eq!(differ, 0, "{name}: {differ} of {} cells differ", exact.blocked.len());
+            assert!(blocked > 100, "{name}: the part blocks {blocked} cells");
+        }
+    }
+}
+
+/// The untidy march (the default) against Sethian's heap on the distance fields CODES3 builds
+/// for the UR5 scenarios of every part: the same cells reached, T within a fraction of a cell
+/// everywhere, and the times of both (printed; the bench measures them in the planning times).
+#[test]
+fn untidy_march_stays_within_a_cell_of_the_heap_march() {
+    use planner::p2p::search::codes3;
+    use planner::p2p::search::fmm::{DistanceField, March, Occupancy};
+    use std::sync::Arc;
+    let dir = suite_dir().join("confined");
+    for (name, req) in confined().into_iter().filter(|(n, _)| ["1a", "2a", "3a", "4a", "5a", "6a"].contains(&n.as_str())) {
+        let scene = SceneCache::default().scene(&req, &dir).unwrap();
+        let point = codes3::tool_point(&scene);
+        let (xs, xg) = (codes3::tool_pose(&scene, &point, &req.start).0, codes3::tool_pose(&scene, &point, &req.goal).0);
+        let lo = [0, 1, 2].map(|k| xs[k].min(xg[k]) - 0.25);
+        let hi = [0, 1, 2].map(|k| xs[k].max(xg[k]) + 0.25);
+        let occ = Arc::new(Occupancy::new(&scene, lo, hi));
+        let t0 = std::time::Instant::now();
+        let heap = DistanceField::march(occ.clone(), &xg, Some(&xs), March::Heap);
+        let t1 = std::time::Instant::now();
+        let untidy = DistanceField::march(occ.clone(), &xg, Some(&xs), March::Untidy);
+        let t2 = std::time::Instant::now();
+        let mut worst: f64 = 0.0;
+        let mut reached = 0;
+        for (a, b) in heap.t.iter().zip(&untidy.t) {
+            if a.is_finite() && b.is_finite() {
+                worst = worst.max((a - b).abs());
+                reached += 1;
+            }
+        }
+        let (na, nb) = (heap.t.iter().filter(|v| v.is_finite()).count(), untidy.t.iter().filter(|v| v.is_finite()).count());
+        eprintln!(
+            "{name}: {reached} cells, heap {:?}, untidy {:?}, |ΔT| ≤ {:.2} mm (h {:.1} mm)",
+            t1 - t0,
+            t2 - t1,
+            worst * 1e3,
+            occ.h * 1e3
+        );
+        assert!(na.abs_diff(nb) * 100 < na, "{name}: {na} cells reached by the heap, {nb} untidy");
+        assert!(worst < 0.5 * occ.h, "{name}: T differs by {worst} m, h = {} m", occ.h);
+        assert!(reached > 10_000, "{name}: {reached} cells");
+    }
+}

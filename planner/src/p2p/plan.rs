@@ -157,7 +157,6 @@ impl P2pPlanner {
             }
         };
         // Exact re-validation at 0.5°, repairing what fails.
-        let t_search = t0.elapsed().as_secs_f64();
         let validated = validate_and_repair(&mut exact, &mut path, &problem, &self.rrt);
         checks += exact.checks();
         result.collision_checks = checks;
@@ -168,7 +167,6 @@ impl P2pPlanner {
         }
         // Timing: shortcut chords and blends within 1°, re-checked exactly, falling back to
         // stopping at the corners (on the checked segments) where a blend touches anything.
-        let t_valid = t0.elapsed().as_secs_f64();
         let limits = timing_limits(&scene);
         let method = TimingMethod::Shortcut { max_deviation_rad: ONE_DEGREE };
         let before = exact.checks();
@@ -185,15 +183,6 @@ impl P2pPlanner {
             }
         }
         result.collision_checks += exact.checks() - before;
-        if std::env::var("P2P_PHASES").is_ok() {
-            eprintln!(
-                "PHASES search {t_search:.6} valid {t_valid:.6} total {:.6} wp {} checks {} {}",
-                t0.elapsed().as_secs_f64(),
-                path.len(),
-                checker.checks(),
-                result.collision_checks
-            );
-        }
         result.status = Status::Solved;
         result.reason = notes;
         result.path = path;

@@ -12,9 +12,14 @@
 //! [`MAX_CELLS`], when it grows. Occupancy depends on the scene only and is computed once per
 //! scene; T once per goal.
 //!
-//! **Scheme.** Sethian's fast marching: accepted cells in order of T from a binary heap; a
-//! cell's tentative T solves Σ_axes max(0, T − a_k)² = h² with a_k the smaller accepted
-//! neighbour along axis k (the largest root, dropping axes whose a_k exceeds it).
+//! **Scheme.** Sethian's fast marching: accepted cells in order of T; a cell's tentative T
+//! solves Σ_axes max(0, T − a_k)² = h² with a_k the smaller accepted neighbour along axis k
+//! (the largest root, dropping axes whose a_k exceeds it). The order comes from a binary heap
+//! ([`March::Heap`], Sethian's) or, the default, from buckets of width h/8 taken in order,
+//! each as a stack ([`March::Untidy`]: the untidy priority queue of Yatziv, Bartesaghi and
+//! Sapiro 2006, O(1) per cell instead of O(log n)); cells within one bucket may be accepted
+//! out of order, which changes T by a fraction of a cell (tests/p2p_suite.rs measures it on
+//! the suite's parts, with the times of both).
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -47,15 +52,35 @@ pub struct Occupancy {
 
 impl Occupancy {
     /// The grid over `lo`–`hi` (padded by the caller) for `scene`'s obstacles.
+    ///
+    /// Each cell centre c in a shape's loosened box is decided by bounds where they settle
+    /// it: for a convex piece or a box with face planes n·x ≤ d, s = max(n·c − d) is a lower
+    /// bound of the distance (s ≥ h/2: free) and s < 0 means inside (blocked); parry3d's
+    /// distance decides the band 0 ≤ s < h/2 and every other shape. The same cells as
+    /// [`Occupancy::new_exact`] (parry3d everywhere), tested on the suite's parts.
     pub fn new(scene: &Scene, lo: [f64; 3], hi: [f64; 3]) -> Occupancy {
+        Occupancy::build(scene, lo, hi, true)
+    }
+
+    /// [`Occupancy::new`] asking parry3d at every cell (the reference).
+    pub fn new_exact(scene: &Scene, lo: [f64; 3], hi: [f64; 3]) -> Occupancy {
+        Occupancy::build(scene, lo, hi, false)
+    }
+
+    fn build(scene: &Scene, lo: [f64; 3], hi: [f64; 3], bounds: bool) -> Occupancy {
         let vol: f64 = (0..3).map(|k| (hi[k] - lo[k]).max(CELL_M)).product();
         let h = CELL_M.max((vol / MAX_CELLS as f64).cbrt());
         let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / h).ceil() as usize).max(1));
         let mut blocked = vec![false; dims[0] * dims[1] * dims[2]];
         let half = 0.5 * h;
+        let mut planes: Vec<[f64; 4]> = Vec::new();
         for ob in &scene.obstacles {
             for (pose, shape) in &ob.shapes {
                 let pp = to_parry(pose);
+                planes.clear();
+                if bounds {
+                    face_planes(pose, shape, &mut planes);
+                }
                 let aabb = shape.compute_aabb(&pp).loosened(half as f32);
                 let range = |k: usize| {
                     let (mn, mx) = (aabb.mins[k] as f64, aabb.maxs[k] as f64);
@@ -72,6 +97,20 @@ impl Occupancy {
                                 continue;
                             }
                             let c = [0, 1, 2].map(|k| lo[k] + ([x, y, z][k] as f64 + 0.5) * h);
+                            if !planes.is_empty() {
+                                let s = planes
+                                    .iter()
+                                    .map(|p| p[0] * c[0] + p[1] * c[1] + p[2] * c[2] - p[3])
+                                    .fold(f64::NEG_INFINITY, f64::max);
+                                // A margin for the f32 shape parry3d holds (~1 µm at 1 m).
+                                if s >= half + 1e-5 {
+                                    continue;
+                                }
+                                if s < -1e-5 {
+                                    blocked[i] = true;
+                                    continue;
+                                }
+                            }
                             let p = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32);
                             if (shape.distance_to_point(&pp, p, true) as f64) < half {
                                 blocked[i] = true;
@@ -101,6 +140,34 @@ impl Occupancy {
     }
 }
 
+/// The face planes [n, d] (n·x ≤ d inside, n unit, base frame) of a box or convex piece placed
+/// at `pose`; none for other shapes.
+fn face_planes(pose: &shared::math::Pose, shape: &parry3d::shape::SharedShape, out: &mut Vec<[f64; 4]>) {
+    let r = pose.rotation;
+    let t = pose.translation.vector;
+    let mut push = |n: nalgebra::Vector3<f64>, on: nalgebra::Vector3<f64>| {
+        let (nw, pw) = (r * n, r * on + t);
+        out.push([nw.x, nw.y, nw.z, nw.dot(&pw)]);
+    };
+    if let Some(b) = shape.as_cuboid() {
+        let he = [b.half_extents.x as f64, b.half_extents.y as f64, b.half_extents.z as f64];
+        for k in 0..3 {
+            for sign in [-1.0, 1.0] {
+                let mut n = nalgebra::Vector3::zeros();
+                n[k] = sign;
+                push(n, n * he[k]);
+            }
+        }
+    } else if let Some(cp) = shape.as_convex_polyhedron() {
+        let (pts, adj) = (cp.points(), cp.vertices_adj_to_face());
+        for f in cp.faces() {
+            let v = pts[adj[f.first_vertex_or_edge as usize] as usize];
+            let n = nalgebra::Vector3::new(f.normal.x as f64, f.normal.y as f64, f.normal.z as f64);
+            push(n, nalgebra::Vector3::new(v.x as f64, v.y as f64, v.z as f64));
+        }
+    }
+}
+
 /// T(x) for one goal (module docs).
 #[derive(Debug, Clone)]
 pub struct DistanceField {
@@ -114,6 +181,58 @@ pub struct DistanceField {
 
 /// How far past the start's T the march goes before it stops: 1.5 × T(start) + this (m).
 pub const MARCH_BEYOND_M: f64 = 0.15;
+
+/// How the march orders its cells (module docs: Scheme).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum March {
+    /// Sethian's binary heap: exact order.
+    Heap,
+    /// Buckets of width h/8, each a stack (Yatziv et al. 2006).
+    Untidy,
+}
+
+/// The march's queue of (T, cell): stale entries (a cell pushed again with a lower T, or
+/// accepted) are skipped by the caller.
+enum Queue {
+    Heap(BinaryHeap<Item>),
+    Untidy { width: f64, buckets: Vec<Vec<(f64, usize)>>, current: usize },
+}
+
+impl Queue {
+    fn new(how: March, width: f64) -> Queue {
+        match how {
+            March::Heap => Queue::Heap(BinaryHeap::new()),
+            March::Untidy => Queue::Untidy { width, buckets: Vec::new(), current: 0 },
+        }
+    }
+
+    fn push(&mut self, t: f64, i: usize) {
+        match self {
+            Queue::Heap(h) => h.push(Item(t, i)),
+            Queue::Untidy { width, buckets, current } => {
+                // Never behind the bucket being taken (a value a little below it joins it).
+                let b = ((t / *width) as usize).max(*current);
+                if b >= buckets.len() {
+                    buckets.resize_with(b + 1, Vec::new);
+                }
+                buckets[b].push((t, i));
+            }
+        }
+    }
+
+    fn pop(&mut self) -> Option<(f64, usize)> {
+        match self {
+            Queue::Heap(h) => h.pop().map(|Item(t, i)| (t, i)),
+            Queue::Untidy { buckets, current, .. } => loop {
+                let bucket = buckets.get_mut(*current)?;
+                if let Some(e) = bucket.pop() {
+                    return Some(e);
+                }
+                *current += 1;
+            },
+        }
+    }
+}
 
 #[derive(PartialEq)]
 struct Item(f64, usize);
@@ -138,22 +257,27 @@ impl DistanceField {
     /// 1.5·T(start) + [`MARCH_BEYOND_M`]: a search from the start rarely strays farther, and
     /// the cells beyond get the stop value plus their straight distance to the goal.
     pub fn new(occ: std::sync::Arc<Occupancy>, goal: &Point3<f64>, from: Option<&Point3<f64>>) -> DistanceField {
+        DistanceField::march(occ, goal, from, March::Untidy)
+    }
+
+    /// [`DistanceField::new`] with the queue `how`.
+    pub fn march(occ: std::sync::Arc<Occupancy>, goal: &Point3<f64>, from: Option<&Point3<f64>>, how: March) -> DistanceField {
         let n = occ.blocked.len();
         let mut t = vec![f64::INFINITY; n];
         let mut done = vec![false; n];
         let [nx, ny, nz] = occ.dims;
-        let mut heap = BinaryHeap::new();
+        let mut heap = Queue::new(how, occ.h / 8.0);
         let g = occ.cell_of(goal);
         let gi = occ.index(g);
         let seed = if occ.blocked[gi] { nearest_free(&occ, g) } else { Some(gi) };
         if let Some(s) = seed {
             t[s] = (occ.centre([s % nx, (s / nx) % ny, s / (nx * ny)]) - goal).norm();
-            heap.push(Item(t[s], s));
+            heap.push(t[s], s);
         }
         let h = occ.h;
         let start_cell = from.map(|p| occ.index(occ.cell_of(p)));
         let mut stop = f64::INFINITY;
-        while let Some(Item(ti, i)) = heap.pop() {
+        while let Some((ti, i)) = heap.pop() {
             if done[i] || ti > t[i] {
                 continue;
             }
@@ -165,44 +289,57 @@ impl DistanceField {
                 stop = 1.5 * ti + MARCH_BEYOND_M;
             }
             let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
-            let mut visit = |j: usize| {
+            // The neighbour j at (jx, jy, jz): coordinates passed in, not divided out again
+            // (integer division per neighbour was most of the march's time).
+            let mut visit = |j: usize, jx: usize, jy: usize, jz: usize| {
                 if done[j] || occ.blocked[j] {
                     return;
                 }
-                let (jx, jy, jz) = (j % nx, (j / nx) % ny, j / (nx * ny));
-                let axis_min = |a: Option<usize>, b: Option<usize>| {
-                    let v = |k: Option<usize>| k.map_or(f64::INFINITY, |k| if done[k] { t[k] } else { f64::INFINITY });
-                    v(a).min(v(b))
+                let v = |k: usize| if done[k] { t[k] } else { f64::INFINITY };
+                let axis_min = |has_lo: bool, lo: usize, has_hi: bool, hi: usize| {
+                    let a = if has_lo { v(lo) } else { f64::INFINITY };
+                    let b = if has_hi { v(hi) } else { f64::INFINITY };
+                    a.min(b)
                 };
+                let (sy, sz) = (nx, nx * ny);
                 let mut a = [
-                    axis_min(jx.checked_sub(1).map(|q| j - jx + q), (jx + 1 < nx).then(|| j + 1)),
-                    axis_min(jy.checked_sub(1).map(|_| j - nx), (jy + 1 < ny).then(|| j + nx)),
-                    axis_min(jz.checked_sub(1).map(|_| j - nx * ny), (jz + 1 < nz).then(|| j + nx * ny)),
+                    axis_min(jx > 0, j.wrapping_sub(1), jx + 1 < nx, j + 1),
+                    axis_min(jy > 0, j.wrapping_sub(sy), jy + 1 < ny, j + sy),
+                    axis_min(jz > 0, j.wrapping_sub(sz), jz + 1 < nz, j + sz),
                 ];
-                a.sort_by(f64::total_cmp);
+                // Sorted by a three-element network.
+                if a[0] > a[1] {
+                    a.swap(0, 1);
+                }
+                if a[1] > a[2] {
+                    a.swap(1, 2);
+                }
+                if a[0] > a[1] {
+                    a.swap(0, 1);
+                }
                 let tj = solve_eikonal(&a, h);
                 if tj < t[j] {
                     t[j] = tj;
-                    heap.push(Item(tj, j));
+                    heap.push(tj, j);
                 }
             };
             if x > 0 {
-                visit(i - 1);
+                visit(i - 1, x - 1, y, z);
             }
             if x + 1 < nx {
-                visit(i + 1);
+                visit(i + 1, x + 1, y, z);
             }
             if y > 0 {
-                visit(i - nx);
+                visit(i - nx, x, y - 1, z);
             }
             if y + 1 < ny {
-                visit(i + nx);
+                visit(i + nx, x, y + 1, z);
             }
             if z > 0 {
-                visit(i - nx * ny);
+                visit(i - nx * ny, x, y, z - 1);
             }
             if z + 1 < nz {
-                visit(i + nx * ny);
+                visit(i + nx * ny, x, y, z + 1);
             }
         }
         // Cells tentatively valued but not accepted are beyond the stop as well.
