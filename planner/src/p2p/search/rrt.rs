@@ -14,7 +14,7 @@ use super::{Found, Problem, SearchOutcome, free, max_norm, shortcut};
 use crate::p2p::check::CollisionCheck;
 
 /// RRT-Connect's edge resolution while it searches (per joint): 2°. Its path is then
-/// re-validated at 0.5° and repaired where that fails ([`crate::p2p::plan`]). On the UR5
+/// re-validated at 0.5° and repaired where that fails ([`crate::p2p::P2pPlanner`]). On the UR5
 /// open problems (`planner p2p-bench --tables open`, December 2026) 0.5°, 1°, 2° and 3° gave
 /// median planning times of 1.43, 1.07, 0.88 and 0.81 ms with the same execution times; 3°
 /// made the slowest problems slower (repairs), so 2°.
