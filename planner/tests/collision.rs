@@ -434,15 +434,6 @@ struct Reference {
     obstacles: Vec<(String, PPose, Box<dyn PShape>)>,
 }
 
-fn to_pp(p: &Pose) -> PPose {
-    let q = nalgebra::UnitQuaternion::from_rotation_matrix(&p.rotation);
-    let t = p.translation.vector;
-    PPose::from_parts(
-        Vec3::new(t.x as f32, t.y as f32, t.z as f32),
-        Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
-    )
-}
-
 fn reference(sc: &Scenario, file: &Path) -> Reference {
     let e = &sc.cell.ensemble;
     let mut links = Vec::new();
@@ -487,7 +478,7 @@ fn reference(sc: &Scenario, file: &Path) -> Reference {
             }
             other => panic!("reference handles meshes and boxes, not {other:?}"),
         };
-        obstacles.push((o.name.clone(), to_pp(&pose), shape));
+        obstacles.push((o.name.clone(), planner::collision::to_parry(&pose), shape));
     }
     Reference { links, obstacles }
 }
@@ -511,7 +502,7 @@ fn a_plan_around_mesh_obstacles_is_clear_by_an_independent_check() {
         p.spline.position(k as f64 / n as f64, &mut q);
         e.update(&q, &mut s_scr).unwrap();
         for (f, offset, shape) in &r.links {
-            let lp = to_pp(&(e.pose(&s_scr, *f) * offset));
+            let lp = planner::collision::to_parry(&(e.pose(&s_scr, *f) * offset));
             for (name, op, obs) in &r.obstacles {
                 let d = parry3d::query::distance(&lp, shape.as_ref(), op, obs.as_ref()).unwrap().distance as f64;
                 assert!(d > 0.0, "s = {}: {} touches obstacle '{name}'", k as f64 / n as f64, e.frame_name(*f));

@@ -10,9 +10,9 @@
 
 use std::path::Path;
 
-use parry3d::math::{Pose as PPose, Rot3, Vec3};
 use shared::math::Pose;
 
+use planner::collision::to_parry;
 use planner::p2p::check::SphereChecker;
 use planner::p2p::{CollisionCheck, ExactChecker, Request, Scene, SceneCache};
 use rand::{RngExt, SeedableRng};
@@ -21,16 +21,6 @@ use test_support::{CountingAlloc, allocations};
 
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
-
-/// A pose as parry's (f32), as the checkers make it.
-fn to_parry(p: &Pose) -> PPose {
-    let q = nalgebra::UnitQuaternion::from_rotation_matrix(&p.rotation);
-    let t = p.translation.vector;
-    PPose::from_parts(
-        Vec3::new(t.x as f32, t.y as f32, t.z as f32),
-        Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
-    )
-}
 
 fn repo() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))

@@ -247,8 +247,8 @@ impl Obstacle {
     }
 }
 
-/// A pose as parry's (f32).
-pub(crate) fn to_parry(p: &Pose) -> PPose {
+/// A pose as parry's (f32): the one conversion every parry3d query here is posed with.
+pub fn to_parry(p: &Pose) -> PPose {
     let q = UnitQuaternion::from_rotation_matrix(&p.rotation);
     let t = p.translation.vector;
     PPose::from_parts(

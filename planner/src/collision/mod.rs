@@ -73,7 +73,6 @@ mod world;
 
 pub use config::{CollisionConfig, DistanceModel, ObstacleConfig, ObstacleShape};
 pub use error::{CollisionError, MeshError};
-pub(crate) use geometry::to_parry;
-pub use geometry::{Element, Geometry, LinkElements, Obstacle, robot_elements};
+pub use geometry::{Element, Geometry, LinkElements, Obstacle, robot_elements, to_parry};
 pub use mesh::{Mesh, Piece, resolve as resolve_mesh_file};
 pub use world::{Body, Clearance, CollisionModel, Contact, Placement};

@@ -97,6 +97,18 @@ fn fmt_cell(c: &Cell, what: fn(&Cell) -> String) -> String {
     if c.status == Status::Solved { what(c) } else { "N/S".to_string() }
 }
 
+/// A row of Tables 3.1–3.2: the planning times, the states expanded, the execution times.
+fn table_row(out: &mut String, name: &str, cells: &[Cell]) {
+    let col = |f: fn(&Cell) -> String| cells.iter().map(|c| fmt_cell(c, f)).collect::<Vec<_>>().join(" | ");
+    let _ = writeln!(
+        out,
+        "| {name} | {} | {} | {} |",
+        col(|c| format!("{:.4}", c.time_s)),
+        col(|c| c.expanded.to_string()),
+        col(|c| format!("{:.2}", c.exec_s))
+    );
+}
+
 fn load_confined(suite: &Path) -> Result<Vec<(String, Request, PathBuf)>, String> {
     let dir = suite.join("confined");
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
@@ -173,14 +185,7 @@ fn confined_tables(
             }
             cells.push(c);
         }
-        let col = |f: fn(&Cell) -> String| cells.iter().map(|c| fmt_cell(c, f)).collect::<Vec<_>>().join(" | ");
-        let _ = writeln!(
-            *out,
-            "| {name} | {} | {} | {} |",
-            col(|c| format!("{:.4}", c.time_s)),
-            col(|c| c.expanded.to_string()),
-            col(|c| format!("{:.2}", c.exec_s))
-        );
+        table_row(out, name, &cells);
     }
     let _ = writeln!(
         *out,
@@ -210,14 +215,7 @@ fn confined_tables(
                 progress(&format!("{name} M{}: {:?} {:.4} s, {} expanded", k + 1, c.status, c.time_s, c.expanded));
                 cells.push(c);
             }
-            let col = |f: fn(&Cell) -> String| cells.iter().map(|c| fmt_cell(c, f)).collect::<Vec<_>>().join(" | ");
-            let _ = writeln!(
-                *out,
-                "| {name} | {} | {} | {} |",
-                col(|c| format!("{:.4}", c.time_s)),
-                col(|c| c.expanded.to_string()),
-                col(|c| format!("{:.2}", c.exec_s))
-            );
+            table_row(out, name, &cells);
         }
     }
     // Table 3.3: with a subgoal.

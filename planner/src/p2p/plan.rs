@@ -107,19 +107,22 @@ impl P2pPlanner {
                 return fail(Status::InvalidRequest, e.to_string());
             }
         }
-        let mut reference = SphereChecker::with_certificates(&scene);
+        // One checker for the whole request (its layout is built once): start, goal and
+        // subgoals, the search, re-validation and timing. `collision_checks` counts from the
+        // search on.
+        let mut checker = SphereChecker::with_certificates(&scene);
         for (status, name, q) in [(Status::InvalidStart, "start", &req.start), (Status::InvalidGoal, "goal", &req.goal)] {
             if let Some((joint, v, lo, hi)) = scene.outside_limits(q) {
                 return fail(status, format!("{name}: joint '{joint}' at {v} is outside its limits [{lo}, {hi}]"));
             }
-            if reference.collides(q) {
+            if checker.collides(q) {
                 let touch = ExactChecker::new(&scene).first_touch(q);
                 let what = touch.map_or("touches (the exact checker names no pair)".to_string(), |t| t.to_string());
                 return fail(status, format!("{name}: {what}"));
             }
         }
         for (k, sg) in req.subgoals.iter().enumerate() {
-            if scene.outside_limits(sg).is_some() || reference.collides(sg) {
+            if scene.outside_limits(sg).is_some() || checker.collides(sg) {
                 return fail(Status::InvalidRequest, format!("subgoals[{k}] is outside the limits or in collision"));
             }
         }
@@ -135,10 +138,8 @@ impl P2pPlanner {
             deadline,
             seed: req.seed,
         };
-        let mut checker = SphereChecker::with_certificates(&scene);
+        let checks_before = checker.checks();
         let searched = self.search(&scene, &mut checker, &problem, req);
-        let mut checks = checker.checks();
-        let mut exact = SphereChecker::with_certificates(&scene);
         let mut result = P2pResult::failed(Status::NoPath, String::new(), searched.planner);
         result.expanded = searched.out.expanded;
         let notes = searched.out.notes.join("; ");
@@ -146,20 +147,19 @@ impl P2pPlanner {
             Found::Path(p) => p,
             Found::Exhausted => {
                 result.reason = format!("the search space was exhausted: no path at the planner's resolution{}", tail(&notes));
-                result.collision_checks = checks;
+                result.collision_checks = checker.checks() - checks_before;
                 return result;
             }
             Found::TimedOut => {
                 result.status = Status::TimedOut;
                 result.reason = format!("no path within {} s{}", req.time_limit_s, tail(&notes));
-                result.collision_checks = checks;
+                result.collision_checks = checker.checks() - checks_before;
                 return result;
             }
         };
         // Exact re-validation at 0.5°, repairing what fails.
-        let validated = validate_and_repair(&mut exact, &mut path, &problem, &self.rrt);
-        checks += exact.checks();
-        result.collision_checks = checks;
+        let validated = validate_and_repair(&mut checker, &mut path, &problem, &self.rrt);
+        result.collision_checks = checker.checks() - checks_before;
         if let Err(k) = validated {
             result.status = if Instant::now() >= deadline { Status::TimedOut } else { Status::NoPath };
             result.reason = format!("segment {k} of the found path failed the exact check and could not be repaired");
@@ -169,8 +169,7 @@ impl P2pPlanner {
         // stopping at the corners (on the checked segments) where a blend touches anything.
         let limits = timing_limits(&scene);
         let method = TimingMethod::Shortcut { max_deviation_rad: ONE_DEGREE };
-        let before = exact.checks();
-        match time_path_checked(&path, &limits, &scene.joint_names, method, &mut exact, VALIDATION_STEP) {
+        match time_path_checked(&path, &limits, &scene.joint_names, method, &mut checker, VALIDATION_STEP) {
             Ok((timed, _)) => {
                 result.execution_time_s = timed.execution_time_s;
                 result.trajectory = Some(timed.trajectory.to_file());
@@ -182,7 +181,7 @@ impl P2pPlanner {
                 return result;
             }
         }
-        result.collision_checks += exact.checks() - before;
+        result.collision_checks = checker.checks() - checks_before;
         result.status = Status::Solved;
         result.reason = notes;
         result.path = path;
