@@ -7,10 +7,10 @@
 //! of any thickness then blocks at least one centre of every axis-aligned line of cells
 //! crossing it (consecutive centres are h apart), and the first-order scheme only couples
 //! axis neighbours, so distances never leak through walls; an opening of width w keeps about
-//! w − h of free cells. The grid spans the obstacles within the robot's reach and the start
-//! and goal tool points, padded; h is the chapter's 0.01 m unless that exceeds
-//! [`MAX_CELLS`], when it grows. Occupancy depends on the scene only and is computed once per
-//! scene; T once per goal.
+//! w − h of free cells. The caller chooses the grid (`p2p::plan`: the box of the start and
+//! goal tool points padded by 0.25 m); h is the chapter's 0.01 m unless that exceeds
+//! [`MAX_CELLS`], when it grows. The planner builds grid and T once per (scene, start tool
+//! point, goal tool point) and keeps them for later requests of a batch.
 //!
 //! **Scheme.** Sethian's fast marching: accepted cells in order of T; a cell's tentative T
 //! solves Σ_axes max(0, T − a_k)² = h² with a_k the smaller accepted neighbour along axis k
