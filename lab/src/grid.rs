@@ -121,25 +121,50 @@ impl Oracle for SimProcessOracle<'_> {
     }
 }
 
-/// The best feasible grid point.
+/// The best feasible grid point, by one trial and robustly.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct GridBest {
     /// Levels per axis.
     pub levels: usize,
-    /// Trials run.
+    /// Trials run (points × replicates).
     pub trials: usize,
-    /// Feasible trials.
+    /// Trials per point, each on its own patch.
+    #[serde(default = "one")]
+    pub replicates: usize,
+    /// Points whose first trial was feasible.
     pub feasible: usize,
-    /// Best feasible point.
+    /// Best point whose first trial was feasible (one patch's luck).
     pub point: Option<Vec<f64>>,
     /// Its objective.
     pub f: f64,
+    /// Points where every replicate was feasible.
+    #[serde(default)]
+    pub robust_feasible: usize,
+    /// The robust optimum: the best point where every replicate was feasible.
+    #[serde(default)]
+    pub robust_point: Option<Vec<f64>>,
+    /// Its objective (∞ when none).
+    #[serde(default = "infinity")]
+    pub robust_f: f64,
     /// Wall time of the grid (s).
     #[serde(default)]
     pub wall_s: f64,
     /// Threads it ran on.
     #[serde(default)]
     pub threads: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn infinity() -> f64 {
+    f64::INFINITY
+}
+
+/// Patch seed of replicate `r` at grid point `k` (replicate 0: the single-trial grid's).
+fn grid_seed(k: usize, r: usize) -> u64 {
+    900_000_000 + k as u64 + 10_000_000 * r as u64
 }
 
 impl GridBest {
@@ -149,17 +174,20 @@ impl GridBest {
     }
 }
 
-/// A full-factorial grid of `levels` per axis, one trial of `sim` (own patch seed) per point, on
-/// `threads` threads; `progress` gets the count done now and then.
+/// A full-factorial grid of `levels` per axis, `replicates` trials of `sim` per point (each on
+/// its own patch), on `threads` threads; `progress` gets the count done now and then.
 pub fn dense_grid(
     problem: &ProcessProblem,
     sim: &dyn Trials,
     levels: usize,
+    replicates: usize,
     threads: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<GridBest, LearnError> {
     let d = problem.lower.len();
-    let total = levels.pow(d as u32);
+    let points = levels.pow(d as u32);
+    let replicates = replicates.max(1);
+    let total = points * replicates;
     let point = |mut k: usize| -> Vec<f64> {
         (0..d)
             .map(|j| {
@@ -170,25 +198,45 @@ pub fn dense_grid(
             .collect()
     };
     let started = std::time::Instant::now();
-    // Per grid point: its objective when the trial was feasible.
-    let outcomes = planner::learn::par_map(total, threads, |k| {
-        if k.is_multiple_of((total / 20).max(1)) {
-            progress(k, total);
+    // Per trial (replicate-major: all points' first trials, then the second, ...): feasible?
+    let outcomes = planner::learn::par_map(total, threads, |t| {
+        if t.is_multiple_of((total / 20).max(1)) {
+            progress(t, total);
         }
-        let x = point(k);
-        sim.trial(problem, &x, 900_000_000 + k as u64).map(|g| g.iter().all(|v| *v >= 0.0).then(|| problem.objective(&x)))
+        let (k, r) = (t % points, t / points);
+        sim.trial(problem, &point(k), grid_seed(k, r)).map(|g| g.iter().all(|v| *v >= 0.0))
     });
+    let outcomes: Vec<bool> = outcomes.into_iter().collect::<Result<_, _>>()?;
     let (mut feasible, mut f, mut best) = (0, f64::INFINITY, None);
-    for (k, o) in outcomes.into_iter().enumerate() {
-        if let Some(fk) = o? {
+    let (mut robust_feasible, mut robust_f, mut robust) = (0, f64::INFINITY, None);
+    for k in 0..points {
+        let fk = problem.objective(&point(k));
+        if outcomes[k] {
             feasible += 1;
             if fk < f {
                 (f, best) = (fk, Some(k));
             }
         }
+        if (0..replicates).all(|r| outcomes[r * points + k]) {
+            robust_feasible += 1;
+            if fk < robust_f {
+                (robust_f, robust) = (fk, Some(k));
+            }
+        }
     }
-    let point = best.map(point);
-    Ok(GridBest { levels, trials: total, feasible, point, f, wall_s: started.elapsed().as_secs_f64(), threads })
+    Ok(GridBest {
+        levels,
+        trials: total,
+        replicates,
+        feasible,
+        point: best.map(point),
+        f,
+        robust_feasible,
+        robust_point: robust.map(point),
+        robust_f,
+        wall_s: started.elapsed().as_secs_f64(),
+        threads,
+    })
 }
 
 /// One learner run on the simulated process.
@@ -208,22 +256,74 @@ pub struct ProcessRun {
     pub best_at: Option<usize>,
     /// Why the learner stopped.
     pub stop: String,
+    /// The learner's recommendation at the end (noisy mode: predicted to pass the next patch
+    /// with probability ≥ 1 − α).
+    pub recommended: Option<Vec<f64>>,
+    /// Its objective (∞ when nothing is recommended).
+    pub recommended_f: f64,
+    /// Its predicted probability of passing the next patch.
+    pub recommended_p: Option<f64>,
+    /// Whether the learner was sure of it (else its best guess).
+    pub recommended_confident: bool,
+    /// Trials until the recommendation first had f within the robust target.
+    pub recommended_to_target: Option<usize>,
+    /// Fresh patches the final recommendation was run on, and how many of them passed.
+    pub fresh_patches: usize,
+    /// Of those, how many met every constraint.
+    pub fresh_passed: usize,
 }
 
-/// Runs the learner on `problem` with `budget` trials of `sim` and `seed`, scored against `target`
-/// (feasible with f ≤ target).
+/// What a learner run is scored against.
+#[derive(Debug, Clone, Copy)]
+pub struct Targets {
+    /// A feasible single trial with f ≤ this (1 % of the grid's one-trial best).
+    pub single: f64,
+    /// A recommendation with f ≤ this (2 % of the grid's robust optimum).
+    pub robust: f64,
+    /// Fresh patches the final recommendation is run on.
+    pub fresh_patches: usize,
+}
+
+/// Patch seed of fresh patch `i` for the recommendation of run `seed` (apart from the runs'
+/// and the grid's patches).
+fn fresh_seed(seed: u64, i: usize) -> u64 {
+    700_000_000 + seed * 1000 + i as u64
+}
+
+/// Runs the learner on `problem` with `budget` trials of `sim` and `seed`, scored against
+/// `targets`; then runs its recommendation on fresh patches.
 pub fn learn_on_sim(
     problem: &ProcessProblem,
     sim: &dyn Trials,
     budget: usize,
     seed: u64,
-    target: f64,
+    targets: Targets,
     settings: &Settings,
 ) -> Result<ProcessRun, LearnError> {
     let mut l = Learner::new(problem.spec(budget, seed), settings.clone())?;
     let mut oracle = SimProcessOracle::new(problem, sim, seed);
-    let stop = learner::run(&mut l, &mut oracle, Vec::new(), &mut |_| Ok(()), &mut |_, _| {})?;
-    let to_target = l.experiments().iter().position(|e| e.feasible && e.f <= target).map(|i| i + 1);
+    // The recommendation as each trial is proposed (from the trials before it).
+    let mut recommended_to_target = None;
+    let stop = learner::run(&mut l, &mut oracle, Vec::new(), &mut |_| Ok(()), &mut |l, e| {
+        if let learner::Event::Ran(e) = e
+            && recommended_to_target.is_none()
+            && l.last_recommendation().is_some_and(|r| r.confident && r.f <= targets.robust)
+        {
+            recommended_to_target = Some(e.index);
+        }
+    })?;
+    let rec = l.recommend()?;
+    if recommended_to_target.is_none() && rec.as_ref().is_some_and(|r| r.confident && r.f <= targets.robust) {
+        recommended_to_target = Some(l.experiments().len());
+    }
+    let mut fresh_passed = 0;
+    if let Some(r) = &rec {
+        for i in 0..targets.fresh_patches {
+            let g = sim.trial(problem, &r.point, fresh_seed(seed, i))?;
+            fresh_passed += g.iter().all(|v| *v >= 0.0) as usize;
+        }
+    }
+    let to_target = l.experiments().iter().position(|e| e.feasible && e.f <= targets.single).map(|i| i + 1);
     let best = l.best();
     Ok(ProcessRun {
         seed,
@@ -233,6 +333,13 @@ pub fn learn_on_sim(
         best_f: best.map_or(f64::INFINITY, |b| b.f),
         best_at: best.map(|b| b.index + 1),
         stop: stop.label(),
+        recommended: rec.as_ref().map(|r| r.point.clone()),
+        recommended_f: rec.as_ref().map_or(f64::INFINITY, |r| r.f),
+        recommended_p: rec.as_ref().and_then(|r| r.p_feasible),
+        recommended_confident: rec.as_ref().is_some_and(|r| r.confident),
+        recommended_to_target,
+        fresh_patches: if rec.is_some() { targets.fresh_patches } else { 0 },
+        fresh_passed,
     })
 }
 

@@ -48,6 +48,12 @@ enum Command {
         /// Grid levels per axis.
         #[arg(long, default_value_t = 6)]
         grid_levels: usize,
+        /// Trials per grid point, each on its own patch (the robust optimum passes all).
+        #[arg(long, default_value_t = 5)]
+        replicates: usize,
+        /// Fresh patches each run's final recommendation is tried on.
+        #[arg(long, default_value_t = 20)]
+        fresh_patches: usize,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -138,13 +144,27 @@ fn main() -> ExitCode {
                 if o.iter().all(|x| x.held) { Ok(()) } else { Err("an attack broke through (see the table)".into()) }
             })
         }
-        Command::LearnVsGrid { process, trials, seeds, budget, grid_levels, threads, out, fresh, job } => {
+        Command::LearnVsGrid {
+            process,
+            trials,
+            seeds,
+            budget,
+            grid_levels,
+            replicates,
+            fresh_patches,
+            threads,
+            out,
+            fresh,
+            job,
+        } => {
             let run = GridRun {
                 process,
                 trials,
                 seeds,
                 budget,
                 levels: grid_levels,
+                replicates,
+                fresh_patches,
                 threads,
                 out: std::path::Path::new(&out),
                 fresh,

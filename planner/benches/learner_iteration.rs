@@ -33,7 +33,8 @@ impl Oracle for Cheap {
 
 fn learner(tested: usize, candidates: usize) -> Learner {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
-    let spec = Spec { lower: vec![0.0; DIM], upper: vec![1.0; DIM], n_constraints: 2, budget: 1000, seed: 1 };
+    let spec =
+        Spec { lower: vec![0.0; DIM], upper: vec![1.0; DIM], n_constraints: 2, budget: 1000, seed: 1, ..Default::default() };
     let mut l = Learner::new(spec, Settings { diagonal: 0, ..Settings::default() }).unwrap();
     for _ in 0..tested {
         let x: Vec<f64> = (0..DIM).map(|_| rng.random_range(0.0..1.0)).collect();

@@ -8,8 +8,15 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let p = planner::learn::test_problem(args.get(1).map_or("TP3", |s| s)).expect("problem name");
     let seed = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0);
-    let spec = Spec { lower: p.lower.clone(), upper: p.upper.clone(), n_constraints: p.n_constraints, budget: p.budget(), seed };
-    let mut l = Learner::new(spec, Settings { converge: false, ..Settings::default() }).unwrap();
+    let spec = Spec {
+        lower: p.lower.clone(),
+        upper: p.upper.clone(),
+        n_constraints: p.n_constraints,
+        budget: p.budget(),
+        seed,
+        ..Default::default()
+    };
+    let mut l = Learner::new(spec, Settings::default()).unwrap();
     let mut o = ProblemOracle::new(&p);
     learner::run(&mut l, &mut o, Vec::new(), &mut |_| Ok(()), &mut |l, ev| {
         if let Event::Ran(e) = ev {

@@ -19,6 +19,8 @@ fn closed_loop(process: &str, budget: usize) -> (std::path::PathBuf, Value, Stri
     let n = budget.to_string();
     let out = Command::new(bin("planner"))
         .args(["learn", "--closed-loop", process, "--budget", &n, "--confirm", "0", "--speedup", "30", "--namespace", &ns])
+        // The chapter's design exactly: the test pairs up its corners below.
+        .args(["--design", "table-7-1"])
         .arg("--out")
         .arg(&dir)
         .output()
@@ -45,11 +47,11 @@ fn ten_trials_cross_processes_and_every_measurement_is_used() {
         assert_eq!(id, 1000 + k as u64, "consecutive trial ids");
         let m = &t["measurement"];
         assert_eq!(m["trial_id"].as_u64().unwrap(), id, "the measurement is this trial's");
-        // g₁ = (10 µm − Ra)/10 µm, g₂ = (110 °C − T_peak)/110 °C (negative when burnt).
+        // g₁ = ln(10 µm / Ra), g₂ = (110 °C − T_peak)/110 °C (negative when burnt).
         let ra = m["ra_after_m"].as_f64().unwrap();
         let peak = m["peak_temperature_c"].as_f64().unwrap();
         let g = e["g"].as_array().unwrap();
-        assert!((g[0].as_f64().unwrap() - (10e-6 - ra) / 10e-6).abs() < 1e-9, "trial {id}: {t} vs {e}");
+        assert!((g[0].as_f64().unwrap() - (10e-6 / ra).ln()).abs() < 1e-9, "trial {id}: {t} vs {e}");
         let burn = (110.0 - peak) / 110.0;
         let g2 = g[1].as_f64().unwrap();
         if m["burnt"].as_bool().unwrap() {

@@ -317,11 +317,13 @@ fn the_main_job_learns_sanding_on_the_cell_and_resumes() {
     assert!(log.contains("executor: stopped cleanly"), "{log}");
     let learn = dir.join("out/learn");
     let report: Value = serde_json::from_str(&std::fs::read_to_string(learn.join("closed-loop-sanding.json")).unwrap()).unwrap();
-    let n = report["experiments"].as_u64().unwrap() as usize;
-    assert!((17..=50).contains(&n), "{report}");
-    // The best is feasible by its own measurement, and is the best feasible trial.
+    // Every experiment is in the file, the three confirmation trials too (they are data).
+    let total = report["experiments"].as_u64().unwrap() as usize;
     let stored = cell_tests::stored_experiments(&learn.join("closed-loop-sanding.experiments.jsonl"));
-    assert_eq!(stored.len(), n);
+    assert_eq!(stored.len(), total);
+    let n = stored.iter().filter(|e| e["phase"] != "confirm").count();
+    assert!((17..=50).contains(&n) && total == n + 3, "{n} learning trials of {total}: {report}");
+    // The best single trial is feasible by its own measurement, and is the best feasible trial.
     let feasible: Vec<&Value> =
         stored.iter().filter(|e| e["g"].as_array().unwrap().iter().all(|g| g.as_f64().unwrap() >= 0.0)).collect();
     let best_f = feasible.iter().map(|e| e["f"].as_f64().unwrap()).fold(f64::INFINITY, f64::min);
@@ -329,32 +331,46 @@ fn the_main_job_learns_sanding_on_the_cell_and_resumes() {
     assert_eq!(report["best"]["f"].as_f64().unwrap(), best_f);
     // Report, plot: every trial is a dot, the parameters found are named.
     let md = std::fs::read_to_string(learn.join("closed-loop-sanding.md")).unwrap();
-    assert!(md.contains("**Found**") && md.matches("\n| ").count() >= n, "{md}");
+    assert!(md.contains("**Best single trial**") && md.matches("\n| ").count() >= total, "{md}");
     let svg = std::fs::read_to_string(learn.join("closed-loop-sanding.svg")).unwrap();
-    assert_eq!(svg.matches("<circle").count(), n + 2, "one dot per trial plus the legend's two");
+    assert_eq!(svg.matches("<circle").count(), total + 2, "one dot per trial plus the legend's two");
+    // The recommendation: a tested point predicted to pass the next patch with P ≥ 1 − α
+    // when the learner is sure of it (else its best guess, marked so).
+    let rec = &report["recommendation"];
+    let p = rec["p_feasible"].as_f64().expect("a recommendation");
+    assert!(p >= 0.95 || rec["confident"] == false, "{report}");
+    assert!(md.contains("**Recommended**"), "{md}");
+    assert!(stored.iter().any(|e| e["point"] == rec["point"]), "the recommended point was tested");
     // Quiet: one line per trial (and a handful about the session), nothing from the executor.
     let lines = err.lines().count();
     assert!(lines <= n + 3 + 8, "{lines} stderr lines for {n} + 3 trials: {err}");
-    assert!(String::from_utf8_lossy(&out.stdout).contains("learned sanding: best f ="));
-    // The parameters found ran again on three fresh patches, after the learning trials.
+    assert!(String::from_utf8_lossy(&out.stdout).contains("learned sanding: recommended f ="));
+    // The recommendation ran again on three fresh patches, after the learning trials.
     let conf = report["confirmation"]["trials"].as_array().expect("a confirmation");
     assert_eq!(conf.len(), 3, "{report}");
     let runs = report["trials_this_run"].as_array().unwrap();
     assert_eq!(runs.len(), n + 3);
     for (k, t) in conf.iter().enumerate() {
-        assert_eq!(t["point"], report["best"]["point"]);
+        assert_eq!(t["point"], report["confirmation"]["point"]);
+        assert_eq!(stored[n + k]["phase"], "confirm");
+        assert_eq!(stored[n + k]["point"], t["point"]);
         assert_eq!(t["trial_id"].as_u64().unwrap(), 1000 + (n + k) as u64, "fresh trials after the learning ones");
         assert!(err.contains(&format!("trial {} measured", 1000 + n + k)), "{err}");
     }
     let meets = conf.iter().filter(|t| t["g"].as_array().unwrap().iter().all(|g| g.as_f64().unwrap() >= 0.0)).count();
     assert!(md.contains(&format!("**Confirmed** on {meets} of 3 fresh patches")), "{md}");
-    // Again: nothing is run twice.
+    // Again: nothing is run twice (unless the confirmation moved the recommendation, which
+    // is then confirmed in turn).
+    let moved = rec["point"] != report["confirmation"]["point"];
     let again = std::process::Command::new(bin("cell")).current_dir(&dir).output().unwrap();
     let err2 = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success(), "{err2}");
-    assert!(err2.contains(&format!("resuming from {n} trials")), "{err2}");
-    assert!(!err2.contains(" measured: "), "a resumed run repeats no trial: {err2}");
+    assert!(err2.contains(&format!("resuming from {total} trials")), "{err2}");
     let report2: Value = serde_json::from_str(&std::fs::read_to_string(learn.join("closed-loop-sanding.json")).unwrap()).unwrap();
-    assert_eq!(report2["best"], report["best"]);
-    assert_eq!(report2["confirmation"], report["confirmation"], "the confirmation is kept, not run again");
+    if !moved {
+        assert!(!err2.contains(" measured: "), "a resumed run repeats no trial: {err2}");
+        assert_eq!(report2["best"], report["best"]);
+        assert_eq!(report2["recommendation"], report["recommendation"]);
+        assert_eq!(report2["confirmation"], report["confirmation"], "the confirmation is kept, not run again");
+    }
 }

@@ -281,6 +281,19 @@ pub struct LearnArgs {
     /// Keep candidates worse than the best point in the ranking (the literal reading).
     #[arg(long)]
     pub keep_worse: bool,
+    /// When to stop before the budget is spent: budget (never: the default), converged (the
+    /// chapter's test at the finest spacing) or patience:K (K experiments without a better
+    /// point). Every stop is reported with its reason.
+    #[arg(long, default_value = "budget", value_parser = parse_stop_rule)]
+    pub stop: crate::learn::StopRule,
+    /// The exploratory design: jittered by the seed (the default; runs with different seeds
+    /// are independent samples) or the chapter's Table 7.1 points exactly.
+    #[arg(long, value_enum, default_value_t = crate::learn::Design::Jittered)]
+    pub design: crate::learn::Design,
+}
+
+fn parse_stop_rule(s: &str) -> Result<crate::learn::StopRule, String> {
+    s.parse()
 }
 
 impl LearnArgs {
@@ -307,6 +320,8 @@ impl LearnArgs {
             kernel: Kernel::Matern52,
             diagonal: None,
             keep_worse: false,
+            stop: crate::learn::StopRule::Budget,
+            design: crate::learn::Design::Jittered,
         }
     }
 }

@@ -337,6 +337,8 @@ pub fn run(args: Args, launcher: &ExecutorLauncher) -> Result<(), CliError> {
                 settings.diagonal = d;
             }
             settings.keep_worse = l.keep_worse;
+            settings.stop = l.stop;
+            settings.design = l.design;
             if l.ask_tell {
                 let spec = l.spec.ok_or_else(|| CliError::bad("learn --ask-tell needs --spec SPEC.json"))?;
                 learn::ask_tell(std::path::Path::new(&spec), l.store.as_deref().map(std::path::Path::new), l.fresh, settings)?;

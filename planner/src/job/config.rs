@@ -201,6 +201,9 @@ pub struct LearnConfig {
     pub budget: usize,
     /// Simulated time per wall time of the executor the main job starts.
     pub speedup: f64,
+    /// The parameters found must meet the specification on the next part with probability
+    /// at least 1 − alpha (the learner's noisy mode: trials scatter from patch to patch).
+    pub alpha: f64,
     /// The sanding problem.
     pub sanding: SandingLearn,
     /// The scrubbing problem.
@@ -213,6 +216,7 @@ impl Default for LearnConfig {
             process: ProcessKind::Sanding,
             budget: 50,
             speedup: 30.0,
+            alpha: crate::learn::Noise::DEFAULT_ALPHA,
             sanding: SandingLearn::default(),
             scrubbing: ScrubbingLearn::default(),
         }

@@ -18,7 +18,7 @@ use shared::process::ProcessKind;
 
 use super::config::LearnConfig;
 use super::trial::TrialMeasurement;
-use crate::learn::Spec;
+use crate::learn::{Noise, Spec};
 
 /// A process learning problem: box, weights, thresholds, and the material's limits.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -39,6 +39,8 @@ pub struct ProcessProblem {
     pub limit: f64,
     /// The feed of v = 1 (m/s).
     pub v_ref_mps: f64,
+    /// The recommendation meets every constraint on the next patch with probability ≥ 1 − α.
+    pub alpha: f64,
 }
 
 /// Sanding parameters: x = (v, f_n, k_z, k_xy).
@@ -151,7 +153,10 @@ impl ProcessProblem {
         if weights.iter().any(|w| !(w.is_finite() && *w >= 0.0)) || weights.iter().all(|w| *w == 0.0) {
             return Err(format!("{table}.weights = {weights:?}: finite, non-negative, not all zero"));
         }
-        Ok(ProcessProblem { process, names, lower, upper, weights, threshold, limit, v_ref_mps: v_ref })
+        if !(c.alpha > 0.0 && c.alpha < 0.5) {
+            return Err(format!("learn.alpha = {}: must lie in (0, 0.5) (0.05: 19 of 20 parts in specification)", c.alpha));
+        }
+        Ok(ProcessProblem { process, names, lower, upper, weights, threshold, limit, v_ref_mps: v_ref, alpha: c.alpha })
     }
 
     /// The point `x` decoded; `None` when its length is not the problem's dimension.
@@ -178,15 +183,21 @@ impl ProcessProblem {
     }
 
     /// The constraint values of a measurement (feasible when all are ≥ 0): sanding
-    /// g₁ = (Ra_th − Ra)/Ra_th and g₂ = (T_burn − T_peak)/T_burn, the latter at most −1e-3 when
-    /// the patch burnt (a burn is infeasible whatever the peak reading says); scrubbing
+    /// g₁ = ln(Ra_th / Ra) and g₂ = (T_burn − T_peak)/T_burn, the latter at most −1e-3 when
+    /// the patch burnt (a burn is infeasible whatever the peak reading says). Ra scatters in
+    /// proportion to itself from patch to patch (10 ± 5 µm at the boundary, 1.1 µm at 1 N,
+    /// 17 ± 25 µm at a stiff k_z: PROCESS_MODEL.md §6); on the log scale that scatter is about
+    /// the same everywhere, as the learner's noise model assumes. Scrubbing
     /// g₁ = Y − Y_th and g₂ = D_max − damaged fraction, at most −1e-3 when the board is damaged.
     pub fn constraints(&self, m: &TrialMeasurement) -> Vec<f64> {
         match self.process {
             ProcessKind::Sanding => {
                 let t = self.limit;
                 let burn = (t - m.peak_temperature_c) / t;
-                vec![(self.threshold - m.ra_after_m) / self.threshold, if m.burnt { burn.min(-1e-3) } else { burn }]
+                // Ra is positive; a non-positive reading (no surface left to read) counts as the
+                // profilometer's floor.
+                let ra = m.ra_after_m.max(1e-9);
+                vec![(self.threshold / ra).ln(), if m.burnt { burn.min(-1e-3) } else { burn }]
             }
             ProcessKind::Scrubbing => {
                 let damage = self.limit - m.damaged_fraction;
@@ -197,7 +208,16 @@ impl ProcessProblem {
 
     /// The learner's spec.
     pub fn spec(&self, budget: usize, seed: u64) -> Spec {
-        Spec { lower: self.lower.clone(), upper: self.upper.clone(), n_constraints: 2, budget, seed }
+        Spec {
+            lower: self.lower.clone(),
+            upper: self.upper.clone(),
+            n_constraints: 2,
+            budget,
+            seed,
+            names: Some(self.names.iter().map(|n| n.to_string()).collect()),
+            // A patch is not the last one: the same parameters scatter by ±4 µm of Ra.
+            noise: Some(Noise { alpha: self.alpha, sd: None }),
+        }
     }
 
     /// Whether `x` lies in the box; the error names the parameter, value and bounds.
@@ -301,7 +321,10 @@ mod tests {
     fn constraints_from_a_measurement() {
         let p = ProcessProblem::sanding();
         let g = p.constraints(&measured(8e-6, 99.0, false));
-        assert!((g[0] - 0.2).abs() < 1e-12 && (g[1] - 0.1).abs() < 1e-12, "{g:?}");
+        assert!((g[0] - (10.0f64 / 8.0).ln()).abs() < 1e-12 && (g[1] - 0.1).abs() < 1e-12, "{g:?}");
+        // The same sign as Ra ≤ Ra_th, on either side.
+        assert!(p.constraints(&measured(10.5e-6, 20.0, false))[0] < 0.0);
+        assert!(p.constraints(&measured(9.5e-6, 20.0, false))[0] > 0.0);
         // A reported burn is infeasible even if the peak reading is below the limit.
         assert!(p.constraints(&measured(8e-6, 99.0, true))[1] < 0.0);
         let c = ProcessProblem::scrubbing();

@@ -7,6 +7,7 @@ use shared::process::ProcessKind;
 
 use super::problem::{ProcessPoint, ProcessProblem};
 use super::trial::{TrialMeasurement, TrialRecord};
+use crate::learn::Recommendation;
 use crate::learn::{Experiment, Phase};
 
 /// A point in words, with units: "v 0.0100 (2.50 mm/s), f_n 0.50 N, k_z 400 N/m, ...".
@@ -60,14 +61,16 @@ pub fn trial_line(problem: &ProcessProblem, r: &TrialRecord) -> String {
 
 /// A learning run on the cell as Markdown: the problem, the parameters found, then every
 /// trial with its parameters and outcome, recovered from the constraint values — sanding
-/// Ra = Ra_th (1 − g₁), T = T_burn (1 − g₂); scrubbing Y = Y_th + g₁, damaged = D_max − g₂.
+/// Ra = Ra_th e^(−g₁), T = T_burn (1 − g₂); scrubbing Y = Y_th + g₁, damaged = D_max − g₂.
 /// `confirmed`: the parameters found, run again on fresh patches — (feasible, outcome in words).
+/// `recommended`: the learner's recommendation, if any.
 pub fn run_markdown(
     problem: &ProcessProblem,
     experiments: &[Experiment],
     stop: &str,
     wall_s: f64,
     confirmed: &[(bool, String)],
+    recommended: Option<&Recommendation>,
 ) -> String {
     let burn_c = problem.limit;
     let name = problem.process.name();
@@ -97,7 +100,7 @@ pub fn run_markdown(
             ProcessKind::Sanding => {
                 let peak = burn_c * (1.0 - e.g[1]);
                 [
-                    format!("{:.2}", problem.threshold * (1.0 - e.g[0]) * 1e6),
+                    format!("{:.2}", problem.threshold * (-e.g[0]).exp() * 1e6),
                     if e.g[1] < 0.0 && peak < burn_c { "burnt".to_string() } else { format!("{peak:.0}") },
                 ]
             }
@@ -108,9 +111,27 @@ pub fn run_markdown(
         ProcessKind::Sanding => ["Ra (µm)", "peak (°C)"],
         ProcessKind::Scrubbing => ["cleaned", "damaged"],
     };
+    if let Some(r) = recommended {
+        s.push_str(&format!(
+            "**Recommended**{}: {}; f = {:.4}. Predicted to meet every constraint on the next patch with probability {} (asked: ≥ {:.2}); tested {} times, {} passed (first at trial {}).\n\n",
+            if r.confident { "" } else { " (not yet sure: the best guess; more trials would settle it)" },
+            point_text(problem, &r.point),
+            r.f,
+            r.p_feasible.map_or("1 (one measurement, deterministic mode)".to_string(), |p| format!("{p:.3}")),
+            1.0 - problem.alpha,
+            r.trials,
+            r.passed,
+            r.index + 1
+        ));
+    } else {
+        s.push_str(&format!(
+            "**Nothing recommended**: no tested point is predicted to pass {:.0} % of patches yet.\n\n",
+            (1.0 - problem.alpha) * 100.0
+        ));
+    }
     match best {
         Some(b) => s.push_str(&format!(
-            "**Found** (trial {} of {}): {}; f = {:.4}, {}.\n\n",
+            "**Best single trial** (trial {} of {}; one patch's luck): {}; f = {:.4}, {}.\n\n",
             b.index + 1,
             experiments.len(),
             point_text(problem, &b.point),
@@ -147,7 +168,12 @@ pub fn run_markdown(
         if e.feasible {
             so_far = so_far.min(e.f);
         }
-        s.push_str(&format!("| {} | {} |", e.index + 1, if e.phase == Phase::Design { "design" } else { "refine" }));
+        let phase = match e.phase {
+            Phase::Design => "design",
+            Phase::Refine => "refine",
+            Phase::Confirm => "confirm",
+        };
+        s.push_str(&format!("| {} | {} |", e.index + 1, phase));
         for (j, v) in e.point.iter().enumerate() {
             // Speeds with four decimals, forces and frequencies with two, stiffnesses whole.
             let text = if j == 0 {
@@ -196,7 +222,7 @@ mod tests {
     use super::*;
 
     fn exp(i: usize, f: f64, feasible: bool, phase: Phase) -> Experiment {
-        Experiment { index: i, phase, point: vec![0.0], f, g: vec![0.0], feasible, resolution: 0.5 }
+        Experiment { index: i, phase, point: vec![0.0], f, g: vec![0.0], feasible, resolution: 0.5, failed: None }
     }
 
     #[test]
@@ -204,10 +230,12 @@ mod tests {
         let p = ProcessProblem::sanding();
         let mut e = exp(0, -0.05, true, Phase::Design);
         e.point = vec![0.01, 0.5, 400.0, 800.0];
-        e.g = vec![0.2, 0.3];
-        let md = run_markdown(&p, &[e], "budget spent", 12.0, &[(true, "Ra 8.10 µm".into()), (false, "Ra 10.30 µm".into())]);
+        // Ra = 10 µm · e^(−g₁) = 8 µm.
+        e.g = vec![(10.0f64 / 8.0).ln(), 0.3];
+        let md =
+            run_markdown(&p, &[e], "budget spent", 12.0, &[(true, "Ra 8.10 µm".into()), (false, "Ra 10.30 µm".into())], None);
         assert!(md.contains("| 1 | design | 0.0100 | 0.50 | 400 | 800 | 8.00 | 77 | yes | -0.0500 | -0.0500 |"), "{md}");
-        assert!(md.contains("**Found** (trial 1 of 1)"), "{md}");
+        assert!(md.contains("**Best single trial** (trial 1 of 1"), "{md}");
         assert!(md.contains("**Confirmed** on 1 of 2 fresh patches"), "{md}");
         assert!(md.contains("Ra 10.30 µm (fails)"), "{md}");
     }
@@ -218,7 +246,7 @@ mod tests {
         let mut e = exp(0, -0.9, true, Phase::Refine);
         e.point = vec![0.3, 11.25, 3500.0, 3.0, 5.0];
         e.g = vec![0.02, 0.07];
-        let md = run_markdown(&p, &[e], "converged", 1.0, &[]);
+        let md = run_markdown(&p, &[e], "converged", 1.0, &[], None);
         assert!(!md.contains("Confirmed"));
         assert!(
             md.contains("| 1 | refine | 0.3000 | 11.25 | 3500 | 3.00 | 5.00 | 0.980 | 0.030 | yes | -0.9000 | -0.9000 |"),

@@ -1,8 +1,14 @@
 //! A learning session on the cell (the main job; `planner learn --closed-loop PROCESS`): the
 //! chapter 7 learner's experiments as trials on the executor, every trial appended to the
 //! experiment file the moment it is measured, a resumed session repeating none, then the
-//! parameters found confirmed on fresh patches (one trial is one patch's luck), and the
-//! session's reports.
+//! parameters found confirmed on fresh patches, and the session's reports.
+//!
+//! Trials scatter from patch to patch, so the learner runs in its noisy mode
+//! (`learn::Noise`): the parameters it reports are its *recommendation*, the best tested
+//! point predicted to meet every constraint on the next patch with probability ≥ 1 − α
+//! (`[learn] alpha`), not the luckiest trial. The confirmation trials are experiments like
+//! the others (phase `confirm`, in the experiment file): after them the learner recommends
+//! again, with what they measured.
 //!
 //! A trial the executor faults (a tracking error, a force limit) is recorded as infeasible and
 //! the session goes on; three faulted trials in a row end it (the cell, not the parameters, is
@@ -27,7 +33,9 @@ use super::trial::{FIRST_TRIAL, TrialMeasurement, TrialRecord, plan_trial};
 use super::{Job, JobError};
 use crate::learn::Store;
 use crate::learn::{self, Event};
-use crate::learn::{Experiment, LearnError, Learner, Oracle, Outcome, Settings, StopReason, convergence_svg};
+use crate::learn::{
+    Experiment, LearnError, Learner, Oracle, Outcome, Phase, Recommendation, Settings, StopReason, convergence_svg,
+};
 use crate::link::{
     Approach, ConnectError, ConnectOptions, ExecError, ExecOptions, ExecutorChild, Link, OnLost, Until, connect, run_moves,
 };
@@ -178,8 +186,12 @@ pub struct SessionReport {
     pub experiments: usize,
     /// Experiments resumed from the file.
     pub resumed: usize,
-    /// The best feasible trial.
+    /// The best feasible single trial (one patch's luck; see `recommendation`).
     pub best: Option<BestTrial>,
+    /// The parameters the session recommends, after the confirmation.
+    pub recommendation: Option<Recommendation>,
+    /// The recommendation meets every constraint on the next patch with probability ≥ 1 − α.
+    pub alpha: f64,
     /// The trials run in this session.
     pub trials_this_run: Vec<TrialRecord>,
     /// The confirmation of the best trial.
@@ -210,8 +222,9 @@ pub enum Progress<'a> {
     Resumed(usize, &'a Path),
     /// Opening the file repaired it (what, with the byte offset).
     Repaired(&'a str, &'a Path),
-    /// A trial ended: its record, the learner's experiment, the budget and the best so far.
-    Trial(&'a TrialRecord, &'a Experiment, usize, Option<&'a Experiment>),
+    /// A trial ended: its record, the learner's experiment, the budget and the learner's
+    /// recommendation as of proposing it.
+    Trial(&'a TrialRecord, &'a Experiment, usize, Option<&'a Recommendation>),
     /// The confirmation starts (trial, patches; `true`: read from an earlier run instead).
     Confirming(usize, usize, bool),
     /// A confirmation trial ended.
@@ -452,27 +465,33 @@ pub fn run_session(
         if let Event::Ran(e) = ev
             && let Some(r) = records.borrow().last()
         {
-            progress(Progress::Trial(r, e, budget, l.best()));
+            progress(Progress::Trial(r, e, budget, l.last_recommendation().as_ref()));
         }
     });
     let result = ran.and_then(|reason| {
-        // Confirm the parameters found on fresh patches: one trial is one patch's luck.
-        let Some(b) = learner.best().cloned().filter(|_| opts.confirm > 0 && !interrupted()) else {
+        // Confirm the recommendation on fresh patches; what they measure is data.
+        let Some(r) = learner.recommend()?.filter(|_| opts.confirm > 0 && !interrupted()) else {
             return Ok((reason, None));
         };
-        if let Some(c) = read_confirmation(&confirm_path, &b.point, opts.confirm) {
-            progress(Progress::Confirming(b.index + 1, opts.confirm, true));
+        let done = learner.experiments().iter().filter(|e| e.phase == Phase::Confirm && e.point == r.point).count();
+        if done >= opts.confirm
+            && let Some(c) = read_confirmation(&confirm_path, &r.point, opts.confirm)
+        {
+            progress(Progress::Confirming(r.index + 1, opts.confirm, true));
             return Ok((reason, Some(c)));
         }
-        progress(Progress::Confirming(b.index + 1, opts.confirm, false));
-        let mut trials = Vec::with_capacity(opts.confirm);
-        for _ in 0..opts.confirm {
-            let t = oracle.trial(&b.point)?;
+        let need = opts.confirm - done.min(opts.confirm);
+        progress(Progress::Confirming(r.index + 1, need, false));
+        let mut trials = Vec::with_capacity(need);
+        for _ in 0..need {
+            let t = oracle.trial(&r.point)?;
+            let e = learner.record_confirmation(&r.point, Outcome { f: problem.objective(&r.point), g: t.g.clone() })?;
+            store.append(e)?;
             progress(Progress::Confirmed(&t));
             records.borrow_mut().push(t.clone());
             trials.push(t);
         }
-        let c = Confirmation { point: b.point.clone(), trials };
+        let c = Confirmation { point: r.point.clone(), trials };
         write_json(&confirm_path, &c).map_err(|e| oracle.fail(e))?;
         Ok((reason, Some(c)))
     });
@@ -488,23 +507,33 @@ pub fn run_session(
         Ok(r) => r,
         Err(e) => return Err(failure.unwrap_or(SessionError::Learn(e))),
     };
-    write_reports(&problem, &learner, reason, resumed, trials, confirmation, faulted, &store_path, opts, started)
+    // The recommendation with every trial, the confirmation's included.
+    let recommendation = learner.recommend().map_err(SessionError::Learn)?;
+    let ending = Ending { reason, confirmation, recommendation };
+    write_reports(&problem, &learner, ending, resumed, trials, faulted, &store_path, opts, started)
+}
+
+/// How the learning ended.
+struct Ending {
+    reason: StopReason,
+    confirmation: Option<Confirmation>,
+    recommendation: Option<Recommendation>,
 }
 
 #[allow(clippy::too_many_arguments)] // one call site: the end of `run_session`
 fn write_reports(
     problem: &ProcessProblem,
     learner: &Learner,
-    reason: StopReason,
+    ending: Ending,
     resumed: usize,
     trials: Vec<TrialRecord>,
-    confirmation: Option<Confirmation>,
     faulted_trials: usize,
     store_path: &Path,
     opts: &SessionOptions,
     started: Instant,
 ) -> Result<(SessionReport, SessionFiles), SessionError> {
     let process = problem.process;
+    let Ending { reason, confirmation, recommendation } = ending;
     let best = learner.best().map(|b| BestTrial { point: b.point.clone(), f: b.f, trial: b.index + 1 });
     let confirmed: Vec<(bool, String)> = confirmation
         .iter()
@@ -518,6 +547,8 @@ fn write_reports(
         experiments: learner.experiments().len(),
         resumed,
         best,
+        recommendation,
+        alpha: problem.alpha,
         trials_this_run: trials,
         confirmation,
         store: store_path.display().to_string(),
@@ -537,29 +568,53 @@ fn write_reports(
         move |e| SessionError::Io(p, e)
     };
     crate::files::write_atomic(&files.svg, &convergence_svg(learner.experiments(), &title)).map_err(io(&files.svg))?;
-    let md = run_markdown(problem, learner.experiments(), &reason.label(), started.elapsed().as_secs_f64(), &confirmed);
+    let md = run_markdown(
+        problem,
+        learner.experiments(),
+        &reason.label(),
+        started.elapsed().as_secs_f64(),
+        &confirmed,
+        report.recommendation.as_ref(),
+    );
     crate::files::write_atomic(&files.markdown, &md).map_err(io(&files.markdown))?;
     Ok((report, files))
 }
 
-/// The session's summary for a terminal: the parameters found and the confirmation.
+/// The session's summary for a terminal: the parameters recommended and the confirmation.
 pub fn summary(report: &SessionReport, files: &SessionFiles) -> String {
     let p = &report.problem;
-    let mut s = match &report.best {
-        Some(b) => format!(
-            "learned {}: best f = {:.4} at {} (trial {} of {}); {}",
+    let mut s = match (&report.recommendation, &report.best) {
+        (Some(r), _) => format!(
+            "learned {}: recommended f = {:.4} at {}; P(meets every constraint on the next patch) = {} (≥ {:.2} asked{}), {} of {} trials there passed; {} experiments; {}",
             report.process,
+            r.f,
+            point_text(p, &r.point),
+            r.p_feasible.map_or("–".to_string(), |v| format!("{v:.3}")),
+            1.0 - report.alpha,
+            if r.confident { "" } else { "; not yet sure: more trials would settle it" },
+            r.passed,
+            r.trials,
+            report.experiments,
+            report.stop
+        ),
+        (None, Some(b)) => format!(
+            "learned {}: no point is yet predicted to pass {:.0} % of patches; the best single trial: f = {:.4} at {} (trial {} of {}); {}",
+            report.process,
+            (1.0 - report.alpha) * 100.0,
             b.f,
             point_text(p, &b.point),
             b.trial,
             report.experiments,
             report.stop
         ),
-        None => format!("learned {}: no feasible trial in {} ({})", report.process, report.experiments, report.stop),
+        (None, None) => format!("learned {}: no feasible trial in {} ({})", report.process, report.experiments, report.stop),
     };
     if let Some(c) = &report.confirmation {
         let what: Vec<String> = c.trials.iter().map(|t| outcome_text(p, &t.measurement)).collect();
         s.push_str(&format!("\nconfirmed on {} of {} fresh patches: {}", c.passed(), c.trials.len(), what.join("; ")));
+        if report.recommendation.as_ref().is_some_and(|r| r.point != c.point) {
+            s.push_str("\nwith the confirmation's trials the learner now recommends the point above instead");
+        }
     }
     s.push_str(&format!(
         "\nwrote {}, {}, {} and {}",
@@ -572,15 +627,20 @@ pub fn summary(report: &SessionReport, files: &SessionFiles) -> String {
 }
 
 /// One progress line per trial: "learn: 12/50 (refine) trial 1011 measured: v … → Ra …,
-/// force … N | f = … feasible | best …".
+/// force … N | f = … feasible | recommended …".
 pub fn trial_progress_line(
     problem: &ProcessProblem,
     r: &TrialRecord,
     e: &Experiment,
     budget: usize,
-    best: Option<&Experiment>,
+    recommended: Option<&Recommendation>,
 ) -> String {
-    let best = best.map(|b| format!("{:.4} (trial {})", b.f, b.index + 1)).unwrap_or_else(|| "none feasible".into());
+    let best = recommended
+        .map(|b| match b.p_feasible {
+            Some(p) => format!("{:.4} (trial {}, P next patch {p:.2}, {}/{} passed)", b.f, b.index + 1, b.passed, b.trials),
+            None => format!("{:.4} (trial {})", b.f, b.index + 1),
+        })
+        .unwrap_or_else(|| "none yet".into());
     let what = match &r.fault {
         Some(why) => format!("trial {} stopped by a fault at {}: {why}", r.trial_id, point_text(problem, &r.point)),
         None => format!(
@@ -591,9 +651,13 @@ pub fn trial_progress_line(
             r.force_mean_n
         ),
     };
-    let phase = if e.phase == crate::learn::Phase::Design { "design" } else { "refine" };
+    let phase = match e.phase {
+        Phase::Design => "design",
+        Phase::Refine => "refine",
+        Phase::Confirm => "confirm",
+    };
     format!(
-        "learn: {}/{budget} ({phase}) {what} | f = {:.4} {} | best {best}",
+        "learn: {}/{budget} ({phase}) {what} | f = {:.4} {} | recommended {best}",
         e.index + 1,
         e.f,
         if e.feasible { "feasible" } else { "infeasible" }

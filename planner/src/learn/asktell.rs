@@ -9,7 +9,17 @@
 //! |---|---|
 //! | `{"ask":"objective","points":[[..],..]}` | `{"f":[..]}` — the known objective, one value per point (not an experiment) |
 //! | `{"ask":"experiment","point":[..]}` | `{"f":v,"g":[..]}` — one experiment; feasible when every g_i ≥ 0 |
+//! | | `{"failed":"reason"}` — the experiment could not be run: counted against the budget, no constraint data, never asked again |
 //! | `{"done":true,"best":{"point":[..],"f":v},"experiments":n}` | — (`best` is `null` if nothing feasible was found) |
+//!
+//! **Version 2** is a SPEC with any of the optional fields `names` (one per parameter) and
+//! `noise` (`{"alpha":0.05}`, optionally `"sd":[..]`, one measurement's scatter per
+//! constraint: the learner's noisy mode, `learn::Noise`). A version 2 learner's last line
+//! also carries its recommendation and the failures:
+//! `{"done":true,"best":..,"experiments":n,"recommendation":{"point":[..],"f":v,"p_feasible":p,"confident":b,"trials":k,"passed":j}|null,"failed":m}`
+//! (`p_feasible`: the predicted probability that the next experiment at the point meets every
+//! constraint, `null` without `noise`; `confident`: false when no point is yet sure enough and
+//! this is the best guess). A version 1 spec gets version 1 lines, byte for byte.
 //!
 //! Nothing else is written on stdout; progress goes to stderr. Every experiment is appended
 //! to an experiment file ([`super::store`]; default `SPEC.experiments.jsonl` next to the
@@ -80,10 +90,20 @@ impl<R: BufRead, W: Write> LineOracle<R, W> {
         }
     }
 
-    /// Writes the final line.
-    pub fn done(&mut self, learner: &Learner) -> Result<(), LearnError> {
+    /// Writes the final line (module docs: version 2 adds the recommendation).
+    pub fn done(&mut self, learner: &mut Learner) -> Result<(), LearnError> {
         let best = learner.best().map(|b| json!({"point": b.point, "f": b.f})).unwrap_or(Value::Null);
-        self.send(&json!({"done": true, "best": best, "experiments": learner.experiments().len()}))
+        let n = learner.experiments().len();
+        let spec = learner.spec();
+        if spec.names.is_none() && spec.noise.is_none() {
+            return self.send(&json!({"done": true, "best": best, "experiments": n}));
+        }
+        let failed = learner.experiments().iter().filter(|e| e.failed.is_some()).count();
+        let rec = learner.recommend()?.map_or(
+            Value::Null,
+            |r| json!({"point": r.point, "f": r.f, "p_feasible": r.p_feasible, "confident": r.confident, "trials": r.trials, "passed": r.passed}),
+        );
+        self.send(&json!({"done": true, "best": best, "experiments": n, "recommendation": rec, "failed": failed}))
     }
 }
 
@@ -130,6 +150,15 @@ impl<R: BufRead, W: Write> Oracle for LineOracle<R, W> {
     fn experiment(&mut self, point: &[f64]) -> Result<Outcome, LearnError> {
         let m = self.ask(json!({"ask": "experiment", "point": point}), "experiment")?;
         let n = self.asks;
+        if let Some(why) = m.get("failed") {
+            only_fields(&m, &["failed"], n, "experiment")?;
+            let why = why.as_str().filter(|w| !w.trim().is_empty()).ok_or_else(|| {
+                LearnError::Oracle(format!(
+                    "reply to ask #{n} (experiment): \"failed\" must be a non-empty string (the reason), got {why}"
+                ))
+            })?;
+            return Err(LearnError::Failed(why.to_string()));
+        }
         only_fields(&m, &["f", "g"], n, "experiment")?;
         let f = m.get("f").ok_or_else(|| LearnError::Oracle(format!("reply to ask #{n} (experiment) has no field \"f\"")))?;
         let f = f
@@ -145,6 +174,56 @@ impl<R: BufRead, W: Write> Oracle for LineOracle<R, W> {
             )));
         }
         Ok(Outcome { f, g })
+    }
+}
+
+/// What a peer asked: every experiment (point and what it measured), in order, and its
+/// `done` line.
+pub type PeerRun = (Vec<(Vec<f64>, Outcome)>, Value);
+
+/// The other side of the protocol: answers the asks of an optimiser that speaks it (a peer
+/// such as `planner/peers/nomad.py`, scored against the learner in the same run) from
+/// `oracle`, at most `budget` experiments. Returns every experiment it asked, in order, and
+/// its `done` line.
+pub fn answer_asks(
+    from_peer: &mut dyn BufRead,
+    to_peer: &mut dyn Write,
+    oracle: &mut dyn Oracle,
+    budget: usize,
+) -> Result<PeerRun, LearnError> {
+    let mut asked = Vec::new();
+    let mut line = String::new();
+    loop {
+        line.clear();
+        if from_peer.read_line(&mut line).map_err(|e| LearnError::Oracle(format!("peer: {e}")))? == 0 {
+            return Err(LearnError::Oracle(format!("the peer ended after {} experiments without a done line", asked.len())));
+        }
+        let shown: String = line.trim().chars().take(120).collect();
+        let v: Value =
+            serde_json::from_str(line.trim()).map_err(|e| LearnError::Oracle(format!("peer line is not JSON ({e}): {shown}")))?;
+        if v.get("done").is_some() {
+            return Ok((asked, v));
+        }
+        let reply = match v["ask"].as_str() {
+            Some("objective") => {
+                let points: Vec<Vec<f64>> = serde_json::from_value(v["points"].clone())
+                    .map_err(|e| LearnError::Oracle(format!("peer objective ask: {e}: {shown}")))?;
+                json!({"f": oracle.objective(&points)?})
+            }
+            Some("experiment") => {
+                if asked.len() >= budget {
+                    return Err(LearnError::Oracle(format!("the peer asked for more than its budget of {budget} experiments")));
+                }
+                let point: Vec<f64> = serde_json::from_value(v["point"].clone())
+                    .map_err(|e| LearnError::Oracle(format!("peer experiment ask: {e}: {shown}")))?;
+                let o = oracle.experiment(&point)?;
+                let reply = json!({"f": o.f, "g": o.g});
+                asked.push((point, o));
+                reply
+            }
+            _ => return Err(LearnError::Oracle(format!("the peer wrote an unknown line: {shown}"))),
+        };
+        writeln!(to_peer, "{reply}").and_then(|_| to_peer.flush()).map_err(|e| LearnError::Oracle(format!("peer: {e}")))?;
     }
 }
 
@@ -171,8 +250,18 @@ pub fn run<R: BufRead, W: Write>(
     let mut learner = Learner::new(spec.clone(), settings)?;
     let mut oracle = LineOracle::new(input, output, spec.n_constraints);
     let reason = learner::run(&mut learner, &mut oracle, opened.experiments, &mut |e| store.append(e), &mut |l, ev| match ev {
+        Event::Ran(e) if e.failed.is_some() => {
+            let why = e.failed.as_deref().unwrap_or_default();
+            let _ =
+                writeln!(log, "learn: experiment {}/{budget} could not be run: {why} (counted; not asked again)", e.index + 1);
+        }
         Event::Ran(e) => {
-            let best = l.best().map(|b| format!("{:.6e}", b.f)).unwrap_or_else(|| "none feasible".into());
+            let best = match l.last_recommendation() {
+                Some(r) if l.is_noisy() => {
+                    format!("recommended {:.6e} (P next {:.3})", r.f, r.p_feasible.unwrap_or(f64::NAN))
+                }
+                _ => l.best().map(|b| format!("{:.6e}", b.f)).unwrap_or_else(|| "none feasible".into()),
+            };
             let _ = writeln!(
                 log,
                 "learn: experiment {}/{budget} ({:?}) f = {:.6e} {} | best {best} | {} candidates",
@@ -189,7 +278,7 @@ pub fn run<R: BufRead, W: Write>(
                 writeln!(log, "learn: experiment {index} in the file is not the one this learner would choose; using it anyway");
         }
     })?;
-    oracle.done(&learner)?;
+    oracle.done(&mut learner)?;
     let _ = writeln!(
         log,
         "learn: {} after {} experiments; results in {}",
@@ -205,7 +294,7 @@ mod tests {
     use super::*;
 
     fn spec() -> Spec {
-        Spec { lower: vec![0.0, 0.0], upper: vec![1.0, 1.0], n_constraints: 1, budget: 12, seed: 0 }
+        Spec { lower: vec![0.0, 0.0], upper: vec![1.0, 1.0], n_constraints: 1, budget: 12, seed: 0, ..Default::default() }
     }
 
     /// Answers every ask for f = x + y, g = x² + y² − 0.5.
@@ -290,6 +379,79 @@ mod tests {
         assert_eq!(done["experiments"], 12);
         assert_eq!(done["best"]["f"].as_f64().unwrap(), l.best().unwrap().f);
         assert_eq!(l.experiments().len(), 12);
+        // Version 1: the last line has exactly the three fields it always had.
+        assert_eq!(done.as_object().unwrap().len(), 3, "{done}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A version 2 client that cannot run every third experiment: the failures are counted
+    /// against the budget, never asked again, reported, and survive a resume.
+    #[test]
+    fn failed_experiments_count_and_survive_resume() {
+        let dir = std::env::temp_dir().join(format!("asktell_failed_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let path = dir.join("e.jsonl");
+        let v2 = Spec { names: Some(vec!["x".into(), "y".into()]), noise: Some(crate::learn::Noise::fitted()), ..spec() };
+        // Replies for as many asks as the learner makes; every third experiment fails.
+        let conversation = |spec: Spec, budget_asks: usize| {
+            let (to_client_r, to_client_w) = std::io::pipe().unwrap();
+            let (to_learner_r, to_learner_w) = std::io::pipe().unwrap();
+            let client = std::thread::spawn(move || {
+                let mut r = std::io::BufReader::new(to_client_r);
+                let mut w = to_learner_w;
+                let (mut line, mut experiments, mut asked) = (String::new(), 0, Vec::new());
+                while r.read_line(&mut line).unwrap() > 0 {
+                    let v: Value = serde_json::from_str(&line).unwrap();
+                    if v.get("done").is_some() {
+                        return (v, asked);
+                    }
+                    if v["ask"] == "experiment" {
+                        experiments += 1;
+                        asked.push(v["point"].clone());
+                        if experiments % 3 == 0 || experiments > budget_asks {
+                            writeln!(w, "{}", json!({"failed": "the fixture was not ready"})).unwrap();
+                            line.clear();
+                            continue;
+                        }
+                    }
+                    writeln!(w, "{}", answer(&line)).unwrap();
+                    line.clear();
+                }
+                panic!("no done line");
+            });
+            let r = run(
+                spec,
+                &path,
+                false,
+                Settings::default(),
+                std::io::BufReader::new(to_learner_r),
+                to_client_w,
+                &mut std::io::sink(),
+            );
+            (r, client.join().unwrap())
+        };
+        let (r, (done, asked)) = conversation(v2.clone(), usize::MAX);
+        let (l, reason) = r.unwrap();
+        assert_eq!(reason, StopReason::Budget);
+        assert_eq!(done["experiments"], 12);
+        assert_eq!(done["failed"], 4, "{done}");
+        assert!(done.get("recommendation").is_some(), "{done}");
+        let failed: Vec<&Value> = asked.iter().skip(2).step_by(3).collect();
+        for (i, p) in asked.iter().enumerate() {
+            // A failed point is never asked again.
+            if failed.contains(&p) {
+                assert_eq!(asked.iter().filter(|q| *q == p).count(), 1, "experiment {i} at {p} asked again");
+            }
+        }
+        assert_eq!(l.experiments().iter().filter(|e| e.failed.is_some()).count(), 4);
+        // Resume with a larger budget: the file's 12 (4 failed) are replayed, not asked.
+        let (r, (done, asked)) = conversation(Spec { budget: 14, ..v2 }, usize::MAX);
+        let (l, _) = r.unwrap();
+        assert_eq!(asked.len(), 2, "only the new experiments are asked: {asked:?}");
+        assert_eq!(done["experiments"], 14);
+        let failed_now = l.experiments().iter().filter(|e| e.failed.is_some()).count();
+        assert!(failed_now >= 4, "the failures survive the resume: {failed_now}");
+        assert_eq!(l.experiments()[2].failed.as_deref(), Some("the fixture was not ready"));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -14,7 +14,11 @@
 //!
 //! The peer in the dissertation's comparison is NOMAD 4 (MADS), which with the same design
 //! and budgets reaches the target on TP1, 2, 3, 4, 8, 9, 10, 12 and 14 (median 18–132
-//! experiments); the tables mark those problems.
+//! experiments); the tables mark those problems. The same peer also runs **in the same run**
+//! ([`Method::Nomad`]): `planner/peers/nomad.py` drives NOMAD 4 (PyPI `PyNomadBBO`, MADS with
+//! the progressive barrier, started from the box's centre, seeded) through the learner's own
+//! ask/tell protocol, answered by the same oracle ([`super::asktell::answer_asks`]). When
+//! python3 or PyNomad is missing, the report says so and the peer's columns stay empty.
 //!
 //! Owns: running and scoring. Problems are [`super::problems`]'s, the method
 //! [`super::learner`]'s.
@@ -71,11 +75,13 @@ pub enum Method {
     Random,
     /// Shuffled full-factorial grid.
     Grid,
+    /// NOMAD 4 through the ask/tell protocol (`planner/peers/nomad.py`).
+    Nomad,
 }
 
 impl Method {
     /// All methods, the learner first.
-    pub const ALL: [Method; 3] = [Method::Learner, Method::Random, Method::Grid];
+    pub const ALL: [Method; 4] = [Method::Learner, Method::Random, Method::Grid, Method::Nomad];
 
     /// Name in tables.
     pub fn name(self) -> &'static str {
@@ -83,8 +89,65 @@ impl Method {
             Method::Learner => "learner",
             Method::Random => "random",
             Method::Grid => "grid",
+            Method::Nomad => "NOMAD 4 (same run)",
         }
     }
+}
+
+/// The NOMAD peer's script, embedded so that the bench runs from any folder.
+pub const NOMAD_PEER: &str = include_str!("../../peers/nomad.py");
+
+/// The peer's script written to a file of its own (once per process) and its version, or
+/// why it cannot run (no python3, no PyNomad).
+pub fn nomad_peer() -> Result<(std::path::PathBuf, String), String> {
+    static PEER: std::sync::OnceLock<Result<(std::path::PathBuf, String), String>> = std::sync::OnceLock::new();
+    PEER.get_or_init(|| {
+        let path = std::env::temp_dir().join(format!("planner-nomad-peer-{}.py", std::process::id()));
+        std::fs::write(&path, NOMAD_PEER).map_err(|e| format!("{}: {e}", path.display()))?;
+        let out = std::process::Command::new("python3")
+            .arg(&path)
+            .arg("--version")
+            .output()
+            .map_err(|e| format!("python3 could not be started ({e})"))?;
+        if !out.status.success() {
+            return Err(String::from_utf8_lossy(&out.stderr).trim().to_string());
+        }
+        Ok((path, String::from_utf8_lossy(&out.stdout).trim().to_string()))
+    })
+    .clone()
+}
+
+/// One NOMAD run on `problem` through the protocol; the (f, feasible) trace.
+fn run_nomad(problem: &TestProblem, spec: &Spec) -> Result<(Vec<(f64, bool)>, String), LearnError> {
+    use std::io::BufRead as _;
+    let (script, _) = nomad_peer().map_err(LearnError::Oracle)?;
+    let dir = std::env::temp_dir();
+    let spec_path = dir.join(format!("planner-nomad-{}-{}-{}.json", std::process::id(), problem.name, spec.seed));
+    std::fs::write(&spec_path, serde_json::to_string(spec).map_err(|e| LearnError::Oracle(e.to_string()))?)
+        .map_err(|e| LearnError::Oracle(format!("{}: {e}", spec_path.display())))?;
+    let mut child = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&spec_path)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::inherit())
+        .spawn()
+        .map_err(|e| LearnError::Oracle(format!("python3: {e}")))?;
+    let mut to_peer = child.stdin.take().expect("piped");
+    let mut from_peer = std::io::BufReader::new(child.stdout.take().expect("piped"));
+    let mut oracle = ProblemOracle::new(problem);
+    let answered = super::asktell::answer_asks(&mut from_peer, &mut to_peer, &mut oracle, spec.budget);
+    drop(to_peer);
+    let _ = from_peer.lines().count();
+    let _ = child.wait();
+    let _ = std::fs::remove_file(&spec_path);
+    let (asked, _) = answered?;
+    let stop = if asked.len() < spec.budget {
+        format!("NOMAD stopped after {} evaluations", asked.len())
+    } else {
+        "budget spent".into()
+    };
+    Ok((asked.iter().map(|(x, _)| ((problem.objective)(x), problem.is_feasible(x))).collect(), stop))
 }
 
 /// One method on one problem with one seed.
@@ -153,9 +216,10 @@ pub fn run_one(problem: &TestProblem, method: Method, seed: u64, settings: &Sett
                 n_constraints: problem.n_constraints,
                 budget,
                 seed,
+                ..Default::default()
             };
             // Scored on a fixed budget: the learner runs to it rather than stopping on convergence.
-            let mut l = Learner::new(spec, Settings { converge: false, ..settings.clone() })?;
+            let mut l = Learner::new(spec, Settings { stop: learner::StopRule::Budget, ..settings.clone() })?;
             let mut oracle = ProblemOracle::new(problem);
             let mut iter = Vec::new();
             let stop = learner::run(&mut l, &mut oracle, Vec::new(), &mut |_| Ok(()), &mut |l, ev| {
@@ -169,6 +233,18 @@ pub fn run_one(problem: &TestProblem, method: Method, seed: u64, settings: &Sett
             // Feasibility as the problem defines it (the learner's g ≥ 0 on −g is the same test).
             let trace: Vec<(f64, bool)> = l.experiments().iter().map(|e| (e.f, feasible(&e.point))).collect();
             Ok(score(problem, seed, &trace, stop.label(), &mut iter, t0.elapsed().as_secs_f64()))
+        }
+        Method::Nomad => {
+            let spec = Spec {
+                lower: problem.lower.clone(),
+                upper: problem.upper.clone(),
+                n_constraints: problem.n_constraints,
+                budget,
+                seed,
+                ..Default::default()
+            };
+            let (trace, stop) = run_nomad(problem, &spec)?;
+            Ok(score(problem, seed, &trace, stop, &mut [], t0.elapsed().as_secs_f64()))
         }
         Method::Random => {
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x72616e64); // "rand"
@@ -317,6 +393,8 @@ pub struct BenchReport {
     pub wall_s: f64,
     /// The machine (`executor::latency::machine`).
     pub machine: String,
+    /// The same-run peer: its version, or why it did not run.
+    pub peer: Result<String, String>,
     /// Per problem.
     pub problems: Vec<ProblemReport>,
 }
@@ -347,10 +425,16 @@ pub fn run_bench(
             })
             .collect::<Result<_, _>>()?
     };
+    let peer = nomad_peer().map(|(_, version)| version);
+    match &peer {
+        Ok(v) => progress(&format!("learn: same-run peer: {v}")),
+        Err(why) => progress(&format!("learn: the same-run peer does not run: {why}")),
+    }
+    let methods: Vec<Method> = Method::ALL.into_iter().filter(|m| *m != Method::Nomad || peer.is_ok()).collect();
     // Jobs, most expensive first (learner runs on large problems), so the threads finish together.
     let mut jobs: Vec<(usize, Method, u64)> = Vec::new();
     for p in 0..selected.len() {
-        for m in Method::ALL {
+        for &m in &methods {
             for s in 0..seeds as u64 {
                 jobs.push((p, m, s));
             }
@@ -364,7 +448,7 @@ pub fn run_bench(
         let (p, m, s) = jobs[k];
         let r = run_one(&selected[p], m, s, settings);
         let n = done.fetch_add(1, Ordering::Relaxed) + 1;
-        if m == Method::Learner {
+        if matches!(m, Method::Learner | Method::Nomad) {
             let line = match &r {
                 Ok(run) => format!(
                     "[{n}/{}] {} {} seed {s}: {} after {} experiments, best {:.6e} ({:.1} s)",
@@ -385,15 +469,15 @@ pub fn run_bench(
     results.sort_by_key(|(p, m, r)| (*p, Method::ALL.iter().position(|x| x == m), r.as_ref().map(|r| r.seed).unwrap_or(0)));
     let mut reports = Vec::new();
     for (p, prob) in selected.iter().enumerate() {
-        let mut methods = Vec::new();
-        for m in Method::ALL {
+        let mut summaries = Vec::new();
+        for &m in &methods {
             let mut runs = Vec::new();
             for (_, _, r) in results.iter().filter(|(pp, mm, _)| *pp == p && *mm == m) {
                 runs.push(r.clone()?);
             }
             let to_target: Vec<f64> = runs.iter().map(|r| r.to_target.map_or(f64::INFINITY, |k| k as f64)).collect();
             let col = |f: &dyn Fn(&SeedRun) -> f64| quartiles(&runs.iter().map(f).collect::<Vec<_>>()).median;
-            methods.push(MethodSummary {
+            summaries.push(MethodSummary {
                 method: m,
                 reached: runs.iter().filter(|r| r.to_target.is_some()).count(),
                 to_target: quartiles(&to_target),
@@ -406,7 +490,7 @@ pub fn run_bench(
                 runs,
             });
         }
-        let (l, r) = (methods[0].to_target.median, methods[1].to_target.median);
+        let (l, r) = (summaries[0].to_target.median, summaries[1].to_target.median);
         let (ratio, lower) = if !l.is_finite() {
             (None, false)
         } else if r.is_finite() {
@@ -423,12 +507,19 @@ pub fn run_bench(
             f_star: prob.f_star,
             target: prob.target(),
             nomad_reaches: NOMAD_REACHES.contains(&prob.name),
-            methods,
+            methods: summaries,
             ratio_vs_random: ratio,
             ratio_is_lower_bound: lower,
         });
     }
-    Ok(BenchReport { seeds, threads, wall_s: t0.elapsed().as_secs_f64(), machine: shared::host::machine(), problems: reports })
+    Ok(BenchReport {
+        seeds,
+        threads,
+        wall_s: t0.elapsed().as_secs_f64(),
+        machine: shared::host::machine(),
+        peer,
+        problems: reports,
+    })
 }
 
 fn num(v: f64) -> String {
@@ -456,15 +547,20 @@ pub fn markdown(r: &BenchReport) -> String {
          \"to target\": median experiments (IQR) until the best feasible point meets the target (∞: not within the budget).\n\n",
         r.seeds, r.threads, r.wall_s, r.machine
     ));
-    s.push_str("| TP | d | m | f* | NOMAD reaches | learner reached | learner to target | random to target | grid to target | random ÷ learner |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    match &r.peer {
+        Ok(v) => s.push_str(&format!("Same-run peer: {v}, through the ask/tell protocol (`planner/peers/nomad.py`).\n\n")),
+        Err(why) => s.push_str(&format!("Same-run peer: not run ({why}).\n\n")),
+    }
+    s.push_str("| TP | d | m | f* | NOMAD reaches (chapter) | learner reached | learner to target | NOMAD 4 same run reached | NOMAD to target | random to target | grid to target | random ÷ learner |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for p in &r.problems {
         let ratio = match (p.ratio_vs_random, p.ratio_is_lower_bound) {
             (Some(x), false) => format!("{x:.1}×"),
             (Some(x), true) => format!("> {x:.1}×"),
             (None, _) => "–".into(),
         };
+        let nomad = p.methods.iter().find(|m| m.method == Method::Nomad);
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {}/{} | {} ({}–{}) | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {}/{} | {} ({}–{}) | {} | {} | {} | {} | {} |\n",
             p.name,
             p.dim,
             p.n_constraints,
@@ -475,6 +571,13 @@ pub fn markdown(r: &BenchReport) -> String {
             count(p.methods[0].to_target.median),
             count(p.methods[0].to_target.q1),
             count(p.methods[0].to_target.q3),
+            nomad.map_or("–".into(), |m| format!("{}/{}", m.reached, r.seeds)),
+            nomad.map_or("–".into(), |m| format!(
+                "{} ({}–{})",
+                count(m.to_target.median),
+                count(m.to_target.q1),
+                count(m.to_target.q3)
+            )),
             count(p.methods[1].to_target.median),
             count(p.methods[2].to_target.median),
             ratio
@@ -541,6 +644,23 @@ mod tests {
             assert!(r.best >= p.f_star - 1e-9, "{m:?} best {} below f*", r.best);
             assert!(r.best_at[0] >= r.best_at[1] && r.best_at[1] >= r.best_at[2]);
         }
+    }
+
+    #[test]
+    fn the_peer_speaks_the_protocol() {
+        // NOMAD through the ask/tell protocol on TP3, where it reaches the target (chapter 7).
+        // Skipped, loudly, where PyNomad is not installed; .ci/run installs it and sets
+        // CELL_REQUIRE_NOMAD, so there a missing peer fails.
+        if let Err(why) = nomad_peer() {
+            assert!(std::env::var_os("CELL_REQUIRE_NOMAD").is_none(), "the NOMAD peer must run here: {why}");
+            eprintln!("skipped: the NOMAD peer does not run here: {why}");
+            return;
+        }
+        let p = problems::by_name("TP3").unwrap();
+        let r = run_one(&p, Method::Nomad, 1, &Settings::default()).unwrap();
+        assert_eq!(r.experiments, p.budget(), "{r:?}");
+        assert!(r.best >= p.f_star - 1e-9, "{r:?}");
+        assert!(r.to_target.is_some(), "NOMAD reaches TP3's target: {r:?}");
     }
 
     #[test]

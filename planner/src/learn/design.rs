@@ -15,10 +15,56 @@
 //! sampling resolution associated with the design points (a tested point of resolution r
 //! spawns candidates at spacing r/2).
 //!
+//! Below d = 6 the chapter's design has nothing random, so every seed would give the same
+//! run and repeated runs would say nothing about the method's spread. [`Design::Jittered`]
+//! (the default) moves each design point by a seeded random amount, up to r_initial/8 of the
+//! range per axis and inwards at the faces, and [`Design::Table71`] keeps the chapter's points
+//! exactly.
+//!
 //! Owns: the design and Table 7.1's constants.
 
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// Which exploratory design a learner runs (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Design {
+    /// Table 7.1's points, each moved by a seeded random amount (the default).
+    #[default]
+    Jittered,
+    /// Table 7.1's points exactly.
+    #[value(name = "table-7-1")]
+    Table71,
+}
+
+/// The design of `kind` (normalised coordinates, on the 2^-40 lattice).
+pub fn design(kind: Design, dim: usize, seed: u64) -> Vec<Vec<f64>> {
+    let points = exploratory(dim, seed);
+    if kind == Design::Table71 {
+        return points;
+    }
+    let reach = table_7_1(dim).1 / 8.0;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x6a69_7474_6572); // "jitter"
+    let lattice = (1u64 << 40) as f64;
+    points
+        .into_iter()
+        .map(|p| {
+            p.into_iter()
+                .map(|v| {
+                    let step = reach * rng.random::<f64>();
+                    let moved = if v <= 0.0 {
+                        step
+                    } else if v >= 1.0 {
+                        1.0 - step
+                    } else {
+                        v + reach * (2.0 * rng.random::<f64>() - 1.0)
+                    };
+                    (moved.clamp(0.0, 1.0) * lattice).round() / lattice
+                })
+                .collect()
+        })
+        .collect()
+}
 
 /// Table 7.1 for dimension `dim`: (n_c, r_initial).
 pub fn table_7_1(dim: usize) -> (usize, f64) {
@@ -113,6 +159,23 @@ mod tests {
         let d = exploratory(9, 5);
         assert_eq!(d[32], vec![0.5; 9]);
         assert!(d[..32].iter().all(|p| p.iter().all(|v| *v == 0.0 || *v == 1.0)));
+    }
+
+    #[test]
+    fn jitter_is_seeded_small_and_inside() {
+        for d in [2, 4, 5, 7] {
+            let exact = exploratory(d, 3);
+            let a = design(Design::Jittered, d, 3);
+            assert_eq!(a, design(Design::Jittered, d, 3), "same seed, same design");
+            assert_ne!(a, design(Design::Jittered, d, 4), "another seed, another design (d = {d})");
+            assert_eq!(design(Design::Table71, d, 3), exact);
+            let reach = table_7_1(d).1 / 8.0;
+            for (p, q) in a.iter().zip(&exact) {
+                for (v, w) in p.iter().zip(q) {
+                    assert!((0.0..=1.0).contains(v) && (v - w).abs() <= reach + 1e-12, "{v} from {w}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -84,6 +84,13 @@ pub struct GpSettings {
     pub noise_bounds: (f64, f64),
     /// BFGS iterations per start.
     pub max_iterations: usize,
+    /// BFGS iterations of a refit from the previous fit alone (above `WARM_ONLY_ABOVE` (60)
+    /// points, where the data changed little since and each step costs O(n³)).
+    pub warm_iterations: usize,
+    /// The observation noise's standard deviation is never below this (output units, not
+    /// standardised; 0: only `noise_bounds` apply). A caller's hint of the measurement
+    /// scatter, so that a few lucky agreements cannot make the surrogate trust one trial.
+    pub noise_floor_sd: f64,
 }
 
 impl Default for GpSettings {
@@ -94,6 +101,8 @@ impl Default for GpSettings {
             signal_bounds: (0.01, 100.0),
             noise_bounds: (1e-8, 1.0),
             max_iterations: 50,
+            warm_iterations: 15,
+            noise_floor_sd: 0.0,
         }
     }
 }
@@ -210,6 +219,16 @@ impl Gp {
         let var = y.iter().map(|v| (v - y_mean) * (v - y_mean)).sum::<f64>() / n as f64;
         let y_std = if var.sqrt() > 1e-300 && var.is_finite() { var.sqrt() } else { 1.0 };
         let ys: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
+        let floored;
+        let settings = if settings.noise_floor_sd > 0.0 {
+            let floor = (settings.noise_floor_sd / y_std).powi(2).min(settings.noise_bounds.1);
+            floored = GpSettings { noise_bounds: (settings.noise_bounds.0.max(floor), settings.noise_bounds.1), ..*settings };
+            &floored
+        } else {
+            settings
+        };
+        let in_bounds =
+            |h: &Hyper| Hyper { noise_var: h.noise_var.clamp(settings.noise_bounds.0, settings.noise_bounds.1), ..h.clone() };
 
         let hyper = if optimise {
             // From the default start, and from the previous fit when there is one; above
@@ -222,6 +241,14 @@ impl Gp {
             if let Some(w) = warm {
                 starts.push(w.clone());
             }
+            let warm_only = starts.len() == 1 && warm.is_some();
+            let capped;
+            let settings = if warm_only {
+                capped = GpSettings { max_iterations: settings.max_iterations.min(settings.warm_iterations), ..*settings };
+                &capped
+            } else {
+                settings
+            };
             let mut fitter = Fitter::new(x, dim, &ys, settings);
             let mut best: Option<(f64, Hyper)> = None;
             for s in &starts {
@@ -232,7 +259,7 @@ impl Gp {
             }
             best.map(|(_, h)| h).unwrap_or_else(|| starts[0].clone())
         } else {
-            warm.cloned().unwrap_or_else(|| Hyper::start(dim))
+            in_bounds(&warm.cloned().unwrap_or_else(|| Hyper::start(dim)))
         };
         Gp::condition(settings.kernel, x, dim, ys, y_mean, y_std, hyper, settings.noise_bounds.1)
     }
@@ -289,6 +316,36 @@ impl Gp {
     /// log p(y|θ) of the standardised outputs.
     pub fn log_marginal_likelihood(&self) -> f64 {
         self.log_ml
+    }
+
+    /// The fitted observation-noise variance σ_n² in output units (the scatter of one
+    /// measurement about the latent function).
+    pub fn noise_var(&self) -> f64 {
+        self.hyper.noise_var * self.y_std * self.y_std
+    }
+
+    /// The observation-noise variance with the degrees of freedom the fit spent on the
+    /// latent function given back (output units): σ_n² · n / (n − tr S), where
+    /// S = K_f K⁻¹ is the smoother, so n − tr S = σ_n² tr K⁻¹ and the result is
+    /// n / tr K⁻¹ · s². The maximum-likelihood σ_n² divides the residuals by n, like a
+    /// regression's biased variance, and reads as less scatter than there is.
+    pub fn noise_var_unbiased(&self) -> f64 {
+        let n = self.n;
+        let mut trace = 0.0;
+        let mut e = vec![0.0; n];
+        for j in 0..n {
+            // Column j of L⁻¹ (zero above j): ‖L⁻¹ e_j‖² summed is tr(L⁻ᵀ L⁻¹) = tr K⁻¹.
+            e.iter_mut().for_each(|v| *v = 0.0);
+            e[j] = 1.0;
+            for i in j..n {
+                let ri = i * (i + 1) / 2;
+                let s = e[i] - dot(&self.chol[ri + j..ri + i], &e[j..i]);
+                e[i] = s / self.chol[ri + i];
+            }
+            trace += e[j..].iter().map(|v| v * v).sum::<f64>();
+        }
+        let corrected = (n as f64 / trace).max(self.hyper.noise_var);
+        corrected * self.y_std * self.y_std
     }
 
     /// Posterior mean and variance of the latent function at `u` (original output units).

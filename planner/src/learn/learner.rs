@@ -28,11 +28,31 @@
 //!   d = 4), so that a curved constraint boundary can be followed without first testing a
 //!   worse point (axis neighbours alone: TP3 needs 143 experiments instead of 13, TP4
 //!   misses).
-//! - **Convergence** ("terminate if x_best has converged", step 18), with `converge`: when
-//!   the probability that any remaining candidate is feasible, 1 − Π(1 − P^c), is below
-//!   `stop_probability`, or no candidate is left, the candidates around x_best are refined
-//!   to half their spacing; once that spacing is below `min_resolution`, learning has
-//!   converged. Optionally also after `patience` experiments without improvement.
+//! - **Stopping** ([`StopRule`], the user's choice). By default the learner runs to its
+//!   budget: when no candidate is left, it samples the neighbourhoods of every tested point
+//!   again, refines the spacing around x_best, and, at the finest spacing, draws new
+//!   candidates at random (in the box and around x_best), so that a budget is never left
+//!   unspent because a lattice ran out. [`StopRule::Converged`] is the chapter's
+//!   "terminate if x_best has converged" (step 18): once the probability that any
+//!   candidate is feasible and better, 1 − Π(1 − P^c), is below `stop_probability` at the
+//!   finest spacing. [`StopRule::Patience`] stops after k experiments without a better
+//!   point. Every stop says why ([`StopReason`]).
+//! - **Noisy measurements** (a spec with [`super::Noise`]; the process cases). The chapter
+//!   reads each measurement as the truth, so on a real part, whose next patch scatters by
+//!   ±4 µm of Ra, the best single trial is mostly the luckiest one. With noise, each GP fits
+//!   an observation-noise term σ_n,i² (never below the caller's hint), tested points stay
+//!   candidates (a repeat sharpens the estimate there instead of being read as news about the
+//!   boundary), and
+//!   - x_best is the **recommendation**: the tested point of lowest f whose predicted
+//!     probability of meeting every constraint on the *next* experiment,
+//!     P^next(x) = Π_i Φ(μ_i(x) / √(σ_i²(x) + σ_n,i²)), is at least 1 − α;
+//!   - eq 7.2 asks for a margin: P(g_i(x) ≥ z·σ_n,i) from the latent posterior, with
+//!     Φ(z) = (1 − α)^{1/n}, the chance that x is a point worth recommending, so that eq 7.4
+//!     ranks candidates by how likely they are to be the best *robust* point.
+//!
+//!   Use it whenever repeating an experiment can give a different answer; keep the chapter's
+//!   mode (no `noise`) for deterministic problems (simulations, test functions), where a
+//!   repeat carries no information and one measurement settles a point.
 //!
 //! Owns: the algorithm's state. Does not do I/O: experiments and objective values come from
 //! an [`Oracle`], persistence is [`super::store`]'s.
@@ -57,20 +77,29 @@ pub struct Settings {
     pub prune: PruneSettings,
     /// Finest candidate spacing, as a fraction of each axis' range.
     pub min_resolution: f64,
-    /// With `converge`: when the chance that any candidate better than x_best is feasible
-    /// drops below this, the candidates around x_best are refined, and learning stops once
-    /// they are at `min_resolution` and still hopeless.
+    /// With [`StopRule::Converged`]: when the chance that any candidate better than x_best is
+    /// feasible drops below this, the candidates around x_best are refined, and learning
+    /// stops once they are at `min_resolution` and still hopeless.
     pub stop_probability: f64,
     /// Keep candidates with f ≥ f(x_best) in the ranking (the chapter's literal reading).
     pub keep_worse: bool,
-    /// Stop on convergence; without it the learner runs to the budget (benchmarks), and
-    /// when nothing better looks feasible eq 7.4 picks among the worse candidates.
-    pub converge: bool,
-    /// Also converge after this many experiments without a better feasible point.
-    pub patience: Option<usize>,
-    /// Refit hyperparameters when the data grew by this fraction since the last fit (they
-    /// are reused, warm, in between).
+    /// When to stop before the budget is spent.
+    pub stop: StopRule,
+    /// The exploratory design: Table 7.1's, or jittered by the seed (the default).
+    pub design: design::Design,
+    /// Noisy mode: how sure the learner must be that a point meets the 1 − α margin before
+    /// it recommends it (the posterior probability that every latent g_i(x) ≥ z·σ_n,i).
+    /// Recommending on the predicted probability alone puts the recommendation exactly on the
+    /// 1 − α contour, where estimation error leaves it below in about half the runs.
+    pub confidence: f64,
+    /// Refit a GP's hyperparameters when the data grew by this fraction since its last fit
+    /// (they are reused, warm, in between: the posterior is conditioned on every point).
     pub refit_growth: f64,
+    /// Refit every due GP at once (the first version). By default, above
+    /// 60 points (`gp::WARM_ONLY_ABOVE`) at most one due GP (the stalest) is refitted per
+    /// iteration, so that an iteration at 250 points × 11 constraints costs one fit, not
+    /// eleven (BENCHMARKS.md, `--example learner_scale`).
+    pub refit_all: bool,
     /// Overrides n_c of Table 7.1.
     pub neighbours: Option<usize>,
     /// Diagonal neighbours per tested point, besides the chapter's axis neighbours: the
@@ -86,12 +115,42 @@ impl Default for Settings {
             prune: PruneSettings::default(),
             min_resolution: 1.0 / 16384.0,
             stop_probability: 1e-3,
-            converge: true,
+            stop: StopRule::Budget,
+            design: design::Design::Jittered,
+            confidence: 0.9,
             keep_worse: false,
-            patience: None,
             refit_growth: 0.1,
+            refit_all: false,
             neighbours: None,
             diagonal: 80,
+        }
+    }
+}
+
+/// When learning may end before its budget is spent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StopRule {
+    /// Never: run every experiment of the budget (the default).
+    #[default]
+    Budget,
+    /// The chapter's convergence test (step 18): no candidate is likely to be better and
+    /// feasible, even at the finest spacing ([`Settings::stop_probability`]).
+    Converged,
+    /// This many experiments without a better x_best.
+    Patience(usize),
+}
+
+impl core::str::FromStr for StopRule {
+    type Err = String;
+    /// `budget`, `converged` or `patience:K`.
+    fn from_str(s: &str) -> Result<StopRule, String> {
+        match s {
+            "budget" => Ok(StopRule::Budget),
+            "converged" => Ok(StopRule::Converged),
+            _ => match s.strip_prefix("patience:").map(str::parse::<usize>) {
+                Some(Ok(k)) if k > 0 => Ok(StopRule::Patience(k)),
+                _ => Err(format!("`{s}`: expected budget, converged or patience:K with K ≥ 1")),
+            },
         }
     }
 }
@@ -104,6 +163,9 @@ pub enum Phase {
     Design,
     /// A refining experiment (steps 8–17).
     Refine,
+    /// A repeat of the recommendation after learning (the job's confirmation on fresh
+    /// parts): data like any other, outside the budget.
+    Confirm,
 }
 
 /// One completed experiment.
@@ -123,6 +185,9 @@ pub struct Experiment {
     pub feasible: bool,
     /// Sampling resolution associated with the point (fraction of each axis' range).
     pub resolution: f64,
+    /// The experiment could not be run (the client's reason): it counts against the
+    /// budget, carries no constraint values (`g` is empty), and is never proposed again.
+    pub failed: Option<String>,
 }
 
 /// Why the learner has nothing more to propose.
@@ -144,6 +209,13 @@ pub enum StopReason {
         /// Experiments since the last improvement.
         since: usize,
     },
+    /// Nothing better than x_best could be proposed: the neighbourhoods resampled, the
+    /// spacing at its finest, and several rounds of random candidates all fell below
+    /// f(x_best) or were pruned as hopeless.
+    Exhausted {
+        /// Rounds of random candidates drawn.
+        rounds: usize,
+    },
 }
 
 impl StopReason {
@@ -154,6 +226,9 @@ impl StopReason {
             StopReason::NoCandidates => "converged: no candidate left that could improve".into(),
             StopReason::Converged { p_improve } => format!("converged: P(any candidate better and feasible) = {p_improve:.1e}"),
             StopReason::Patience { since } => format!("converged: no improvement in {since} experiments"),
+            StopReason::Exhausted { rounds } => format!(
+                "stopped with budget left: no candidate could improve on the best point after refining to the finest spacing and {rounds} rounds of random candidates"
+            ),
         }
     }
 }
@@ -193,7 +268,77 @@ pub struct IterationStats {
     pub p_improve: f64,
 }
 
+/// The learner's answer: the point it would run the process at now.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Recommendation {
+    /// The point (original units).
+    pub point: Vec<f64>,
+    /// f at the point.
+    pub f: f64,
+    /// Noisy mode: the predicted probability that the next experiment here meets every
+    /// constraint. `None` in the deterministic mode, where the point's one measurement met
+    /// them.
+    pub p_feasible: Option<f64>,
+    /// Noisy mode: the posterior probability that the point meets every constraint with the
+    /// margin that makes P(next passes) ≥ 1 − α.
+    pub sure: Option<f64>,
+    /// The learner is sure enough (`sure` ≥ [`Settings::confidence`]; always in the
+    /// deterministic mode). Otherwise this is its best guess: the best point predicted to
+    /// pass, or, if none is, the one most likely to.
+    pub confident: bool,
+    /// Experiments at this point.
+    pub trials: usize,
+    /// Of those, how many met every constraint.
+    pub passed: usize,
+    /// The first experiment at the point (0-based).
+    pub index: usize,
+}
+
+/// A distinct measured point as the noisy mode's recommendation sees it.
+#[derive(Debug, Clone, Copy)]
+struct Scored {
+    /// Its first experiment.
+    index: usize,
+    f: f64,
+    /// Posterior probability of the margin.
+    sure: f64,
+    /// Predicted probability that the next experiment passes.
+    p_next: f64,
+}
+
+/// The noisy mode's constants (module docs).
+#[derive(Debug, Clone, PartialEq)]
+struct NoiseModel {
+    alpha: f64,
+    /// Φ(z) = (1 − α)^{1/n}: the margin, in noise standard deviations, of eq 7.2.
+    z: f64,
+    /// Per constraint: the hint's floor on σ_n (constraint units).
+    floor_sd: Vec<f64>,
+}
+
+/// Φ⁻¹(p) by bisection on eq 7.2's erfc (called once per learner).
+fn normal_quantile(p: f64) -> f64 {
+    let (mut lo, mut hi) = (-40.0f64, 40.0f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if select::prob_nonnegative(mid, 1.0) < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 type Key = Vec<i64>;
+
+/// Rounds of random candidates before a learner whose lattice is exhausted gives up.
+const MAX_RANDOM_ROUNDS: usize = 8;
+
+/// A random point on the 2^-40 lattice, so that its key is exact.
+fn snap(u: &[f64]) -> Vec<f64> {
+    u.iter().map(|v| (v * (1u64 << 40) as f64).round() / (1u64 << 40) as f64).collect()
+}
 
 /// Exact key of a normalised point: all resolutions are dyadic, so 2^-40 steps are exact.
 fn key(u: &[f64]) -> Key {
@@ -206,6 +351,10 @@ struct Candidate {
     resolution: f64,
     /// NaN until asked from the oracle.
     f: f64,
+    /// P^c under the GPs of fit `pc_fit` (0: not computed). A proposal that refines or
+    /// samples again ranks the old candidates under the same GPs: only new ones are computed.
+    pc: f64,
+    pc_fit: u64,
 }
 
 /// The learner (Algorithm 13).
@@ -223,14 +372,27 @@ pub struct Learner {
     tested: HashSet<Key>,
     cands: Vec<Candidate>,
     cand_index: HashMap<Key, usize>,
+    /// The best feasible single experiment.
     best: Option<usize>,
+    /// x_best of the method: `best` in the deterministic mode, the recommendation's first
+    /// experiment in the noisy mode.
+    incumbent: Option<usize>,
+    noise: Option<NoiseModel>,
+    recommendation: Option<Recommendation>,
+    /// GPs fitted on the first `.0` experiments.
+    gps: Option<(usize, Vec<Gp>)>,
+    /// Counts the fits (candidates' P^c are tagged with it).
+    fit_id: u64,
+    /// Noisy mode: σ_n,i² of those GPs, the fit's degrees of freedom given back.
+    noise_var: Vec<f64>,
     /// Spacing of the latest candidates generated around x_best.
     best_spacing: f64,
     last_improvement: usize,
     /// The last proposal (normalised) and its resolution.
     pending: Option<(Vec<f64>, f64)>,
     hyper: Vec<Option<Hyper>>,
-    fitted_at: usize,
+    /// Per constraint: experiments its hyperparameters were last optimised on (0: never).
+    fitted_at: Vec<usize>,
     stats: IterationStats,
     rng: Xoshiro256PlusPlus,
 }
@@ -246,12 +408,21 @@ impl Learner {
         if !(0.0..1.0).contains(&settings.stop_probability) {
             return bad("stop_probability", format!("{} must be in [0, 1)", settings.stop_probability));
         }
+        if !(settings.confidence > 0.0 && settings.confidence < 1.0) {
+            return bad("confidence", format!("{} must be in (0, 1)", settings.confidence));
+        }
         if settings.neighbours == Some(0) {
             return bad("neighbours", "must be at least 1".into());
         }
         let dim = spec.dim();
+        let noise = spec.noise.as_ref().map(|n| NoiseModel {
+            alpha: n.alpha,
+            z: normal_quantile((1.0 - n.alpha).powf(1.0 / spec.n_constraints.max(1) as f64)),
+            floor_sd: n.sd.as_ref().map_or(vec![0.0; spec.n_constraints], |sd| sd.iter().map(|v| 0.5 * v).collect()),
+        });
         let (n_c, r_initial) = design::table_7_1(dim);
-        let design = design::exploratory(dim, spec.seed);
+        let n_constraints = spec.n_constraints;
+        let design = design::design(settings.design, dim, spec.seed);
         let seed = spec.seed;
         Ok(Learner {
             n_c: settings.neighbours.unwrap_or(n_c),
@@ -267,10 +438,16 @@ impl Learner {
             cands: Vec::new(),
             cand_index: HashMap::new(),
             best: None,
+            incumbent: None,
+            noise,
+            recommendation: None,
+            gps: None,
+            fit_id: 0,
+            noise_var: Vec::new(),
             best_spacing: r_initial,
             last_improvement: 0,
             pending: None,
-            fitted_at: 0,
+            fitted_at: vec![0; n_constraints],
             stats: IterationStats::default(),
             rng: Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x6e65_6967_6862), // "neighb"
         })
@@ -291,9 +468,63 @@ impl Learner {
         &self.experiments
     }
 
-    /// The best feasible experiment so far.
+    /// The best feasible experiment so far (one measurement: in the noisy mode the
+    /// luckiest, see [`Learner::recommend`]).
     pub fn best(&self) -> Option<&Experiment> {
         self.best.map(|i| &self.experiments[i])
+    }
+
+    /// Whether the spec declares noisy measurements.
+    pub fn is_noisy(&self) -> bool {
+        self.noise.is_some()
+    }
+
+    /// The point the learner recommends now: in the deterministic mode the best feasible
+    /// experiment; in the noisy mode the best tested point whose next experiment is
+    /// predicted to meet every constraint with probability ≥ 1 − α (the GPs are fitted on
+    /// every experiment so far). `None` when no point qualifies.
+    pub fn recommend(&mut self) -> Result<Option<Recommendation>, LearnError> {
+        if self.noise.is_none() {
+            return Ok(self.best.map(|b| self.recommendation_at(b, None)));
+        }
+        if self.experiments.is_empty() {
+            return Ok(None);
+        }
+        self.ensure_fitted()?;
+        self.update_recommendation();
+        Ok(self.recommendation.clone())
+    }
+
+    /// The fitted scatter of one measurement of each g_i (standard deviation, constraint
+    /// units), from the last fit; `None` before the first.
+    pub fn noise_sd(&self) -> Option<Vec<f64>> {
+        self.gps.as_ref().map(|_| self.noise_var.iter().map(|v| v.sqrt()).collect())
+    }
+
+    /// The recommendation as of the last proposal (noisy mode) or the best feasible
+    /// experiment (deterministic), without fitting.
+    pub fn last_recommendation(&self) -> Option<Recommendation> {
+        match self.noise {
+            None => self.best.map(|b| self.recommendation_at(b, None)),
+            Some(_) => self.recommendation.clone(),
+        }
+    }
+
+    fn recommendation_at(&self, i: usize, p_feasible: Option<f64>) -> Recommendation {
+        let e = &self.experiments[i];
+        let k = key(&self.to_unit(&e.point));
+        let at: Vec<&Experiment> =
+            self.experiments.iter().filter(|o| o.failed.is_none() && key(&self.to_unit(&o.point)) == k).collect();
+        Recommendation {
+            point: e.point.clone(),
+            f: e.f,
+            p_feasible,
+            sure: None,
+            confident: true,
+            trials: at.len(),
+            passed: at.iter().filter(|o| o.feasible).count(),
+            index: i,
+        }
     }
 
     /// Size of the exploratory design.
@@ -333,16 +564,27 @@ impl Learner {
             self.pending = Some((u.clone(), self.r_initial));
             return Ok(Proposal::Experiment { point: self.to_phys(&u), phase: Phase::Design, p_optimum: None });
         }
-        if let (Some(p), Some(_)) = (self.settings.patience, self.best)
-            && n - self.last_improvement >= p
-        {
-            return Ok(Proposal::Done(StopReason::Patience { since: n - self.last_improvement }));
-        }
         let mut refinements = 0;
         let mut regenerated = false;
+        let mut random_rounds = 0;
+        let (mut fit_s, mut select_s) = (0.0, 0.0);
         loop {
             self.evaluate_pending(oracle)?;
-            if let Some(b) = self.best
+            if self.noise.is_some() {
+                // The recommendation (x_best of the noisy mode) needs the GPs of every
+                // experiment; a new one gets finer candidates around it (step 17), which
+                // need their objective values first.
+                self.ensure_fitted()?;
+                if self.update_recommendation() {
+                    continue;
+                }
+            }
+            if let (StopRule::Patience(p), Some(_)) = (self.settings.stop, self.incumbent)
+                && n - self.last_improvement >= p
+            {
+                return Ok(Proposal::Done(StopReason::Patience { since: n - self.last_improvement }));
+            }
+            if let Some(b) = self.incumbent
                 && !self.settings.keep_worse
             {
                 let fb = self.experiments[b].f;
@@ -360,24 +602,43 @@ impl Learner {
                 if self.refine_best() {
                     continue;
                 }
-                return Ok(Proposal::Done(StopReason::NoCandidates));
+                // The lattice is at its finest: a budget is not left unspent for that.
+                if self.settings.stop != StopRule::Converged && random_rounds < MAX_RANDOM_ROUNDS {
+                    random_rounds += 1;
+                    self.sample_random();
+                    continue;
+                }
+                return Ok(Proposal::Done(match self.settings.stop {
+                    StopRule::Converged => StopReason::NoCandidates,
+                    _ => StopReason::Exhausted { rounds: random_rounds },
+                }));
             }
             let t0 = Instant::now();
-            let gps = self.fit()?;
-            let fit_s = t0.elapsed().as_secs_f64();
+            let refit = self.ensure_fitted()?;
+            fit_s += t0.elapsed().as_secs_f64();
             let t1 = Instant::now();
-            let pc = self.feasibility(&gps);
+            let pc = self.feasibility();
             // The chance that some candidate is feasible and better than x_best.
-            let f_best = self.best.map_or(f64::INFINITY, |b| self.experiments[b].f);
+            let f_best = self.incumbent.map_or(f64::INFINITY, |b| self.experiments[b].f);
             let p_none: f64 = self.cands.iter().zip(&pc).filter(|(c, _)| c.f < f_best).map(|(_, p)| 1.0 - p).product();
             let p_improve = 1.0 - p_none;
-            if self.settings.converge && self.best.is_some() && p_improve < self.settings.stop_probability && refinements < 64 {
-                // Before declaring convergence, look closer around x_best.
+            if self.incumbent.is_some() && p_improve < self.settings.stop_probability && refinements < 64 {
+                select_s += t1.elapsed().as_secs_f64();
+                // Nothing here is likely to improve: look closer around x_best first.
                 refinements += 1;
                 if self.refine_best() {
                     continue;
                 }
-                return Ok(Proposal::Done(StopReason::Converged { p_improve }));
+                if self.settings.stop == StopRule::Converged {
+                    return Ok(Proposal::Done(StopReason::Converged { p_improve }));
+                }
+                // At the finest spacing, with budget left: new candidates at random, and only
+                // then the least unlikely of what is left.
+                if random_rounds < MAX_RANDOM_ROUNDS {
+                    random_rounds += 1;
+                    self.sample_random();
+                    continue;
+                }
             }
             let f: Vec<f64> = self.cands.iter().map(|c| c.f).collect();
             let pick = select::pick(&f, &pc).expect("candidates are not empty");
@@ -394,8 +655,8 @@ impl Learner {
                 candidates: f.len(),
                 tested: n,
                 fit_s,
-                select_s: t1.elapsed().as_secs_f64(),
-                refit: self.fitted_at == n,
+                select_s: select_s + t1.elapsed().as_secs_f64(),
+                refit,
                 pruned,
                 p_improve,
             };
@@ -405,10 +666,148 @@ impl Learner {
         }
     }
 
+    /// Fits the GPs on every experiment unless that is done; whether the hyperparameters were
+    /// re-optimised.
+    fn ensure_fitted(&mut self) -> Result<bool, LearnError> {
+        let n = self.experiments.len();
+        if self.gps.as_ref().is_some_and(|(at, _)| *at == n) {
+            return Ok(false);
+        }
+        let (gps, refit) = self.fit()?;
+        // Noisy mode: the scatter of one measurement, each constraint's (module docs).
+        self.noise_var = match &self.noise {
+            Some(m) => gps.iter().zip(&m.floor_sd).map(|(g, f)| g.noise_var_unbiased().max(f * f)).collect(),
+            None => Vec::new(),
+        };
+        self.gps = Some((n, gps));
+        self.fit_id += 1;
+        Ok(refit)
+    }
+
+    /// Noisy mode: the recommendation from the current GPs (module docs); when it moves to
+    /// another point, that point becomes x_best and gets finer candidates (step 17, or step 6
+    /// for the first one). Returns whether x_best changed.
+    fn update_recommendation(&mut self) -> bool {
+        let Some(noise) = &self.noise else { return false };
+        let Some((_, gps)) = &self.gps else { return false };
+        let (confidence, z, asked) = (self.settings.confidence, noise.z, 1.0 - noise.alpha);
+        let mut scratch = PredictScratch::default();
+        let mut seen: HashSet<Key> = HashSet::new();
+        let mut points: Vec<Scored> = Vec::new();
+        for (i, e) in self.experiments.iter().enumerate() {
+            let u = &self.tested_u[i * self.dim..(i + 1) * self.dim];
+            if e.failed.is_some() || !seen.insert(key(u)) {
+                continue;
+            }
+            let (mut sure, mut p_next) = (1.0, 1.0);
+            for (gp, sn2) in gps.iter().zip(&self.noise_var) {
+                let (m, v) = gp.predict(u, &mut scratch);
+                sure *= select::prob_nonnegative(m - z * sn2.sqrt(), v);
+                p_next *= select::prob_nonnegative(m, v + sn2);
+            }
+            points.push(Scored { index: i, f: e.f, sure, p_next });
+        }
+        // Lowest f, then the higher chance of passing.
+        let lowest = |keep: &dyn Fn(&Scored) -> bool| {
+            points.iter().filter(|p| keep(p)).min_by(|a, b| a.f.total_cmp(&b.f).then(b.p_next.total_cmp(&a.p_next))).copied()
+        };
+        let sure = lowest(&|p| p.sure >= confidence);
+        // x_best is a point the learner is sure of. What it answers falls back, so that it
+        // always has an answer: the best point predicted to pass (not yet sure), else the
+        // point most likely to pass; `confident` says which.
+        let answer = sure
+            .map(|p| (p, true))
+            .or_else(|| lowest(&|p| p.p_next >= asked).map(|p| (p, false)))
+            .or_else(|| points.iter().max_by(|a, b| a.p_next.total_cmp(&b.p_next)).map(|p| (*p, false)));
+        self.recommendation = answer.map(|(p, confident)| Recommendation {
+            sure: Some(p.sure),
+            confident,
+            ..self.recommendation_at(p.index, Some(p.p_next))
+        });
+        let new = sure.map(|p| p.index);
+        if new == self.incumbent {
+            return false;
+        }
+        let first = self.incumbent.is_none();
+        self.incumbent = new;
+        let Some(i) = new else { return true };
+        self.last_improvement = self.experiments.len();
+        let u = self.tested_u[i * self.dim..(i + 1) * self.dim].to_vec();
+        let r = if first { self.r_initial } else { self.experiments[i].resolution };
+        self.best_spacing = r / 4.0;
+        self.add_neighbours(&u, self.best_spacing);
+        true
+    }
+
+    /// New candidates at random when the lattice is exhausted: uniform in the box, and
+    /// around x_best at distances from the finest spacing to a quarter of the box
+    /// (log-uniform), so that both a missed basin and a closer look at x_best are possible.
+    fn sample_random(&mut self) -> usize {
+        let count = 20 * self.dim;
+        let mut added = 0;
+        let centre = self.incumbent.map(|b| self.tested_u[b * self.dim..(b + 1) * self.dim].to_vec());
+        let (lo, hi) = (self.settings.min_resolution.ln(), 0.25f64.ln());
+        let r = self.r_initial / 4.0;
+        for _ in 0..count {
+            let p: Vec<f64> = (0..self.dim).map(|_| self.rng.random::<f64>()).collect();
+            added += self.add_candidate(&snap(&p), r) as usize;
+            if let Some(c) = &centre {
+                let radius = (lo + (hi - lo) * self.rng.random::<f64>()).exp();
+                let p: Vec<f64> =
+                    c.iter().map(|v| (v + radius * (2.0 * self.rng.random::<f64>() - 1.0)).clamp(0.0, 1.0)).collect();
+                let dyadic = 2f64.powi(radius.log2().floor() as i32).max(self.settings.min_resolution);
+                added += self.add_candidate(&snap(&p), dyadic) as usize;
+            }
+        }
+        added
+    }
+
     /// Records an experiment's outcome at `point` (normally the last proposal; any point in
     /// the box is accepted, e.g. when replaying a file).
     pub fn record(&mut self, point: &[f64], outcome: Outcome) -> Result<&Experiment, LearnError> {
+        self.record_as(point, outcome, None)
+    }
+
+    /// Records a repeat of the recommendation after learning ([`Phase::Confirm`]): data like
+    /// any experiment, outside the budget.
+    pub fn record_confirmation(&mut self, point: &[f64], outcome: Outcome) -> Result<&Experiment, LearnError> {
+        self.record_as(point, outcome, Some(Phase::Confirm))
+    }
+
+    /// Records an experiment that could not be run at `point` (f known, `why` the client's
+    /// reason): counted, never proposed again, no data for the GPs.
+    pub fn record_failed(&mut self, point: &[f64], f: f64, why: &str) -> Result<&Experiment, LearnError> {
         let n = self.experiments.len();
+        self.check_point(n, point)?;
+        if !f.is_finite() {
+            return Err(LearnError::BadResult(format!("experiment {n}: f = {f} is not finite")));
+        }
+        let u = self.to_unit(point);
+        let k = key(&u);
+        let resolution = match self.pending.take() {
+            Some((pu, r)) if key(&pu) == k => r,
+            _ => self.r_initial / 2.0,
+        };
+        if let Some(&i) = self.cand_index.get(&k) {
+            self.remove_at(i);
+        }
+        let phase = if n < self.design.len() { Phase::Design } else { Phase::Refine };
+        self.experiments.push(Experiment {
+            index: n,
+            phase,
+            point: point.to_vec(),
+            f,
+            g: Vec::new(),
+            feasible: false,
+            resolution,
+            failed: Some(why.to_string()),
+        });
+        self.tested_u.extend_from_slice(&u);
+        self.tested.insert(k);
+        Ok(&self.experiments[n])
+    }
+
+    fn check_point(&self, n: usize, point: &[f64]) -> Result<(), LearnError> {
         if point.len() != self.dim {
             return Err(LearnError::BadResult(format!(
                 "experiment {n}: point has {} values, expected {}",
@@ -423,6 +822,12 @@ impl Learner {
                 return Err(LearnError::BadResult(format!("experiment {n}: point[{j}] = {v} is outside [{a}, {b}]")));
             }
         }
+        Ok(())
+    }
+
+    fn record_as(&mut self, point: &[f64], outcome: Outcome, phase: Option<Phase>) -> Result<&Experiment, LearnError> {
+        let n = self.experiments.len();
+        self.check_point(n, point)?;
         if !outcome.f.is_finite() {
             return Err(LearnError::BadResult(format!("experiment {n}: f = {} is not finite", outcome.f)));
         }
@@ -448,7 +853,7 @@ impl Learner {
         if let Some(&i) = self.cand_index.get(&k) {
             self.remove_at(i);
         }
-        let phase = if n < self.design.len() { Phase::Design } else { Phase::Refine };
+        let phase = phase.unwrap_or(if n < self.design.len() { Phase::Design } else { Phase::Refine });
         let feasible = outcome.g.iter().all(|v| *v >= 0.0);
         self.experiments.push(Experiment {
             index: n,
@@ -458,21 +863,32 @@ impl Learner {
             g: outcome.g,
             feasible,
             resolution,
+            failed: None,
         });
         self.tested_u.extend_from_slice(&u);
         self.tested.insert(k);
         // Step 4 / 13: candidates around the tested point at half its resolution.
         self.add_neighbours(&u, resolution / 2.0);
-        if feasible && self.best.is_none_or(|b| outcome.f < self.experiments[b].f) {
+        if self.noise.is_some() {
+            // A repeat here is a candidate like any other (its f is known).
+            self.add_candidate(&u, resolution);
+        }
+        let f_new = self.experiments[n].f;
+        if feasible && self.best.is_none_or(|b| f_new < self.experiments[b].f) {
             self.best = Some(n);
-            self.last_improvement = n + 1;
-            if phase == Phase::Refine {
-                // Step 17: finer candidates around the new best.
-                self.best_spacing = resolution / 4.0;
-                self.add_neighbours(&u, self.best_spacing);
+            if self.noise.is_none() {
+                // x_best of the chapter: the best feasible measurement.
+                self.incumbent = Some(n);
+                self.last_improvement = n + 1;
+                if phase == Phase::Refine {
+                    // Step 17: finer candidates around the new best.
+                    self.best_spacing = resolution / 4.0;
+                    self.add_neighbours(&u, self.best_spacing);
+                }
             }
         }
         if n + 1 == self.design.len()
+            && self.noise.is_none()
             && let Some(b) = self.best
         {
             // Step 6: after the design, finer candidates around its best point.
@@ -570,11 +986,11 @@ impl Learner {
         }
         let p: Vec<f64> = p.iter().map(|v| v.clamp(0.0, 1.0)).collect();
         let kp = key(&p);
-        if self.tested.contains(&kp) || self.cand_index.contains_key(&kp) {
+        if (self.noise.is_none() && self.tested.contains(&kp)) || self.cand_index.contains_key(&kp) {
             return false;
         }
         self.cand_index.insert(kp, self.cands.len());
-        self.cands.push(Candidate { u: p, resolution: spacing, f: f64::NAN });
+        self.cands.push(Candidate { u: p, resolution: spacing, f: f64::NAN, pc: f64::NAN, pc_fit: 0 });
         true
     }
 
@@ -591,7 +1007,7 @@ impl Learner {
     }
 
     fn refine_best(&mut self) -> bool {
-        let Some(b) = self.best else { return false };
+        let Some(b) = self.incumbent else { return false };
         let ub = self.to_unit(&self.experiments[b].point);
         loop {
             let s = self.best_spacing / 2.0;
@@ -641,51 +1057,68 @@ impl Learner {
         Ok(())
     }
 
-    /// One GP per constraint on all tested points (step 7 / 9).
-    fn fit(&mut self) -> Result<Vec<Gp>, LearnError> {
+    /// One GP per constraint on all tested points (step 7 / 9), and whether the
+    /// hyperparameters were re-optimised.
+    fn fit(&mut self) -> Result<(Vec<Gp>, bool), LearnError> {
         let n = self.experiments.len();
-        let grow = ((self.fitted_at as f64 * self.settings.refit_growth).ceil() as usize).max(1);
-        let optimise = self.fitted_at == 0 || n >= self.fitted_at + grow;
-        if optimise {
-            self.fitted_at = n;
+        let growth = self.settings.refit_growth;
+        let due: Vec<bool> =
+            self.fitted_at.iter().map(|&at| at == 0 || n >= at + ((at as f64 * growth).ceil() as usize).max(1)).collect();
+        let mut optimise = due.clone();
+        if !self.settings.refit_all && n > super::gp::WARM_ONLY_ABOVE {
+            // One refit per iteration, the stalest first; the others stay warm.
+            let stalest = (0..due.len()).filter(|&c| due[c]).min_by_key(|&c| self.fitted_at[c]);
+            optimise.iter_mut().enumerate().for_each(|(c, o)| *o = Some(c) == stalest);
+        }
+        for (c, &o) in optimise.iter().enumerate() {
+            if o {
+                self.fitted_at[c] = n;
+            }
         }
         let mut gps = Vec::with_capacity(self.spec.n_constraints);
-        let mut y = vec![0.0; n];
+        // Failed experiments measured nothing.
+        let measured: Vec<usize> = (0..n).filter(|&j| self.experiments[j].failed.is_none()).collect();
+        let x: Vec<f64> =
+            measured.iter().flat_map(|&j| self.tested_u[j * self.dim..(j + 1) * self.dim].iter().copied()).collect();
+        let mut y = vec![0.0; measured.len()];
         for c in 0..self.spec.n_constraints {
-            for (j, e) in self.experiments.iter().enumerate() {
-                y[j] = e.g[c];
+            for (yj, &j) in y.iter_mut().zip(&measured) {
+                *yj = self.experiments[j].g[c];
             }
-            let gp = Gp::fit(
-                &self.tested_u,
-                self.dim,
-                &y,
-                &self.settings.gp,
-                self.hyper[c].as_ref(),
-                optimise || self.hyper[c].is_none(),
-            )?;
+            let mut settings = self.settings.gp;
+            if let Some(noise) = &self.noise {
+                // Repeats at one point need a noise term to keep K positive definite.
+                settings.noise_bounds.0 = settings.noise_bounds.0.max(1e-6);
+                settings.noise_floor_sd = settings.noise_floor_sd.max(noise.floor_sd[c]);
+            }
+            let gp = Gp::fit(&x, self.dim, &y, &settings, self.hyper[c].as_ref(), optimise[c] || self.hyper[c].is_none())?;
             self.hyper[c] = Some(gp.hyper().clone());
             gps.push(gp);
         }
-        Ok(gps)
+        Ok((gps, optimise.iter().any(|o| *o)))
     }
 
-    /// P^c of every candidate (eq 7.2–7.3).
-    fn feasibility(&self, gps: &[Gp]) -> Vec<f64> {
+    /// P^c of every candidate (eq 7.2–7.3) under the current GPs, computed for the
+    /// candidates that do not have it yet; in the noisy mode with the margin z·σ_n,i.
+    fn feasibility(&mut self) -> Vec<f64> {
+        let Some((_, gps)) = &self.gps else { return vec![0.0; self.cands.len()] };
         let mut scratch = PredictScratch::default();
-        self.cands
-            .iter()
-            .map(|c| {
-                let mut p = 1.0;
-                for gp in gps {
-                    let (m, v) = gp.predict(&c.u, &mut scratch);
-                    p *= select::prob_nonnegative(m, v);
-                    if p == 0.0 {
-                        break;
-                    }
+        let z = self.noise.as_ref().map_or(0.0, |n| n.z);
+        let margin: Vec<f64> = (0..gps.len()).map(|i| self.noise_var.get(i).map_or(0.0, |v| z * v.sqrt())).collect();
+        let id = self.fit_id;
+        for c in self.cands.iter_mut().filter(|c| c.pc_fit != id) {
+            let mut p = 1.0;
+            for (gp, m0) in gps.iter().zip(&margin) {
+                let (m, v) = gp.predict(&c.u, &mut scratch);
+                p *= select::prob_nonnegative(m - m0, v);
+                if p == 0.0 {
+                    break;
                 }
-                p
-            })
-            .collect()
+            }
+            c.pc = p;
+            c.pc_fit = id;
+        }
+        self.cands.iter().map(|c| c.pc).collect()
     }
 }
 
@@ -713,8 +1146,13 @@ pub fn run(
     persist: &mut dyn FnMut(&Experiment) -> Result<(), LearnError>,
     on_event: &mut dyn FnMut(&Learner, Event<'_>),
 ) -> Result<StopReason, LearnError> {
-    let mut replay = replay.into_iter();
+    let mut replay = replay.into_iter().peekable();
     loop {
+        // Confirmations are not proposals: they replay as they were.
+        while let Some(e) = replay.next_if(|e| e.phase == Phase::Confirm) {
+            let exp = learner.record_confirmation(&e.point, Outcome { f: e.f, g: e.g })?.clone();
+            on_event(learner, Event::Replayed(&exp));
+        }
         let point = match learner.propose(oracle)? {
             Proposal::Done(reason) => return Ok(reason),
             Proposal::Experiment { point, .. } => point,
@@ -725,11 +1163,21 @@ pub fn run(
             if !same {
                 on_event(learner, Event::Diverged { index: e.index });
             }
-            let exp = learner.record(&e.point, Outcome { f: e.f, g: e.g })?.clone();
+            let exp = match &e.failed {
+                Some(why) => learner.record_failed(&e.point, e.f, why)?.clone(),
+                None => learner.record(&e.point, Outcome { f: e.f, g: e.g })?.clone(),
+            };
             on_event(learner, Event::Replayed(&exp));
         } else {
-            let outcome = oracle.experiment(&point)?;
-            let exp = learner.record(&point, outcome)?.clone();
+            let exp = match oracle.experiment(&point) {
+                Ok(outcome) => learner.record(&point, outcome)?.clone(),
+                Err(LearnError::Failed(why)) => {
+                    let f = oracle.objective(std::slice::from_ref(&point))?;
+                    let f = f.first().copied().ok_or_else(|| LearnError::BadResult("no objective value".into()))?;
+                    learner.record_failed(&point, f, &why)?.clone()
+                }
+                Err(e) => return Err(e),
+            };
             persist(&exp)?;
             on_event(learner, Event::Ran(&exp));
         }
@@ -757,7 +1205,7 @@ mod tests {
     }
 
     fn spec(budget: usize) -> Spec {
-        Spec { lower: vec![0.0, 0.0], upper: vec![1.0, 1.0], n_constraints: 1, budget, seed: 1 }
+        Spec { lower: vec![0.0, 0.0], upper: vec![1.0, 1.0], n_constraints: 1, budget, seed: 1, ..Default::default() }
     }
 
     #[test]
@@ -806,6 +1254,104 @@ mod tests {
         assert_eq!(a.experiments(), b.experiments());
     }
 
+    /// The circle with measurement noise: g = x1² + x2² − 0.5 + ε, ε ~ N(0, σ²). The chance
+    /// that the next experiment at x passes is Φ((x1² + x2² − 0.5)/σ) exactly.
+    struct NoisyCircle {
+        sd: f64,
+        rng: Xoshiro256PlusPlus,
+    }
+
+    impl NoisyCircle {
+        fn p_pass(&self, x: &[f64]) -> f64 {
+            select::prob_nonnegative(x[0] * x[0] + x[1] * x[1] - 0.5, self.sd * self.sd)
+        }
+    }
+
+    impl Oracle for NoisyCircle {
+        fn objective(&mut self, points: &[Vec<f64>]) -> Result<Vec<f64>, LearnError> {
+            Ok(points.iter().map(|p| p[0] + p[1]).collect())
+        }
+        fn experiment(&mut self, p: &[f64]) -> Result<Outcome, LearnError> {
+            // Box–Muller.
+            let (a, b): (f64, f64) = (self.rng.random(), self.rng.random());
+            let eps = (-2.0 * (1.0 - a).ln()).sqrt() * (2.0 * core::f64::consts::PI * b).cos() * self.sd;
+            Ok(Outcome { f: p[0] + p[1], g: vec![p[0] * p[0] + p[1] * p[1] - 0.5 + eps] })
+        }
+    }
+
+    #[test]
+    fn noisy_mode_recommends_points_that_pass_the_next_experiment() {
+        // σ = 0.05: the robust optimum (P(pass) = 0.95) is at r² = 0.5 + 1.645 σ, f = 0.763;
+        // the deterministic optimum f = 0.707 passes half of the time.
+        let sd = 0.05;
+        let (mut robust_ok, mut chapter_ok, seeds) = (0, 0, 10);
+        for seed in 0..seeds {
+            let mut noisy = spec(60);
+            noisy.seed = seed;
+            noisy.noise = Some(crate::learn::Noise::fitted());
+            let mut l = Learner::new(noisy, Settings::default()).unwrap();
+            let mut o = NoisyCircle { sd, rng: Xoshiro256PlusPlus::seed_from_u64(seed) };
+            let reason = run(&mut l, &mut o, Vec::new(), &mut |_| Ok(()), &mut |_, _| {}).unwrap();
+            assert_eq!(reason, StopReason::Budget, "runs to its budget");
+            let r = l.recommend().unwrap().expect("some point is recommended");
+            let p_true = o.p_pass(&r.point);
+            let p_pred = r.p_feasible.unwrap();
+            assert!(p_pred >= 0.95 && r.confident, "{r:?}");
+            assert!(!(r.trials >= 2 && r.passed <= 1), "recommends a point that passed once in {} trials: {r:?}", r.trials);
+            // Not needlessly timid: within 10 % of the robust optimum's objective.
+            assert!(r.f < 0.763 * 1.1, "seed {seed}: {r:?}");
+            robust_ok += (p_true >= 0.95) as usize;
+            // The chapter's mode on the same noise: its best trial.
+            let mut plain = spec(60);
+            plain.seed = seed;
+            let mut l = Learner::new(plain, Settings::default()).unwrap();
+            let mut o = NoisyCircle { sd, rng: Xoshiro256PlusPlus::seed_from_u64(seed) };
+            run(&mut l, &mut o, Vec::new(), &mut |_| Ok(()), &mut |_, _| {}).unwrap();
+            chapter_ok += (o.p_pass(&l.best().unwrap().point) >= 0.95) as usize;
+        }
+        // State the rates: the robust recommendation meets 1 − α in most seeds, the
+        // chapter's best single trial rarely.
+        eprintln!("true P(pass) ≥ 0.95: noisy mode {robust_ok}/{seeds} seeds, chapter's mode {chapter_ok}/{seeds}");
+        assert!(robust_ok >= 8, "noisy mode: {robust_ok}/{seeds}");
+        assert!(chapter_ok < robust_ok, "chapter {chapter_ok} vs noisy {robust_ok}");
+    }
+
+    #[test]
+    fn the_default_never_stops_with_budget_left() {
+        // A 1-D problem whose lattice runs out quickly: f = x, g = x − 0.3 (deterministic).
+        struct Line;
+        impl Oracle for Line {
+            fn objective(&mut self, points: &[Vec<f64>]) -> Result<Vec<f64>, LearnError> {
+                Ok(points.iter().map(|p| p[0]).collect())
+            }
+            fn experiment(&mut self, p: &[f64]) -> Result<Outcome, LearnError> {
+                Ok(Outcome { f: p[0], g: vec![p[0] - 0.3] })
+            }
+        }
+        let spec = Spec { lower: vec![0.0], upper: vec![1.0], n_constraints: 1, budget: 80, ..Default::default() };
+        let mut l = Learner::new(spec.clone(), Settings::default()).unwrap();
+        let reason = run(&mut l, &mut Line, Vec::new(), &mut |_| Ok(()), &mut |_, _| {}).unwrap();
+        // Either the budget is spent, or the stop says exactly why.
+        match reason {
+            StopReason::Budget => assert_eq!(l.experiments().len(), 80),
+            StopReason::Exhausted { rounds } => assert!(rounds > 0 && reason.label().contains("budget left")),
+            other => panic!("stopped by {other:?} with the default rule"),
+        }
+        assert!(
+            (l.best().unwrap().f - 0.3).abs() < 1e-3,
+            "{:?} {reason:?} {:?}",
+            l.best(),
+            l.experiments().iter().map(|e| e.point[0]).collect::<Vec<_>>()
+        );
+        // The chapter's rule stops early, and says so.
+        let mut l = Learner::new(spec, Settings { stop: StopRule::Converged, ..Settings::default() }).unwrap();
+        let reason = run(&mut l, &mut Line, Vec::new(), &mut |_| Ok(()), &mut |_, _| {}).unwrap();
+        assert!(matches!(reason, StopReason::Converged { .. } | StopReason::NoCandidates), "{reason:?}");
+        assert!(l.experiments().len() < 80);
+        assert_eq!("patience:5".parse::<StopRule>(), Ok(StopRule::Patience(5)));
+        assert!("patience:0".parse::<StopRule>().is_err());
+    }
+
     #[test]
     fn bad_outcomes_are_errors() {
         let mut l = Learner::new(spec(5), Settings::default()).unwrap();
@@ -815,7 +1361,7 @@ mod tests {
         assert!(e.to_string().contains("point[1] = 2 is outside [0, 1]"), "{e}");
         let e = l.record(&[0.5, 0.5], Outcome { f: f64::NAN, g: vec![0.0] }).unwrap_err();
         assert!(e.to_string().contains("not finite"), "{e}");
-        let bad = Spec { lower: vec![0.0], upper: vec![0.0], n_constraints: 1, budget: 3, seed: 0 };
+        let bad = Spec { lower: vec![0.0], upper: vec![0.0], n_constraints: 1, budget: 3, seed: 0, ..Default::default() };
         let e = Learner::new(bad, Settings::default()).unwrap_err();
         assert!(e.to_string().contains("upper[0]"), "{e}");
     }

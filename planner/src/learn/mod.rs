@@ -12,10 +12,18 @@
 //! `select`); prune hopeless candidates (Algorithm 15); repeat until converged or out of
 //! budget (`learner`).
 //!
+//! Beyond the chapter (`learner`'s docs say why and how): a **noisy mode** for measurements
+//! that scatter (a spec with [`Noise`]: fitted noise, repeats, a recommendation that meets the
+//! constraints on the next experiment with probability ≥ 1 − α), **stopping rules** the user
+//! chooses ([`StopRule`]; by default the budget is spent), a design jittered by the seed
+//! ([`Design`]), failed experiments ([`Experiment::failed`]) and staggered hyperparameter
+//! refits.
+//!
 //! Around it: `store` appends every experiment to a file as it completes and replays it on
-//! restart; `asktell` drives any experiment over a line protocol on stdin/stdout;
-//! `problems` holds the chapter's test problems TP1–TP16 and `bench` scores the learner
-//! on them against random search and a plain grid; `plot` draws a run's convergence.
+//! restart; `asktell` drives any experiment over a line protocol on stdin/stdout (and answers
+//! an optimiser that speaks it, [`answer_asks`]); `problems` holds the chapter's test
+//! problems TP1–TP16 and `bench` scores the learner on them against NOMAD 4 in the same run
+//! (through the protocol), random search and a plain grid; `plot` draws a run's convergence.
 //!
 //! The method only: the process cases (sanding, scrubbing) are posed by the job layer
 //! (`crate::job::ProcessProblem`), which runs their trials on the cell.
@@ -35,14 +43,16 @@ mod store;
 
 use core::fmt;
 
-pub use asktell::{LineOracle, default_store, read_spec, run as ask_tell};
+pub use asktell::{LineOracle, PeerRun, answer_asks, default_store, read_spec, run as ask_tell};
 pub use bench::{
-    BenchReport, CHECKPOINTS, Method, MethodSummary, NOMAD_REACHES, ProblemOracle, ProblemReport, Quartiles, SeedRun,
-    markdown as bench_markdown, quartiles, run_bench, run_one,
+    BenchReport, CHECKPOINTS, Method, MethodSummary, NOMAD_PEER, NOMAD_REACHES, ProblemOracle, ProblemReport, Quartiles, SeedRun,
+    markdown as bench_markdown, nomad_peer, quartiles, run_bench, run_one,
 };
-pub use design::{MAX_CORNERS, exploratory, table_7_1};
+pub use design::{Design, MAX_CORNERS, design, exploratory, table_7_1};
 pub use gp::{Gp, GpError, GpSettings, Hyper, Kernel, PredictScratch};
-pub use learner::{Event, Experiment, IterationStats, Learner, Phase, Proposal, Settings, StopReason, run};
+pub use learner::{
+    Event, Experiment, IterationStats, Learner, Phase, Proposal, Recommendation, Settings, StopReason, StopRule, run,
+};
 pub use plot::convergence_svg;
 pub use problems::{TestProblem, all as test_problems, by_name as test_problem};
 pub use select::{Pick, PruneSettings, pick, prob_nonnegative, prune};
@@ -50,8 +60,9 @@ pub use store::{Opened, Store};
 
 /// What the learner is asked to solve: the box, the number of black-box constraints, the
 /// experiment budget (design included) and the seed of its random choices. This is the
-/// ask/tell protocol's SPEC.json.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+/// ask/tell protocol's SPEC.json; the optional fields are protocol version 2 (a spec without
+/// them is version 1, read and written byte for byte as before).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Spec {
     /// Lower bounds a_j.
@@ -62,9 +73,46 @@ pub struct Spec {
     pub n_constraints: usize,
     /// Most experiments to run, the exploratory design included.
     pub budget: usize,
-    /// Seed of the randomized design (d > 5).
+    /// Seed of the learner's random choices (the design's jitter, sampled candidates,
+    /// stencil directions).
     #[serde(default)]
     pub seed: u64,
+    /// v2: the parameters' names, one per axis (reports, the protocol's asks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub names: Option<Vec<String>>,
+    /// v2: the measurements scatter (a part, a patch, a sensor): model it and recommend
+    /// robustly ([`Noise`]). Absent: every measurement is the truth (the chapter's method).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<Noise>,
+}
+
+/// Noisy measurements (spec v2): each constraint's GP fits an observation-noise term, tested
+/// points may be tested again, and the learner recommends the best point whose predicted
+/// probability of meeting every constraint on the *next* experiment is at least 1 − α.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Noise {
+    /// α: the recommendation fails on the next experiment with probability at most α.
+    #[serde(default = "Noise::default_alpha")]
+    pub alpha: f64,
+    /// Optional hints: the standard deviation of each g_i's measurement at one point
+    /// (constraint units); the fitted noise is never taken below half of it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sd: Option<Vec<f64>>,
+}
+
+impl Noise {
+    /// α = 0.05: the recommendation meets the specification on 19 of 20 parts.
+    pub const DEFAULT_ALPHA: f64 = 0.05;
+
+    fn default_alpha() -> f64 {
+        Self::DEFAULT_ALPHA
+    }
+
+    /// Noisy measurements with the default α and no hints.
+    pub fn fitted() -> Noise {
+        Noise { alpha: Self::DEFAULT_ALPHA, sd: None }
+    }
 }
 
 impl Spec {
@@ -90,6 +138,27 @@ impl Spec {
         }
         if self.budget == 0 {
             return bad("budget", "must be at least 1".into());
+        }
+        if let Some(names) = &self.names {
+            if names.len() != self.lower.len() {
+                return bad("names", format!("has {} names for {} parameters", names.len(), self.lower.len()));
+            }
+            if let Some(j) = names.iter().position(|n| n.trim().is_empty()) {
+                return bad(&format!("names[{j}]"), "is empty".into());
+            }
+        }
+        if let Some(noise) = &self.noise {
+            if !(noise.alpha > 0.0 && noise.alpha < 0.5) {
+                return bad("noise.alpha", format!("{} must be in (0, 0.5)", noise.alpha));
+            }
+            if let Some(sd) = &noise.sd {
+                if sd.len() != self.n_constraints {
+                    return bad("noise.sd", format!("has {} values for {} constraints", sd.len(), self.n_constraints));
+                }
+                if let Some(i) = sd.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+                    return bad(&format!("noise.sd[{i}]"), format!("{} must be a finite number ≥ 0", sd[i]));
+                }
+            }
         }
         Ok(())
     }
@@ -130,8 +199,11 @@ pub enum LearnError {
     },
     /// An experiment or objective result that cannot be used.
     BadResult(String),
-    /// The oracle failed (a protocol error, a lost link, a failed trial).
+    /// The oracle failed (a protocol error, a lost link).
     Oracle(String),
+    /// This one experiment could not be run (the client's reason); the learner records it
+    /// as failed and goes on ([`Experiment::failed`]).
+    Failed(String),
     /// The experiment file is unreadable or belongs to another problem.
     Store(String),
     /// The surrogate could not be fitted.
@@ -144,6 +216,7 @@ impl fmt::Display for LearnError {
             LearnError::Spec { field, message } => write!(f, "spec field `{field}`: {message}"),
             LearnError::BadResult(m) => write!(f, "unusable result: {m}"),
             LearnError::Oracle(m) => f.write_str(m),
+            LearnError::Failed(m) => write!(f, "the experiment could not be run: {m}"),
             LearnError::Store(m) => write!(f, "experiment file: {m}"),
             LearnError::Gp(e) => write!(f, "surrogate fit: {e}"),
         }

@@ -153,7 +153,7 @@ mod tests {
     use super::*;
 
     fn exp(i: usize, f: f64, feasible: bool, phase: Phase) -> Experiment {
-        Experiment { index: i, phase, point: vec![0.0], f, g: vec![0.0], feasible, resolution: 0.5 }
+        Experiment { index: i, phase, point: vec![0.0], f, g: vec![0.0], feasible, resolution: 0.5, failed: None }
     }
 
     #[test]

@@ -47,6 +47,9 @@ struct ExperimentLine {
     feasible: bool,
     resolution: f64,
     unix_time_s: f64,
+    /// Protocol v2: the experiment could not be run (absent otherwise: v1 lines unchanged).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    failed: Option<String>,
 }
 
 /// An open experiment file.
@@ -155,7 +158,8 @@ impl Store {
                             format!("line {number}: experiment index {} where {} was expected", e.index, experiments.len()),
                         ));
                     }
-                    if e.point.len() != spec.dim() || e.g.len() != spec.n_constraints {
+                    let g_len = if e.failed.is_some() { 0 } else { spec.n_constraints };
+                    if e.point.len() != spec.dim() || e.g.len() != g_len {
                         return Err(err(path, format!("line {number}: point or g has the wrong length for this spec")));
                     }
                     experiments.push(Experiment {
@@ -166,6 +170,7 @@ impl Store {
                         g: e.g,
                         feasible: e.feasible,
                         resolution: e.resolution,
+                        failed: e.failed,
                     });
                 }
             }
@@ -203,6 +208,7 @@ impl Store {
             feasible: e.feasible,
             resolution: e.resolution,
             unix_time_s,
+            failed: e.failed.clone(),
         });
         let mut text = serde_json::to_string(&line).map_err(|x| err(&self.path, x))?;
         // One write per record, newline included: a kill cannot split a record from its
@@ -250,6 +256,12 @@ fn check_same(path: &Path, stored: &Spec, spec: &Spec) -> Result<(), LearnError>
     if stored.seed != spec.seed {
         return differs("seed", stored.seed.to_string(), spec.seed.to_string());
     }
+    if stored.names != spec.names {
+        return differs("names", format!("{:?}", stored.names), format!("{:?}", spec.names));
+    }
+    if stored.noise != spec.noise {
+        return differs("noise", format!("{:?}", stored.noise), format!("{:?}", spec.noise));
+    }
     Ok(())
 }
 
@@ -258,7 +270,7 @@ mod tests {
     use super::*;
 
     fn spec() -> Spec {
-        Spec { lower: vec![0.0, -1.0], upper: vec![1.0, 1.0], n_constraints: 2, budget: 10, seed: 4 }
+        Spec { lower: vec![0.0, -1.0], upper: vec![1.0, 1.0], n_constraints: 2, budget: 10, seed: 4, ..Default::default() }
     }
 
     fn exp(i: usize) -> Experiment {
@@ -270,6 +282,7 @@ mod tests {
             g: vec![0.1, -2.0e-7],
             feasible: false,
             resolution: 0.5,
+            failed: None,
         }
     }
 
