@@ -282,6 +282,9 @@ pub struct Targets {
     pub robust: f64,
     /// Fresh patches the final recommendation is run on.
     pub fresh_patches: usize,
+    /// Run the chapter's deterministic mode instead (every trial read as the truth; its
+    /// recommendation is the best feasible trial): the same-run baseline.
+    pub chapter_mode: bool,
 }
 
 /// Patch seed of fresh patch `i` for the recommendation of run `seed` (apart from the runs'
@@ -300,7 +303,11 @@ pub fn learn_on_sim(
     targets: Targets,
     settings: &Settings,
 ) -> Result<ProcessRun, LearnError> {
-    let mut l = Learner::new(problem.spec(budget, seed), settings.clone())?;
+    let mut spec = problem.spec(budget, seed);
+    if targets.chapter_mode {
+        spec.noise = None;
+    }
+    let mut l = Learner::new(spec, settings.clone())?;
     let mut oracle = SimProcessOracle::new(problem, sim, seed);
     // The recommendation as each trial is proposed (from the trials before it).
     let mut recommended_to_target = None;

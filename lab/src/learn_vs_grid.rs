@@ -46,6 +46,8 @@ pub struct GridRun<'a> {
     pub replicates: usize,
     /// Fresh patches each run's final recommendation is tried on.
     pub fresh_patches: usize,
+    /// The chapter's deterministic mode instead of the noisy one (the baseline).
+    pub chapter_mode: bool,
     /// Worker threads.
     pub threads: Option<usize>,
     /// Output folder.
@@ -118,7 +120,9 @@ pub fn learn_vs_grid(a: &GridRun<'_>, settings: &Settings) -> Result<String, Str
         "learn: grid robust optimum f = {:.5} at {:?} ({} points feasible on all {replicates} patches); recommendation target f <= {robust_target:.5}",
         grid.robust_f, grid.robust_point, grid.robust_feasible
     );
-    let targets = grid::Targets { single: target, robust: robust_target, fresh_patches: a.fresh_patches };
+    let targets =
+        grid::Targets { single: target, robust: robust_target, fresh_patches: a.fresh_patches, chapter_mode: a.chapter_mode };
+    let mode = if a.chapter_mode { "-chapter" } else { "" };
     let runs: Vec<grid::ProcessRun> = planner::learn::par_map(seeds, threads, |k| {
         let r = grid::learn_on_sim(&problem, sim, budget, k as u64, targets, settings);
         if let Ok(run) = &r {
@@ -153,7 +157,7 @@ pub fn learn_vs_grid(a: &GridRun<'_>, settings: &Settings) -> Result<String, Str
         p.as_ref().map_or("–".into(), |p| format!("{:?}", p.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>()))
     };
     let mut md = format!(
-        "# Learner on simulated {name} ({trials} trials)\n\n{}, {threads} threads. Dense grid: {levels} levels per axis, {replicates} trials per point on their own patches ({} trials, {grid_s:.0} s). \
+        "# Learner on simulated {name} ({trials} trials{})\n\n{}, {threads} threads. Dense grid: {levels} levels per axis, {replicates} trials per point on their own patches ({} trials, {grid_s:.0} s). \
          One-trial best f = {:.5} at {} ({} points feasible on their first patch); robust optimum (every replicate feasible) f = {:.5} at {} ({} points).\n\
          One {trials} trial: {:.3} s of CPU (the grid's wall time × its threads ÷ its trials).\n\n\
          Budget {budget} trials per seed; α = {}.\n\n\
@@ -161,6 +165,7 @@ pub fn learn_vs_grid(a: &GridRun<'_>, settings: &Settings) -> Result<String, Str
          its pass rate on {} fresh patches: median {:.0} % (IQR {:.0}–{:.0} %), ≥ 95 % in {at_95}/{} seeds.\n\
          - Best single trial within 1 % of the one-trial best (f ≤ {target:.5}): median {} trials (IQR {}–{}), {reached}/{} seeds.\n\n\
          | seed | trials | recommended f | P(next) | rec. to target | fresh patches passed | recommended point | best single f | to target | stop |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        if a.chapter_mode { ", the chapter's deterministic mode" } else { ", noisy mode" },
         shared::host::machine(),
         grid.trials,
         grid.f,
@@ -203,8 +208,8 @@ pub fn learn_vs_grid(a: &GridRun<'_>, settings: &Settings) -> Result<String, Str
     }
     let json = serde_json::json!({"problem": problem, "trials": trials, "grid": grid, "target": target,
         "robust_target": robust_target, "runs": runs, "to_target": q, "recommended_to_target": qr, "fresh_pass_rate": qp});
-    planner::files::write_json(&out.join(format!("process-{name}-{trials}.json")), &json).map_err(text)?;
-    planner::files::write_atomic(&out.join(format!("process-{name}-{trials}.md")), &md).map_err(text)?;
+    planner::files::write_json(&out.join(format!("process-{name}-{trials}{mode}.json")), &json).map_err(text)?;
+    planner::files::write_atomic(&out.join(format!("process-{name}-{trials}{mode}.md")), &md).map_err(text)?;
     Ok(md)
 }
 

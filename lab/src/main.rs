@@ -54,6 +54,10 @@ enum Command {
         /// Fresh patches each run's final recommendation is tried on.
         #[arg(long, default_value_t = 20)]
         fresh_patches: usize,
+        /// The chapter's deterministic mode (every trial read as the truth; the recommendation
+        /// is the best feasible trial): the baseline for the noisy mode.
+        #[arg(long)]
+        chapter_mode: bool,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -152,6 +156,7 @@ fn main() -> ExitCode {
             grid_levels,
             replicates,
             fresh_patches,
+            chapter_mode,
             threads,
             out,
             fresh,
@@ -165,6 +170,7 @@ fn main() -> ExitCode {
                 levels: grid_levels,
                 replicates,
                 fresh_patches,
+                chapter_mode,
                 threads,
                 out: std::path::Path::new(&out),
                 fresh,

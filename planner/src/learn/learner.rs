@@ -981,7 +981,11 @@ impl Learner {
 
     /// Adds `p` as a candidate of resolution `spacing` if it is in the box and new.
     fn add_candidate(&mut self, p: &[f64], spacing: f64) -> bool {
-        if p.iter().any(|v| !(-1e-12..=1.0 + 1e-12).contains(v)) {
+        // The chapter's lattice holds the box's faces (its design is on them), so a neighbour
+        // outside is dropped. A jittered design's lattice misses the faces, where constrained
+        // optima often lie (TP10's, for one): there a neighbour outside moves onto the face.
+        let onto_faces = self.settings.design == design::Design::Jittered;
+        if !onto_faces && p.iter().any(|v| !(-1e-12..=1.0 + 1e-12).contains(v)) {
             return false;
         }
         let p: Vec<f64> = p.iter().map(|v| v.clamp(0.0, 1.0)).collect();
