@@ -390,15 +390,20 @@ mod tests {
 
     #[test]
     fn refining_trials_improve_on_the_design() {
-        // 30 sanding trials: the 17 of the design, then 13 refining ones, which must find a
+        // 40 sanding trials: the 17 of the design, then 23 refining ones, which must find a
         // feasible point with a lower objective than the design's best.
+        // The chapter's method exactly (deterministic mode, Table 7.1's design): the noisy
+        // mode's answer is deliberately not the best single trial (its tests are in
+        // planner::learn and the lab's benchmark).
         let s = ProcessProblem::sanding();
-        let mut l = Learner::new(s.spec(30, 0), Settings::default()).unwrap();
+        let spec = planner::learn::Spec { noise: None, ..s.spec(40, 0) };
+        let chapter = Settings { design: planner::learn::Design::Table71, ..Settings::default() };
+        let mut l = Learner::new(spec, chapter).unwrap();
         let mut o = SimProcessOracle::new(&s, &ReferenceTrials, 0);
         learner::run(&mut l, &mut o, Vec::new(), &mut |_| Ok(()), &mut |_, _| {}).unwrap();
         let design_best = l.experiments()[..17].iter().filter(|e| e.feasible).map(|e| e.f).fold(f64::INFINITY, f64::min);
         let best = l.best().unwrap();
         assert!(best.index >= 17 && best.f < design_best, "best {best:?}, design best {design_best}");
-        assert_eq!(o.trials, 30);
+        assert_eq!(o.trials, 40);
     }
 }

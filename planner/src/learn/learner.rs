@@ -622,22 +622,19 @@ impl Learner {
             let f_best = self.incumbent.map_or(f64::INFINITY, |b| self.experiments[b].f);
             let p_none: f64 = self.cands.iter().zip(&pc).filter(|(c, _)| c.f < f_best).map(|(_, p)| 1.0 - p).product();
             let p_improve = 1.0 - p_none;
-            if self.incumbent.is_some() && p_improve < self.settings.stop_probability && refinements < 64 {
+            // Nothing here is likely to improve: look closer around x_best first — to the
+            // finest spacing before declaring convergence, one level per proposal otherwise
+            // (more would send eq 7.4 creeping around x_best at ever finer steps instead of
+            // exploring the boundary: TP10 stalls at −292 of −310 that way).
+            let levels = if self.settings.stop == StopRule::Converged { 64 } else { 1 };
+            if self.incumbent.is_some() && p_improve < self.settings.stop_probability && refinements < levels {
                 select_s += t1.elapsed().as_secs_f64();
-                // Nothing here is likely to improve: look closer around x_best first.
                 refinements += 1;
                 if self.refine_best() {
                     continue;
                 }
                 if self.settings.stop == StopRule::Converged {
                     return Ok(Proposal::Done(StopReason::Converged { p_improve }));
-                }
-                // At the finest spacing, with budget left: new candidates at random, and only
-                // then the least unlikely of what is left.
-                if random_rounds < MAX_RANDOM_ROUNDS {
-                    random_rounds += 1;
-                    self.sample_random();
-                    continue;
                 }
             }
             let f: Vec<f64> = self.cands.iter().map(|c| c.f).collect();
