@@ -2,20 +2,13 @@
 //! `cargo run --release -p planner --example learn_trace -- TP3 [seed]`.
 use planner::learn::ProblemOracle;
 use planner::learn::{self as learner, Event};
-use planner::learn::{Learner, Settings, Spec};
+use planner::learn::{Learner, Settings};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let p = planner::learn::test_problem(args.get(1).map_or("TP3", |s| s)).expect("problem name");
     let seed = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0);
-    let spec = Spec {
-        lower: p.lower.clone(),
-        upper: p.upper.clone(),
-        n_constraints: p.n_constraints,
-        budget: p.budget(),
-        seed,
-        ..Default::default()
-    };
+    let spec = p.spec(seed);
     let mut l = Learner::new(spec, Settings::default()).unwrap();
     let mut o = ProblemOracle::new(&p);
     learner::run(&mut l, &mut o, Vec::new(), &mut |_| Ok(()), &mut |l, ev| {

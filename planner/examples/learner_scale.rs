@@ -5,7 +5,7 @@
 //! baseline, every due GP refitted at once (`refit_all`, the first version):
 //! `cargo run --release -p planner --example learner_scale [seeds]`.
 use planner::learn::ProblemOracle;
-use planner::learn::{self as learner, Event, Learner, Settings, Spec};
+use planner::learn::{self as learner, Event, Learner, Settings};
 
 /// Per refining iteration: tested points, the whole proposal (s), whether a GP was refitted,
 /// and the time spent fitting (s).
@@ -13,14 +13,7 @@ type Times = Vec<(usize, f64, bool, f64)>;
 
 fn run(refit_all: bool, seed: u64) -> Times {
     let p = planner::learn::test_problem("TP12").expect("TP12");
-    let spec = Spec {
-        lower: p.lower.clone(),
-        upper: p.upper.clone(),
-        n_constraints: p.n_constraints,
-        budget: 250,
-        seed,
-        ..Default::default()
-    };
+    let spec = planner::learn::Spec { budget: 250, ..p.spec(seed) };
     let mut l = Learner::new(spec, Settings { refit_all, ..Settings::default() }).unwrap();
     let mut o = ProblemOracle::new(&p);
     let mut times = Vec::new();

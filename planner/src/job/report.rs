@@ -7,8 +7,8 @@ use shared::process::ProcessKind;
 
 use super::problem::{ProcessPoint, ProcessProblem};
 use super::trial::{TrialMeasurement, TrialRecord};
+use crate::learn::Experiment;
 use crate::learn::Recommendation;
-use crate::learn::{Experiment, Phase};
 
 /// A point in words, with units: "v 0.0100 (2.50 mm/s), f_n 0.50 N, k_z 400 N/m, ...".
 pub fn point_text(problem: &ProcessProblem, x: &[f64]) -> String {
@@ -168,12 +168,7 @@ pub fn run_markdown(
         if e.feasible {
             so_far = so_far.min(e.f);
         }
-        let phase = match e.phase {
-            Phase::Design => "design",
-            Phase::Refine => "refine",
-            Phase::Confirm => "confirm",
-        };
-        s.push_str(&format!("| {} | {} |", e.index + 1, phase));
+        s.push_str(&format!("| {} | {} |", e.index + 1, e.phase.name()));
         for (j, v) in e.point.iter().enumerate() {
             // Speeds with four decimals, forces and frequencies with two, stiffnesses whole.
             let text = if j == 0 {
@@ -220,6 +215,7 @@ pub fn execution_summary(r: &crate::link::ExecReport) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::learn::Phase;
 
     fn exp(i: usize, f: f64, feasible: bool, phase: Phase) -> Experiment {
         Experiment { index: i, phase, point: vec![0.0], f, g: vec![0.0], feasible, resolution: 0.5, failed: None }

@@ -651,11 +651,7 @@ pub fn trial_progress_line(
             r.force_mean_n
         ),
     };
-    let phase = match e.phase {
-        Phase::Design => "design",
-        Phase::Refine => "refine",
-        Phase::Confirm => "confirm",
-    };
+    let phase = e.phase.name();
     format!(
         "learn: {}/{budget} ({phase}) {what} | f = {:.4} {} | recommended {best}",
         e.index + 1,

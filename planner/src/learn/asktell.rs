@@ -393,7 +393,7 @@ mod tests {
         let path = dir.join("e.jsonl");
         let v2 = Spec { names: Some(vec!["x".into(), "y".into()]), noise: Some(crate::learn::Noise::fitted()), ..spec() };
         // Replies for as many asks as the learner makes; every third experiment fails.
-        let conversation = |spec: Spec, budget_asks: usize| {
+        let conversation = |spec: Spec| {
             let (to_client_r, to_client_w) = std::io::pipe().unwrap();
             let (to_learner_r, to_learner_w) = std::io::pipe().unwrap();
             let client = std::thread::spawn(move || {
@@ -408,7 +408,7 @@ mod tests {
                     if v["ask"] == "experiment" {
                         experiments += 1;
                         asked.push(v["point"].clone());
-                        if experiments % 3 == 0 || experiments > budget_asks {
+                        if experiments % 3 == 0 {
                             writeln!(w, "{}", json!({"failed": "the fixture was not ready"})).unwrap();
                             line.clear();
                             continue;
@@ -430,7 +430,7 @@ mod tests {
             );
             (r, client.join().unwrap())
         };
-        let (r, (done, asked)) = conversation(v2.clone(), usize::MAX);
+        let (r, (done, asked)) = conversation(v2.clone());
         let (l, reason) = r.unwrap();
         assert_eq!(reason, StopReason::Budget);
         assert_eq!(done["experiments"], 12);
@@ -445,7 +445,7 @@ mod tests {
         }
         assert_eq!(l.experiments().iter().filter(|e| e.failed.is_some()).count(), 4);
         // Resume with a larger budget: the file's 12 (4 failed) are replayed, not asked.
-        let (r, (done, asked)) = conversation(Spec { budget: 14, ..v2 }, usize::MAX);
+        let (r, (done, asked)) = conversation(Spec { budget: 14, ..v2 });
         let (l, _) = r.unwrap();
         assert_eq!(asked.len(), 2, "only the new experiments are asked: {asked:?}");
         assert_eq!(done["experiments"], 14);

@@ -210,14 +210,7 @@ pub fn run_one(problem: &TestProblem, method: Method, seed: u64, settings: &Sett
     let feasible = |x: &[f64]| problem.is_feasible(x);
     match method {
         Method::Learner => {
-            let spec = Spec {
-                lower: problem.lower.clone(),
-                upper: problem.upper.clone(),
-                n_constraints: problem.n_constraints,
-                budget,
-                seed,
-                ..Default::default()
-            };
+            let spec = problem.spec(seed);
             // Scored on a fixed budget: the learner runs to it rather than stopping on convergence.
             let mut l = Learner::new(spec, Settings { stop: learner::StopRule::Budget, ..settings.clone() })?;
             let mut oracle = ProblemOracle::new(problem);
@@ -235,14 +228,7 @@ pub fn run_one(problem: &TestProblem, method: Method, seed: u64, settings: &Sett
             Ok(score(problem, seed, &trace, stop.label(), &mut iter, t0.elapsed().as_secs_f64()))
         }
         Method::Nomad => {
-            let spec = Spec {
-                lower: problem.lower.clone(),
-                upper: problem.upper.clone(),
-                n_constraints: problem.n_constraints,
-                budget,
-                seed,
-                ..Default::default()
-            };
+            let spec = problem.spec(seed);
             let (trace, stop) = run_nomad(problem, &spec)?;
             Ok(score(problem, seed, &trace, stop, &mut [], t0.elapsed().as_secs_f64()))
         }

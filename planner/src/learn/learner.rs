@@ -168,6 +168,17 @@ pub enum Phase {
     Confirm,
 }
 
+impl Phase {
+    /// Its name in reports and files: `design`, `refine`, `confirm`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Design => "design",
+            Phase::Refine => "refine",
+            Phase::Confirm => "confirm",
+        }
+    }
+}
+
 /// One completed experiment.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Experiment {
@@ -512,9 +523,12 @@ impl Learner {
 
     fn recommendation_at(&self, i: usize, p_feasible: Option<f64>) -> Recommendation {
         let e = &self.experiments[i];
-        let k = key(&self.to_unit(&e.point));
-        let at: Vec<&Experiment> =
-            self.experiments.iter().filter(|o| o.failed.is_none() && key(&self.to_unit(&o.point)) == k).collect();
+        let d = self.dim;
+        let k = key(&self.tested_u[i * d..(i + 1) * d]);
+        let at: Vec<&Experiment> = (0..self.experiments.len())
+            .filter(|&j| self.experiments[j].failed.is_none() && key(&self.tested_u[j * d..(j + 1) * d]) == k)
+            .map(|j| &self.experiments[j])
+            .collect();
         Recommendation {
             point: e.point.clone(),
             f: e.f,
@@ -781,13 +795,7 @@ impl Learner {
         }
         let u = self.to_unit(point);
         let k = key(&u);
-        let resolution = match self.pending.take() {
-            Some((pu, r)) if key(&pu) == k => r,
-            _ => self.r_initial / 2.0,
-        };
-        if let Some(&i) = self.cand_index.get(&k) {
-            self.remove_at(i);
-        }
+        let resolution = self.claim(&k);
         let phase = if n < self.design.len() { Phase::Design } else { Phase::Refine };
         self.experiments.push(Experiment {
             index: n,
@@ -802,6 +810,18 @@ impl Learner {
         self.tested_u.extend_from_slice(&u);
         self.tested.insert(k);
         Ok(&self.experiments[n])
+    }
+
+    /// The sampling resolution of the point with key `k` about to be recorded (the pending
+    /// proposal's, else its candidate's, else half the design's), and its candidate removed.
+    fn claim(&mut self, k: &Key) -> f64 {
+        let pending = self.pending.take().filter(|(pu, _)| key(pu) == *k).map(|(_, r)| r);
+        let candidate = self.cand_index.get(k).copied();
+        let resolution = pending.or(candidate.map(|i| self.cands[i].resolution)).unwrap_or(self.r_initial / 2.0);
+        if let Some(i) = candidate {
+            self.remove_at(i);
+        }
+        resolution
     }
 
     fn check_point(&self, n: usize, point: &[f64]) -> Result<(), LearnError> {
@@ -840,16 +860,7 @@ impl Learner {
         }
         let u = self.to_unit(point);
         let k = key(&u);
-        let resolution = match self.pending.take() {
-            Some((pu, r)) if key(&pu) == k => r,
-            _ => match self.cand_index.get(&k) {
-                Some(&i) => self.cands[i].resolution,
-                None => self.r_initial / 2.0,
-            },
-        };
-        if let Some(&i) = self.cand_index.get(&k) {
-            self.remove_at(i);
-        }
+        let resolution = self.claim(&k);
         let phase = phase.unwrap_or(if n < self.design.len() { Phase::Design } else { Phase::Refine });
         let feasible = outcome.g.iter().all(|v| *v >= 0.0);
         self.experiments.push(Experiment {

@@ -64,6 +64,18 @@ impl TestProblem {
         if self.dim <= 5 { 150 } else { 250 }
     }
 
+    /// The learner's spec of this problem with `seed`: its box, constraints and budget.
+    pub fn spec(&self, seed: u64) -> super::Spec {
+        super::Spec {
+            lower: self.lower.clone(),
+            upper: self.upper.clone(),
+            n_constraints: self.n_constraints,
+            budget: self.budget(),
+            seed,
+            ..Default::default()
+        }
+    }
+
     /// Target value: a best feasible `f <= target()` counts as solved,
     /// `f_star + max(0.01*|f_star|, 1e-3)`.
     pub fn target(&self) -> f64 {
